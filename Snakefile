@@ -1,0 +1,20 @@
+# ICON as a Snakemake workflow: video -> frames -> person crops -> ... (see README.md).
+# Run with `icon run` or `snakemake --cores 2` (the default profile in profiles/default
+# is picked up automatically); parameters in config/config.yaml.
+from snakemake.utils import min_version
+
+min_version("9.0")
+
+
+configfile: "config/config.yaml"
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/frames.smk"
+include: "workflow/rules/segment.smk"
+
+
+rule all:
+    input:
+        all_targets,
+    default_target: True

@@ -1,0 +1,19 @@
+# Science parameters of the ICON workflow, validated at start-up against
+# workflow/schemas/config.schema.yaml (which documents every key and its default).
+# Threads, resources and executors belong in a profile (profiles/<name>/config.yaml).
+
+# Folder of inputs, relative to the working directory: one video file, one folder of
+# images or one image file per subject.
+input_dir: resources/demo/input
+
+frames:
+  stride: 1          # keep every stride-th source frame
+  fps: null          # or subsample videos to about this rate (frames/s)
+  max_frames: 100    # stop after this many kept frames per subject
+  max_side: 1024     # downscale frames whose longer side exceeds this (pixels)
+
+segment:
+  size: 512          # side of the square RGBA person crop (pixels)
+  margin: 0.1        # margin on each side of the bbox, fraction of its longer side
+  threshold: 0.5     # threshold on MediaPipe's segmentation probability
+  min_area: 0.005    # skip frames whose person mask covers less of the frame

@@ -1,0 +1,26 @@
+"""Entry point: ``python -m icon.bench {render}``; the last line printed is one JSON object."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+
+BENCHES = {"render": "icon.bench.render"}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m icon.bench", description=__doc__)
+    parser.add_argument("name", choices=sorted(BENCHES), help="which benchmark")
+    parser.add_argument("--repeats", type=int, default=15, help="timed runs (median)")
+    args = parser.parse_args(argv)
+    module = importlib.import_module(BENCHES[args.name])
+    print(f"running benchmark {args.name!r} ...", file=sys.stderr, flush=True)
+    result = module.run(repeats=args.repeats)
+    print(json.dumps(result), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,284 @@
+"""The anny body (Apache-2.0 code, CC0 MakeHuman data inside its wheel) behind :class:`BodyModel`.
+
+anny's own conventions match the project's body frame (metres, Z up, facing -Y, left +X,
+pelvis at the origin). Its pose is one 4x4 delta per bone (104 bones, "local-ref":
+rotations about axes aligned with the body frame at rest, relative to the parent); the
+root delta carries the global orientation and translation. Here only the joints in
+:data:`POSABLE_JOINTS` are free; fingers, toes, twist and helper bones stay at rest.
+
+Shape is anny's 6 phenotypes, each in [0, 1]: gender (0 male, 1 female), age (anchors:
+0 baby, 1/3 child, 2/3 young adult, 1 old), muscle, weight, height (relative to the age:
+at age 0.5, 0 -> 1.12 m, 0.5 -> 1.63 m, 1 -> 2.13 m; at age 2/3, 0.5 -> 1.84 m),
+proportions. The default is anny's own, 0.5 everywhere.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+
+import torch
+
+from icon.body.keypoints import COCO17, MEDIAPIPE33
+from icon.body.model import BodyModel, BodyOutput, BodyParams
+from icon.body.parts import PART_NAMES, labels_from_weights
+from icon.paths import anny_cache_dir, warp_cache_dir
+
+DEG = math.pi / 180.0
+
+#: anny bones that carry free rotations, in ``body_pose`` order.
+POSABLE_JOINTS: tuple[str, ...] = (
+    "spine05", "spine03", "spine01", "neck01", "head",
+    "clavicle.L", "clavicle.R", "upperarm01.L", "upperarm01.R",
+    "lowerarm01.L", "lowerarm01.R", "wrist.L", "wrist.R",
+    "upperleg01.L", "upperleg01.R", "lowerleg01.L", "lowerleg01.R",
+    "foot.L", "foot.R",
+)  # fmt: skip
+
+# Coarse range of motion, degrees, per axis (x: left-right axis, y: front-back axis,
+# z: vertical axis, all at rest) for the LEFT side and the midline. Right-side joints
+# are the mirror image (x kept, y and z negated and swapped). Signs, found by posing:
+# +x bends the spine forward and the knee backward (flexion), -x swings an arm or leg
+# forward, -y raises the left arm sideways and abducts the left leg.
+_ROM_DEG: dict[str, tuple[tuple[float, float], tuple[float, float], tuple[float, float]]] = {
+    "spine05": ((-30, 45), (-30, 30), (-35, 35)),
+    "spine03": ((-30, 45), (-30, 30), (-35, 35)),
+    "spine01": ((-30, 45), (-30, 30), (-35, 35)),
+    "neck01": ((-45, 60), (-40, 40), (-70, 70)),
+    "head": ((-40, 40), (-30, 30), (-50, 50)),
+    "clavicle.L": ((-20, 20), (-25, 20), (-25, 25)),
+    "upperarm01.L": ((-160, 70), (-170, 60), (-100, 100)),
+    "lowerarm01.L": ((-160, 20), (-60, 60), (-150, 150)),
+    "wrist.L": ((-80, 80), (-40, 40), (-80, 80)),
+    "upperleg01.L": ((-130, 40), (-70, 30), (-50, 50)),
+    "lowerleg01.L": ((0, 150), (-10, 10), (-25, 25)),
+    "foot.L": ((-45, 45), (-25, 25), (-30, 30)),
+}
+
+#: Canonical pose (a "Da-pose": arms half raised, legs apart) used for canonicalisation.
+_CANONICAL_DEG: dict[str, tuple[float, float, float]] = {
+    "upperarm01.L": (0.0, -20.0, 0.0),
+    "upperleg01.L": (0.0, -15.0, 0.0),
+}
+
+# Bone name prefix -> body part (first match wins).
+_PART_OF_PREFIX: tuple[tuple[str, str], ...] = (
+    ("upperarm", "upper_arm"), ("lowerarm", "lower_arm"), ("wrist", "hand"),
+    ("finger", "hand"), ("metacarpal", "hand"), ("upperleg", "upper_leg"),
+    ("lowerleg", "lower_leg"), ("foot", "foot"), ("toe", "foot"), ("neck", "head"),
+    ("head", "head"), ("eye", "head"),
+)  # fmt: skip
+
+# MediaPipe landmarks with no COCO counterpart, as vertex averages. Hand points: the
+# centroid of the vertices a finger bone dominates. Face points: vertices nearest to an
+# offset from a COCO keypoint in the rest pose (metres, body frame).
+_MP_BONE_CENTROID = {
+    "left_pinky": "finger5-1.L", "right_pinky": "finger5-1.R",
+    "left_index": "finger2-1.L", "right_index": "finger2-1.R",
+    "left_thumb": "finger1-2.L", "right_thumb": "finger1-2.R",
+}  # fmt: skip
+_MP_FACE_OFFSET = {  # name: (COCO anchor, offset xyz)
+    "left_eye_inner": ("left_eye", (-0.014, 0.0, 0.0)),
+    "left_eye_outer": ("left_eye", (0.016, 0.004, 0.0)),
+    "right_eye_inner": ("right_eye", (0.014, 0.0, 0.0)),
+    "right_eye_outer": ("right_eye", (-0.016, 0.004, 0.0)),
+    "mouth_left": ("nose", (0.024, 0.01, -0.045)),
+    "mouth_right": ("nose", (-0.024, 0.01, -0.045)),
+}
+_MP_FROM_ANNY = {"left_heel": "left_heel", "right_heel": "right_heel",
+                 "left_foot_index": "left_big_toe", "right_foot_index": "right_big_toe"}
+
+
+def _mirror_rom(rom):
+    (x, (ylo, yhi), (zlo, zhi)) = rom
+    return (x, (-yhi, -ylo), (-zhi, -zlo))
+
+
+def _rom_for(joint: str):
+    if joint in _ROM_DEG:
+        return _ROM_DEG[joint]
+    return _mirror_rom(_ROM_DEG[joint.replace(".R", ".L")])
+
+
+def _canonical_for(joint: str) -> tuple[float, float, float]:
+    if joint in _CANONICAL_DEG:
+        return _CANONICAL_DEG[joint]
+    left = _CANONICAL_DEG.get(joint.replace(".R", ".L"))
+    if left is None or not joint.endswith(".R"):
+        return (0.0, 0.0, 0.0)
+    return (left[0], -left[1], -left[2])
+
+
+def _part_of_bone(bone: str) -> str:
+    side = "_l" if bone.endswith(".L") else "_r" if bone.endswith(".R") else ""
+    for prefix, part in _PART_OF_PREFIX:
+        if bone.startswith(prefix):
+            return part + side if part != "head" else "head"
+    return "torso"
+
+
+def _configure_cache() -> None:
+    """Point anny and warp at the project's cache (done when a model is built, not on import)."""
+    import anny.paths
+
+    anny.paths.set_anny_cache_path(anny_cache_dir())
+    os.environ.setdefault("WARP_CACHE_PATH", str(warp_cache_dir()))
+
+
+@functools.cache
+def _load_anny_module():
+    _configure_cache()
+    import anny
+
+    return anny
+
+
+def _cache_ready() -> bool:
+    return any(anny_cache_dir().rglob("build_compact_model_data_*.safetensors"))
+
+
+def _build_cache_locked(anny) -> None:
+    """Build anny's cache under an exclusive file lock, so that parallel jobs that find it
+    missing do not race (the first builds, the others wait and then read it)."""
+    import fcntl
+
+    folder = anny_cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / ".build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            if not _cache_ready():
+                anny.Anny()
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def setup_cache(prune: bool = True) -> str:
+    """Build anny's model cache once (~1 min, ~790 MB peak) and keep only what is needed.
+
+    Run this in set-up, never from parallel jobs (they would race on the same files).
+    With ``prune`` the intermediate files (~740 MB) are removed afterwards; only the
+    compact model data (~51 MB) is read by later constructions.
+
+    Returns:
+        The cache folder.
+    """
+    anny = _load_anny_module()
+    _build_cache_locked(anny)
+    folder = anny_cache_dir()
+    if prune:
+        for path in folder.rglob("*.safetensors"):
+            if not path.name.startswith("build_compact_model_data_"):
+                path.unlink()
+    return str(folder)
+
+
+class AnnyBody(BodyModel):
+    """anny as a :class:`BodyModel`. float32 by default; ``dtype=torch.float64`` for tests."""
+
+    name = "anny"
+    joint_names = POSABLE_JOINTS
+    shape_names = ("gender", "age", "muscle", "weight", "height", "proportions")
+
+    def __init__(self, dtype: torch.dtype = torch.float32, device: str | torch.device = "cpu",
+                 skinning: str = "warp_lbs"):
+        super().__init__()
+        anny = _load_anny_module()
+        if not _cache_ready():
+            _build_cache_locked(anny)
+        model = anny.Anny().to(dtype=dtype, device=device)
+        model.set_skinning_method(skinning)
+        if tuple(model.phenotype_labels) != self.shape_names:
+            raise RuntimeError(f"anny phenotypes changed: {model.phenotype_labels}")
+        self._anny = model
+        self.all_joint_names = tuple(model.bone_labels)
+        self.register_buffer("faces", model.faces.long().clone(), persistent=False)
+        self._joint_index = torch.tensor([self.all_joint_names.index(j) for j in POSABLE_JOINTS])
+
+        kw = {"dtype": dtype, "device": device}
+        weights = anny.skinning.skinning.dense_bone_weights(
+            model.vertex_bone_weights, model.vertex_bone_indices, model.bone_count)
+        self.register_buffer("skinning_weights", weights.to(**kw), persistent=False)
+        # anny's own default: every phenotype 0.5 (a 1.63 m tall, gender-neutral body)
+        self.register_buffer("default_shape", torch.full((6,), 0.5, **kw), persistent=False)
+        self.register_buffer("shape_lower", torch.zeros(6, **kw), persistent=False)
+        self.register_buffer("shape_upper", torch.ones(6, **kw), persistent=False)
+        rom = torch.tensor([_rom_for(j) for j in POSABLE_JOINTS], **kw) * DEG  # (J, 3, 2)
+        self.register_buffer("pose_lower", rom[..., 0].contiguous(), persistent=False)
+        self.register_buffer("pose_upper", rom[..., 1].contiguous(), persistent=False)
+        canon = torch.tensor([_canonical_for(j) for j in POSABLE_JOINTS], **kw) * DEG
+        self.register_buffer("canonical_pose", canon, persistent=False)
+
+        bone_part = torch.tensor([PART_NAMES.index(_part_of_bone(b))
+                                  for b in self.all_joint_names])
+        self.register_buffer("bone_part", bone_part, persistent=False)
+        self.register_buffer("_part_labels", labels_from_weights(weights, bone_part),
+                             persistent=False)
+        self._build_keypoint_regressors(anny, model)
+
+    # ------------------------------------------------------------------------------
+    def _build_keypoint_regressors(self, anny, model) -> None:
+        regressor = anny.KeypointsRegressor.coco(model)
+        names = list(regressor.labels)
+        dense = regressor.regression_weights
+        if dense.shape[1] != self.num_vertices:
+            raise RuntimeError("anny COCO regressor is not dense over the vertices")
+        by_name = {n: dense[i] for i, n in enumerate(names)}
+        self.register_buffer("kp_coco17", torch.stack([by_name[n] for n in COCO17]),
+                             persistent=False)
+
+        rest = model()["vertices"][0]
+        weights = self.skinning_weights
+        mp_rows = []
+        for name in MEDIAPIPE33:
+            if name in by_name:
+                mp_rows.append(by_name[name])
+            elif name in _MP_FROM_ANNY:
+                mp_rows.append(by_name[_MP_FROM_ANNY[name]])
+            elif name in _MP_BONE_CENTROID:
+                w = weights[:, self.all_joint_names.index(_MP_BONE_CENTROID[name])]
+                w = torch.where(w > 0.5, w, torch.zeros_like(w))
+                mp_rows.append(w / w.sum())
+            else:
+                anchor, offset = _MP_FACE_OFFSET[name]
+                target = by_name[anchor] @ rest + torch.tensor(offset, dtype=rest.dtype)
+                head = self._part_labels == PART_NAMES.index("head")
+                dist = torch.where(head, (rest - target).norm(dim=1), torch.inf)
+                row = torch.zeros_like(dist)
+                row[dist.argmin()] = 1.0
+                mp_rows.append(row)
+        self.register_buffer("kp_mediapipe33", torch.stack(mp_rows), persistent=False)
+        self._keypoint_regressors = {"coco17": "kp_coco17", "mediapipe33": "kp_mediapipe33"}
+
+    def canonical_params(self, batch_size: int = 1) -> BodyParams:
+        params = self.default_params(batch_size)
+        params.body_pose = self.canonical_pose.expand(batch_size, -1, -1).clone()
+        return params
+
+    def _pose_matrices(self, params: BodyParams) -> torch.Tensor:
+        """(B, 104, 4, 4) anny local-ref deltas from our parameters."""
+        import roma
+
+        b = params.batch_size
+        kw = {"dtype": params.body_pose.dtype, "device": params.body_pose.device}
+        rot = torch.eye(3, **kw).expand(b, len(self.all_joint_names), 3, 3)
+        rot = rot.index_copy(1, self._joint_index.to(kw["device"]),
+                             roma.rotvec_to_rotmat(params.body_pose))
+        rot = torch.cat([roma.rotvec_to_rotmat(params.global_orient)[:, None], rot[:, 1:]], 1)
+        trans = torch.zeros(b, len(self.all_joint_names), 3, 1, **kw)
+        trans = torch.cat([params.transl[:, None, :, None], trans[:, 1:]], 1)
+        top = torch.cat([rot, trans], dim=-1)
+        bottom = torch.tensor([0.0, 0.0, 0.0, 1.0], **kw).expand(b, top.shape[1], 1, 4)
+        return torch.cat([top, bottom], dim=-2)
+
+    def _forward(self, params: BodyParams) -> BodyOutput:
+        out = self._anny(pose_parameters=self._pose_matrices(params),
+                         phenotype_kwargs=params.shape)
+        bone_poses, rest_poses = out["bone_poses"], out["rest_bone_poses"]
+        rest_inv = torch.linalg.inv(rest_poses)
+        transforms = bone_poses @ rest_inv.expand_as(bone_poses)
+        b = params.batch_size
+        return BodyOutput(vertices=out["vertices"],
+                          rest_vertices=out["rest_vertices"].expand(b, -1, -1),
+                          joints=bone_poses[..., :3, 3], joint_transforms=transforms)

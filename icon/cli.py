@@ -1,0 +1,203 @@
+"""The ``icon`` command: run single stages by hand, inspect inputs, run the workflow.
+
+Examples::
+
+    icon subjects resources/demo/input
+    icon frames input/alice.mp4 out/alice/frames --fps 5 --max-frames 20
+    icon segment out/alice/frames out/alice/segment --size 512
+    icon check-config config/config.yaml
+    icon run --dry-run            # snakemake with the default profile
+
+Errors in the user's input (unreadable video, bad config, missing input folder) print
+one line to stderr and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import subprocess
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+EXIT_USER_ERROR = 2
+DEFAULT_CONFIG = Path("config/config.yaml")
+DEFAULT_PROFILE = Path("profiles/default")
+DEMO_VIDEO_NAME = "demo.mp4"
+RUN_COMMAND = "run"
+
+
+class MissingComponentError(RuntimeError):
+    """A sub-command needs a part of the package that is not installed."""
+
+
+def _import(module: str, name: str) -> Any:
+    """``from module import name``, imported only when the sub-command runs."""
+    import importlib
+
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as exc:
+        raise MissingComponentError(f"{module}.{name} is not available ({exc})") from exc
+
+
+def _user_errors() -> tuple[type[Exception], ...]:
+    """Exceptions that mean "fix your input", reported without a traceback."""
+    from icon.config import ConfigError
+    from icon.stages.frames import FrameError
+    from icon.stages.inputs import InputError
+    from icon.stages.segment import SegmentError
+
+    return (ConfigError, FrameError, InputError, SegmentError, FileNotFoundError,
+            MissingComponentError)
+
+
+def _cmd_frames(args: argparse.Namespace) -> int:
+    from icon.stages.frames import extract_frames
+
+    records = extract_frames(args.source, args.out_dir, stride=args.stride, fps=args.fps,
+                             max_frames=args.max_frames, max_side=args.max_side)
+    print(f"{len(records)} frames written to {args.out_dir}")
+    return 0
+
+
+def _cmd_segment(args: argparse.Namespace) -> int:
+    from icon.stages.segment import segment_frames
+
+    index = segment_frames(args.frames_dir, args.out_dir, size=args.size, margin=args.margin,
+                           threshold=args.threshold, min_area=args.min_area)
+    print(f"kept {index['n_kept']} of {index['n_frames']} frames; crops in {args.out_dir}")
+    return 0
+
+
+def _cmd_subjects(args: argparse.Namespace) -> int:
+    from icon.stages.inputs import discover_subjects
+
+    for subject in discover_subjects(args.input_dir).values():
+        print(f"{subject.name}\t{subject.kind}\t{subject.path}")
+    return 0
+
+
+def _cmd_check_config(args: argparse.Namespace) -> int:
+    import yaml
+
+    from icon.config import load_config
+
+    cfg = load_config(args.config)
+    print(f"# {args.config}: valid; with defaults filled:")
+    print(yaml.safe_dump(cfg, sort_keys=False), end="")
+    return 0
+
+
+def find_snakefile(cwd: Path | None = None) -> Path:
+    """The workflow's Snakefile: ``./Snakefile`` if present, else the checkout's."""
+    local = (cwd or Path.cwd()) / "Snakefile"
+    if local.is_file():
+        return local
+    packaged = Path(__file__).resolve().parent.parent / "Snakefile"
+    if packaged.is_file():
+        return packaged
+    raise FileNotFoundError("no Snakefile in the current folder or beside the icon package; "
+                            "run `icon run` from the project checkout")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    snakefile = find_snakefile()
+    command = [sys.executable, "-m", "snakemake", "--snakefile", str(snakefile)]
+    profile = snakefile.parent / DEFAULT_PROFILE
+    if profile.is_dir():
+        command += ["--workflow-profile", str(profile)]
+    return subprocess.call(command + list(args.snakemake_args))
+
+
+def _cmd_setup_cache(args: argparse.Namespace) -> int:
+    setup_cache = _import("icon.body", "setup_cache")
+    result = setup_cache()
+    if result is not None:
+        print(result)
+    return 0
+
+
+def _cmd_demo_input(args: argparse.Namespace) -> int:
+    make_demo_video = _import("icon.stages.demo", "make_demo_video")
+    out_dir = Path(args.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    options = {"n_frames": args.frames, "size": args.size}  # unset: the function's defaults
+    path = make_demo_video(out_dir / DEMO_VIDEO_NAME,
+                           **{k: v for k, v in options.items() if v is not None})
+    print(path)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``icon`` command (one sub-command per action)."""
+    parser = argparse.ArgumentParser(prog="icon", description=__doc__.split("\n\n")[0])
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def add(name: str, func: Callable[[argparse.Namespace], int], help: str
+            ) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help, description=help)
+        p.set_defaults(func=func)
+        return p
+
+    p = add("frames", _cmd_frames, "decode a video / image folder / image into frames")
+    p.add_argument("source", type=Path, help="video file, folder of images or image")
+    p.add_argument("out_dir", type=Path, help="output folder (frame PNGs + frames.json)")
+    p.add_argument("--stride", type=int, default=1, help="keep every N-th frame")
+    p.add_argument("--fps", type=float, default=None, help="subsample videos to ~this rate")
+    p.add_argument("--max-frames", type=int, default=None, help="stop after N frames")
+    p.add_argument("--max-side", type=int, default=None, help="downscale longer side to N px")
+
+    p = add("segment", _cmd_segment, "segment the person and write square RGBA crops")
+    p.add_argument("frames_dir", type=Path, help="output folder of `icon frames`")
+    p.add_argument("out_dir", type=Path, help="output folder (crops + index.json)")
+    p.add_argument("--size", type=int, default=512, help="crop side in pixels")
+    p.add_argument("--margin", type=float, default=0.1, help="bbox margin per side")
+    p.add_argument("--threshold", type=float, default=0.5, help="mask probability threshold")
+    p.add_argument("--min-area", type=float, default=0.005, help="min mask area fraction")
+
+    p = add("subjects", _cmd_subjects, "list the subjects of an input folder")
+    p.add_argument("input_dir", type=Path)
+
+    p = add("check-config", _cmd_check_config, "validate a workflow config file")
+    p.add_argument("config", type=Path, nargs="?", default=DEFAULT_CONFIG)
+
+    p = add(RUN_COMMAND, _cmd_run, "run the Snakemake workflow (default profile)")
+    p.add_argument("snakemake_args", nargs=argparse.REMAINDER,
+                   help="arguments passed on to snakemake (e.g. --dry-run)")
+
+    add("setup-cache", _cmd_setup_cache, "build the body-model cache once")
+
+    p = add("demo-input", _cmd_demo_input, f"render a demo video OUT_DIR/{DEMO_VIDEO_NAME}")
+    p.add_argument("out_dir", type=Path)
+    p.add_argument("--frames", type=int, default=None, help="number of frames")
+    p.add_argument("--size", type=int, default=None, help="frame side in pixels")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``icon`` console script; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    if RUN_COMMAND in argv and all(a.startswith("-") for a in argv[:argv.index(RUN_COMMAND)]):
+        # Everything after `run` belongs to snakemake, options included, in order.
+        split = argv.index(RUN_COMMAND) + 1
+        args = parser.parse_args(argv[:split])
+        args.snakemake_args = argv[split:]
+    else:
+        args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except _user_errors() as exc:
+        message = str(exc).replace("\n", "\n  ")
+        print(f"icon {args.command}: error: {message}", file=sys.stderr)
+        return EXIT_USER_ERROR
+
+
+if __name__ == "__main__":
+    sys.exit(main())

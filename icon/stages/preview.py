@@ -1,0 +1,73 @@
+"""Contact sheets: one picture per subject that shows what a stage produced."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from icon.io import read_image, write_image
+from icon.stages.segment import read_segment_index
+
+#: RGB of the checkerboard behind transparent pixels, and of skipped-frame tiles
+CHECKER = ((205, 205, 205), (170, 170, 170))
+SKIPPED_TILE = (60, 30, 30)
+LABEL_COLOR = (255, 255, 255)
+CHECKER_CELL = 16
+
+
+def _checker(size: int) -> np.ndarray:
+    yy, xx = np.mgrid[:size, :size] // CHECKER_CELL
+    board = np.where(((yy + xx) % 2 == 0)[..., None], CHECKER[0], CHECKER[1])
+    return board.astype(np.uint8)
+
+
+def _label(tile: np.ndarray, text: str) -> None:
+    import cv2
+
+    scale = tile.shape[0] / 400.0
+    org = (6, int(30 * scale) + 4)
+    for color, thickness in (((0, 0, 0), 4), (LABEL_COLOR, 1)):
+        cv2.putText(tile, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, color, thickness,
+                    cv2.LINE_AA)
+
+
+def segment_contact_sheet(segment_dir: str | os.PathLike, out_path: str | os.PathLike, *,
+                          columns: int = 6, tile: int = 192) -> Path:
+    """Grid of a subject's person crops (over a checkerboard where transparent).
+
+    Kept frames show their crop with the frame id; skipped frames a dark tile with the
+    reason. Written atomically as PNG.
+
+    Args:
+        segment_dir: output folder of the segment stage (with ``index.json``).
+        out_path: the PNG to write.
+        columns: tiles per row.
+        tile: tile side in pixels.
+    """
+    import cv2
+
+    segment_dir = Path(segment_dir)
+    index = read_segment_index(segment_dir)
+    records = index["frames"]
+    if not records:
+        raise ValueError(f"{segment_dir}: the segment index lists no frames")
+    rows = -(-len(records) // columns)
+    sheet = np.zeros((rows * tile, min(columns, len(records)) * tile, 3), dtype=np.uint8)
+    board = _checker(tile)
+    for i, rec in enumerate(records):
+        r, c = divmod(i, columns)
+        if rec["kept"]:
+            rgba = read_image(segment_dir / f"{rec['frame']}.png", keep_alpha=True)
+            rgba = cv2.resize(rgba, (tile, tile), interpolation=cv2.INTER_AREA)
+            alpha = rgba[..., 3:4].astype(np.float32) / 255.0
+            img = (rgba[..., :3] * alpha + board * (1.0 - alpha)).astype(np.uint8)
+            _label(img, rec["frame"])
+        else:
+            img = np.empty((tile, tile, 3), dtype=np.uint8)
+            img[:] = SKIPPED_TILE
+            _label(img, f"{rec['frame']} skipped")
+        sheet[r * tile:(r + 1) * tile, c * tile:(c + 1) * tile] = img
+    write_image(out_path, sheet)
+    return Path(out_path)

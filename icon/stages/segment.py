@@ -1,0 +1,347 @@
+"""Stage ``segment``: find the person in each frame and cut a square RGBA crop around it.
+
+Pixel convention (used by every coordinate in this module and in ``index.json``):
+continuous image coordinates, x to the right and y down, in pixels; pixel ``(u, v)``
+(column u, row v) covers ``[u, u+1) x [v, v+1)`` and its centre is ``(u + 0.5, v + 0.5)``.
+So the top-left corner of an image is ``(0, 0)`` and its bottom-right corner is
+``(W, H)``. A bounding box ``(x0, y0, x1, y1)`` covers ``[x0, x1) x [y0, y1)``.
+
+A crop is an integer-aligned square ``[x0, x0 + side) x [y0, y0 + side)`` of the source
+frame (it may extend past the frame; that part is black and transparent), resampled to
+``size x size`` pixels. The two are related by::
+
+    crop_px = (frame_px - (x0, y0)) * size / side      # frame_to_crop
+    frame_px = crop_px * side / size + (x0, y0)        # crop_to_frame
+
+Output folder (written atomically)::
+
+    out_dir/
+      000012.png ...   (size, size, 4) uint8 RGBA per kept frame: RGB of the source
+                       everywhere (black outside the frame), alpha 255 on the person
+                       (largest connected component of the mask), 0 elsewhere
+      index.json       see :func:`segment_frames`
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from icon.io import atomic_directory, read_image, write_image, write_json
+from icon.stages.frames import FRAME_EXT, read_frames_index
+
+log = logging.getLogger(__name__)
+
+#: Name of the per-subject index inside the output folder.
+SEGMENT_INDEX = "index.json"
+#: MediaPipe Pose model complexity; 1 is the only model bundled with the wheel (0 and 2
+#: are downloaded at run time, which fails offline).
+POSE_MODEL_COMPLEXITY = 1
+#: Connectivity of the mask's connected components (8: diagonal neighbours touch).
+MASK_CONNECTIVITY = 8
+#: Alpha value of the person in the written crops.
+ALPHA_PERSON = 255
+#: Resampled alpha at or above this value (0..255) counts as person (keeps alpha binary).
+ALPHA_CUT = 128
+#: Human-readable statement of the pixel convention, copied into ``index.json``.
+PIXEL_CONVENTION = ("x right, y down, pixels; pixel (u, v) covers [u, u+1) x [v, v+1), "
+                    "centre (u+0.5, v+0.5); frame_px = crop_px * side / size + (x0, y0)")
+
+REASON_NO_PERSON = "no person detected (MediaPipe Pose found no landmarks)"
+
+
+class SegmentError(ValueError):
+    """The frames folder given to the segment stage is missing or inconsistent."""
+
+
+@dataclass(frozen=True)
+class Crop:
+    """An integer-aligned square region of a source frame.
+
+    Attributes:
+        x0, y0: top-left corner, source-frame pixels (may be negative).
+        side: side length, source-frame pixels (>= 1).
+    """
+
+    x0: int
+    y0: int
+    side: int
+
+    def scale(self, size: int) -> float:
+        """Crop pixels per source pixel when the crop is resampled to ``size`` pixels."""
+        return size / self.side
+
+    def to_dict(self) -> dict[str, int]:
+        """``{"x0", "y0", "side"}`` as stored in ``index.json``."""
+        return {"x0": self.x0, "y0": self.y0, "side": self.side}
+
+    @classmethod
+    def from_any(cls, crop: Crop | Mapping[str, Any]) -> Crop:
+        """Accept a :class:`Crop` or its ``index.json`` dict."""
+        if isinstance(crop, Crop):
+            return crop
+        return cls(x0=int(crop["x0"]), y0=int(crop["y0"]), side=int(crop["side"]))
+
+
+def _round_half_up(value: float) -> int:
+    return math.floor(value + 0.5)
+
+
+def square_crop(bbox: tuple[float, float, float, float], margin: float) -> Crop:
+    """The square crop centred on ``bbox`` with side ``longer bbox side * (1 + 2 margin)``.
+
+    Args:
+        bbox: ``(x0, y0, x1, y1)``, source-frame pixels, covering ``[x0, x1) x [y0, y1)``.
+        margin: fraction of the longer bbox side added on each side (>= 0).
+
+    Returns:
+        The crop, side rounded to the nearest integer (at least 1) and corner rounded to
+        the nearest integer, so its centre is within half a pixel of the bbox centre.
+    """
+    x0, y0, x1, y1 = (float(v) for v in bbox)
+    if x1 <= x0 or y1 <= y0:
+        raise ValueError(f"empty bbox {bbox}")
+    if margin < 0:
+        raise ValueError(f"margin must be >= 0, got {margin}")
+    side = max(1, _round_half_up(max(x1 - x0, y1 - y0) * (1.0 + 2.0 * margin)))
+    cx, cy = (x0 + x1) / 2.0, (y0 + y1) / 2.0
+    return Crop(x0=_round_half_up(cx - side / 2.0), y0=_round_half_up(cy - side / 2.0),
+                side=side)
+
+
+def _as_points(points_px: Any) -> np.ndarray:
+    points = np.asarray(points_px, dtype=np.float64)
+    if points.ndim == 0 or points.shape[-1] != 2:
+        raise ValueError(f"points must have shape (..., 2), got {points.shape}")
+    return points
+
+
+def frame_to_crop(points_px: Any, crop: Crop | Mapping[str, Any], size: int) -> np.ndarray:
+    """Map points from source-frame pixels to crop pixels.
+
+    Args:
+        points_px: (..., 2) x, y in source-frame pixels (module pixel convention).
+        crop: the crop (a :class:`Crop` or its ``index.json`` dict).
+        size: side of the resampled crop, pixels.
+
+    Returns:
+        (..., 2) float64, x, y in crop pixels.
+    """
+    c = Crop.from_any(crop)
+    origin = np.array([c.x0, c.y0], dtype=np.float64)
+    return (_as_points(points_px) - origin) * c.scale(size)
+
+
+def crop_to_frame(points_px: Any, crop: Crop | Mapping[str, Any], size: int) -> np.ndarray:
+    """Map points from crop pixels back to source-frame pixels (inverse of
+    :func:`frame_to_crop`).
+
+    Args:
+        points_px: (..., 2) x, y in crop pixels (module pixel convention).
+        crop: the crop (a :class:`Crop` or its ``index.json`` dict).
+        size: side of the resampled crop, pixels.
+
+    Returns:
+        (..., 2) float64, x, y in source-frame pixels.
+    """
+    c = Crop.from_any(crop)
+    origin = np.array([c.x0, c.y0], dtype=np.float64)
+    return _as_points(points_px) / c.scale(size) + origin
+
+
+def crop_image(image: np.ndarray, crop: Crop | Mapping[str, Any], size: int) -> np.ndarray:
+    """Cut ``crop`` out of ``image`` (zeros where it leaves the image), resample to ``size``.
+
+    Args:
+        image: (H, W) or (H, W, C) array, any dtype OpenCV resizes (uint8, float32).
+        crop: the crop in ``image`` pixels.
+        size: output side, pixels. Area interpolation when shrinking, bilinear when
+            enlarging; OpenCV's resize aligns pixel centres, matching the module's
+            pixel convention.
+
+    Returns:
+        (size, size[, C]) array of ``image``'s dtype.
+    """
+    import cv2
+
+    c = Crop.from_any(crop)
+    height, width = image.shape[:2]
+    canvas = np.zeros((c.side, c.side, *image.shape[2:]), dtype=image.dtype)
+    sx0, sy0 = max(c.x0, 0), max(c.y0, 0)
+    sx1, sy1 = min(c.x0 + c.side, width), min(c.y0 + c.side, height)
+    if sx1 > sx0 and sy1 > sy0:
+        canvas[sy0 - c.y0:sy1 - c.y0, sx0 - c.x0:sx1 - c.x0] = image[sy0:sy1, sx0:sx1]
+    if c.side == size:
+        return canvas
+    interpolation = cv2.INTER_AREA if c.side > size else cv2.INTER_LINEAR
+    return cv2.resize(canvas, (size, size), interpolation=interpolation)
+
+
+def largest_component(mask: np.ndarray) -> tuple[np.ndarray, int, tuple[int, int, int, int] | None]:
+    """Keep the largest 8-connected component of a boolean mask.
+
+    Args:
+        mask: (H, W) bool.
+
+    Returns:
+        ``(component, area, bbox)``: (H, W) bool mask of the component, its area in
+        pixels, and its bbox ``(x0, y0, x1, y1)`` in pixels (exclusive ends), or
+        ``(all False, 0, None)`` for an empty mask.
+    """
+    import cv2
+
+    if mask.ndim != 2:
+        raise ValueError(f"mask must have shape (H, W), got {mask.shape}")
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(
+        mask.astype(np.uint8), connectivity=MASK_CONNECTIVITY)
+    if count <= 1:
+        return np.zeros(mask.shape, dtype=bool), 0, None
+    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    left, top, w, h, area = (int(v) for v in stats[best, :5])
+    return labels == best, area, (left, top, left + w, top + h)
+
+
+def read_segment_index(segment_dir: str | os.PathLike) -> dict[str, Any]:
+    """Read ``index.json`` of a segment folder written by :func:`segment_frames`."""
+    from icon.io import read_json
+
+    path = Path(segment_dir) / SEGMENT_INDEX
+    if not path.is_file():
+        raise SegmentError(f"{path} not found: {segment_dir} is not an output of the "
+                           "segment stage")
+    return read_json(path)
+
+
+def segment_frames(
+    frames_dir: str | os.PathLike,
+    out_dir: str | os.PathLike,
+    *,
+    size: int = 512,
+    margin: float = 0.1,
+    threshold: float = 0.5,
+    min_area: float = 0.005,
+) -> dict[str, Any]:
+    """Segment the person in every frame of ``frames_dir`` and write square RGBA crops.
+
+    One MediaPipe Pose (``static_image_mode``, complexity 1, segmentation on) serves all
+    frames. Per frame: threshold the segmentation probability (``>= threshold``), keep the
+    largest connected component, take its bbox and the :func:`square_crop` around it,
+    and write the crop resampled to ``size x size`` as RGBA (alpha = person). A frame
+    without pose landmarks, or whose component covers less than ``min_area`` of the
+    frame, is skipped with its reason; a subject with every frame skipped is not an
+    error (``index.json`` has ``all_skipped: true``).
+
+    Args:
+        frames_dir: output of :func:`icon.stages.frames.extract_frames`.
+        out_dir: folder to create (replaced if it exists; written atomically).
+        size: side of the crops, pixels.
+        margin: bbox margin on each side, fraction of the longer bbox side.
+        threshold: segmentation probability threshold, in (0, 1).
+        min_area: minimum mask area, fraction of the frame area, in [0, 1].
+
+    Returns:
+        The index written to ``index.json``: ``size``, ``margin``, ``threshold``,
+        ``min_area``, ``pixel_convention``, ``frames`` (per frame: ``frame``, ``kept``,
+        ``reason`` (None if kept), ``bbox`` ``[x0, y0, x1, y1]`` and ``crop``
+        ``{x0, y0, side}`` in source-frame pixels, ``scale`` (crop pixels per source
+        pixel), ``mask_area`` (fraction of the frame; None without landmarks),
+        ``landmarks`` (33 x ``[x, y, visibility]``, source-frame pixels; None if
+        skipped)), ``kept`` (ids of kept frames), ``n_frames``, ``n_kept``,
+        ``all_skipped``.
+
+    Raises:
+        SegmentError / FrameError: ``frames_dir`` is not a frames-stage output.
+        ValueError: an argument is out of range.
+    """
+    _check_args(size=size, margin=margin, threshold=threshold, min_area=min_area)
+    frames_dir = Path(frames_dir)
+    frames = read_frames_index(frames_dir)["frames"]
+    import mediapipe as mp
+
+    records: list[dict[str, Any]] = []
+    started = time.perf_counter()
+    with atomic_directory(out_dir) as tmp, mp.solutions.pose.Pose(
+        static_image_mode=True,
+        model_complexity=POSE_MODEL_COMPLEXITY,
+        enable_segmentation=True,
+    ) as pose:
+        for entry in frames:
+            path = frames_dir / entry.get("file", f"{entry['frame']}{FRAME_EXT}")
+            try:
+                rgb = read_image(path)
+            except (FileNotFoundError, ValueError) as exc:
+                raise SegmentError(f"{path}: {exc}; rerun the frames stage") from exc
+            record, rgba = _segment_one(pose, rgb, size=size, margin=margin,
+                                        threshold=threshold, min_area=min_area)
+            record = {"frame": entry["frame"], **record}
+            if rgba is not None:
+                write_image(tmp / f"{entry['frame']}.png", rgba)
+            else:
+                log.info("frame %s skipped: %s", entry["frame"], record["reason"])
+            records.append(record)
+        kept = [r["frame"] for r in records if r["kept"]]
+        index = {
+            "size": size,
+            "margin": margin,
+            "threshold": threshold,
+            "min_area": min_area,
+            "pixel_convention": PIXEL_CONVENTION,
+            "n_frames": len(records),
+            "n_kept": len(kept),
+            "all_skipped": not kept,
+            "frames": records,
+            "kept": kept,
+        }
+        write_json(tmp / SEGMENT_INDEX, index)
+    elapsed = time.perf_counter() - started
+    log.info("%s: kept %d of %d frames (%.3f s per frame)", frames_dir, len(kept),
+             len(records), elapsed / max(len(records), 1))
+    if not kept:
+        log.warning("%s: no frame shows a person; downstream stages have nothing to do",
+                    frames_dir)
+    return index
+
+
+def _segment_one(pose: Any, rgb: np.ndarray, *, size: int, margin: float, threshold: float,
+                 min_area: float) -> tuple[dict[str, Any], np.ndarray | None]:
+    """Segment one RGB uint8 (H, W, 3) frame; return its index record and RGBA crop."""
+    height, width = rgb.shape[:2]
+    skipped: dict[str, Any] = {"kept": False, "reason": REASON_NO_PERSON, "bbox": None,
+                               "crop": None, "scale": None, "mask_area": None,
+                               "landmarks": None}
+    result = pose.process(rgb)
+    if result.pose_landmarks is None or result.segmentation_mask is None:
+        return skipped, None
+    component, area_px, bbox = largest_component(result.segmentation_mask >= threshold)
+    area = area_px / float(height * width)
+    if bbox is None or area < min_area:
+        reason = (f"person mask covers {area:.4f} of the frame, below min_area {min_area}")
+        return {**skipped, "reason": reason, "mask_area": area}, None
+    crop = square_crop(bbox, margin)
+    rgb_crop = crop_image(rgb, crop, size)
+    alpha = crop_image(component.astype(np.uint8) * ALPHA_PERSON, crop, size)
+    alpha = np.where(alpha >= ALPHA_CUT, ALPHA_PERSON, 0).astype(np.uint8)
+    landmarks = [[lm.x * width, lm.y * height, lm.visibility]
+                 for lm in result.pose_landmarks.landmark]
+    record = {"kept": True, "reason": None, "bbox": list(bbox), "crop": crop.to_dict(),
+              "scale": crop.scale(size), "mask_area": area, "landmarks": landmarks}
+    return record, np.dstack([rgb_crop, alpha])
+
+
+def _check_args(*, size: int, margin: float, threshold: float, min_area: float) -> None:
+    if int(size) != size or size < 1:
+        raise ValueError(f"size must be an integer >= 1, got {size!r}")
+    if margin < 0:
+        raise ValueError(f"margin must be >= 0, got {margin!r}")
+    if not 0 < threshold < 1:
+        raise ValueError(f"threshold must be in (0, 1), got {threshold!r}")
+    if not 0 <= min_area <= 1:
+        raise ValueError(f"min_area must be in [0, 1], got {min_area!r}")

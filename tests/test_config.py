@@ -1,0 +1,107 @@
+"""Config validation: defaults, and error messages that name the key."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from icon.config import DEFAULT_SCHEMA_PATH, ConfigError, load_config, validate_config
+
+REPO = Path(__file__).resolve().parents[1]
+EXPECTED_DEFAULTS = {
+    "input_dir": "resources/demo/input",
+    "frames": {"stride": 1, "fps": None, "max_frames": 100, "max_side": 1024},
+    "segment": {"size": 512, "margin": 0.1, "threshold": 0.5, "min_area": 0.005},
+}
+
+
+def error_of(cfg: dict[str, Any]) -> str:
+    with pytest.raises(ConfigError) as info:
+        validate_config(cfg)
+    return str(info.value)
+
+
+def test_defaults_filled() -> None:
+    assert validate_config({}) == EXPECTED_DEFAULTS
+
+
+def test_partial_section_keeps_other_defaults_and_input_untouched() -> None:
+    cfg = {"frames": {"stride": 2}, "segment": None}
+    out = validate_config(cfg)
+    assert out["frames"] == {**EXPECTED_DEFAULTS["frames"], "stride": 2}
+    assert out["segment"] == EXPECTED_DEFAULTS["segment"]  # a null section counts as empty
+    assert cfg == {"frames": {"stride": 2}, "segment": None}
+
+
+def test_shipped_config_matches_schema_defaults() -> None:
+    assert load_config(REPO / "config" / "config.yaml") == EXPECTED_DEFAULTS
+
+
+def test_schema_documents_every_key() -> None:
+    def walk(schema: dict, path: str) -> None:
+        if schema.get("type") == "object":
+            assert schema.get("additionalProperties") is False, path
+            for key, sub in schema["properties"].items():
+                assert sub.get("description"), f"{path}.{key} lacks a description"
+                assert "default" in sub, f"{path}.{key} lacks a default"
+                walk(sub, f"{path}.{key}")
+
+    walk(yaml.safe_load(DEFAULT_SCHEMA_PATH.read_text()), "config")
+
+
+def test_unknown_nested_key_is_named_with_allowed_keys() -> None:
+    assert error_of({"frames": {"strid": 2}}) == (
+        "config key 'frames.strid' is not allowed "
+        "(allowed keys: stride, fps, max_frames, max_side); did you mean 'stride'?")
+
+
+def test_unknown_top_level_key() -> None:
+    assert error_of({"threads": 4}).startswith(
+        "config key 'threads' is not allowed (allowed keys: input_dir, frames, segment)")
+
+
+@pytest.mark.parametrize("cfg, message", [
+    ({"segment": {"margin": -1}}, "config key 'segment.margin' = -1: must be >= 0"),
+    ({"segment": {"threshold": 1}}, "config key 'segment.threshold' = 1: must be < 1"),
+    ({"frames": {"fps": 0}}, "config key 'frames.fps' = 0: must be > 0"),
+    ({"frames": {"stride": "2"}}, "config key 'frames.stride' = '2': must be an integer"),
+    ({"frames": {"stride": True}}, "config key 'frames.stride' = true: must be an integer"),
+    ({"frames": {"max_side": 100.5}},
+     "config key 'frames.max_side' = 100.5: must be an integer or null"),
+    ({"frames": 3}, "config key 'frames' = 3: must be a mapping of keys to values"),
+    ({"input_dir": ""}, "config key 'input_dir' = '': must not be empty"),
+])
+def test_bad_value_names_key_and_rule(cfg: dict, message: str) -> None:
+    assert error_of(cfg) == message
+
+
+def test_every_problem_is_reported() -> None:
+    lines = error_of({"frames": {"stride": 0, "fps": -1}, "segment": {"sise": 3}}).splitlines()
+    assert len(lines) == 3
+    assert any("'frames.stride'" in line for line in lines)
+    assert any("'frames.fps'" in line for line in lines)
+    assert any("'segment.sise'" in line for line in lines)
+
+
+def test_load_config_errors_name_the_file(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(tmp_path / "nope.yaml")
+    bad_yaml = tmp_path / "bad.yaml"
+    bad_yaml.write_text("frames: [unclosed\n")
+    with pytest.raises(ConfigError, match="bad.yaml is not valid YAML"):
+        load_config(bad_yaml)
+    a_list = tmp_path / "list.yaml"
+    a_list.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="must hold a mapping"):
+        load_config(a_list)
+    wrong = tmp_path / "wrong.yaml"
+    wrong.write_text("segment:\n  margin: -1\n")
+    with pytest.raises(ConfigError, match=r"wrong.yaml: config key 'segment.margin'"):
+        load_config(wrong)
+
+
+def test_config_error_is_a_value_error() -> None:
+    assert issubclass(ConfigError, ValueError)

@@ -1,0 +1,187 @@
+"""The Snakemake workflow end to end: lint, dry run, and a tiny real run."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from icon.io import read_image, read_json, write_image
+
+pytestmark = pytest.mark.workflow
+
+REPO = Path(__file__).resolve().parents[1]
+SNAKEMAKE_TIMEOUT_S = 300
+N_VIDEO_FRAMES = 4
+MAX_FRAMES = 3
+
+
+def snakemake(*args: str | Path) -> subprocess.CompletedProcess[str]:
+    """Run the repository's workflow with its default profile (2 cores, keep-going)."""
+    command = [sys.executable, "-m", "snakemake", "--snakefile", REPO / "Snakefile",
+               "--workflow-profile", REPO / "profiles" / "default", *args]
+    return subprocess.run([str(c) for c in command], cwd=REPO, capture_output=True,
+                          text=True, timeout=SNAKEMAKE_TIMEOUT_S, check=False)
+
+
+def write_video(path: Path, n_frames: int) -> Path:
+    import cv2
+
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 10.0, (64, 48))
+    for i in range(n_frames):
+        writer.write(np.full((48, 64, 3), 30 * i, np.uint8))
+    writer.release()
+    return path
+
+
+def workdir_with_config(tmp_path: Path, **overrides) -> tuple[Path, Path]:
+    """A working directory, and a config file whose input_dir is ``tmp_path/input``."""
+    (tmp_path / "input").mkdir(exist_ok=True)
+    workdir = tmp_path / "work"
+    workdir.mkdir()
+    cfg = {"input_dir": str(tmp_path / "input"), "frames": {"max_frames": MAX_FRAMES},
+           "segment": {"size": 64}, **overrides}
+    config = tmp_path / "config.yaml"
+    config.write_text(yaml.safe_dump(cfg))
+    return workdir, config
+
+
+def job_counts(output: str) -> dict[str, int]:
+    """The "Job stats" table of a snakemake run: rule -> number of jobs."""
+    table = output.split("Job stats:")[1].split("\n\n")[0]
+    return {m[1]: int(m[2]) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.MULTILINE)}
+
+
+def test_lint_is_clean() -> None:
+    result = snakemake("--lint")
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "Congratulations" in result.stdout + result.stderr
+
+
+def test_dry_run_lists_one_frames_and_segment_job_per_subject(tmp_path: Path) -> None:
+    workdir, config = workdir_with_config(tmp_path)
+    write_video(tmp_path / "input" / "walk.mp4", N_VIDEO_FRAMES)
+    write_image(tmp_path / "input" / "seq" / "0.png", np.zeros((8, 8, 3), np.uint8))
+    write_image(tmp_path / "input" / "still.jpg", np.zeros((8, 8, 3), np.uint8))
+    result = snakemake("-n", "--directory", workdir, "--configfile", config)
+    output = result.stdout + result.stderr
+    assert result.returncode == 0, output
+    assert job_counts(output) == {"frames": 3, "segment": 3, "segment_sheet": 3, "all": 1,
+                                 "total": 10}
+    for subject in ("walk", "seq", "still"):
+        assert f"results/{subject}/segment" in output
+
+
+def test_config_errors_stop_the_run_naming_the_key(tmp_path: Path) -> None:
+    workdir, config = workdir_with_config(tmp_path, frames={"strid": 2})
+    result = snakemake("-n", "--directory", workdir, "--configfile", config)
+    assert result.returncode != 0
+    assert "config key 'frames.strid' is not allowed" in result.stdout + result.stderr
+
+
+def test_missing_input_folder_is_a_clear_error(tmp_path: Path) -> None:
+    workdir, config = workdir_with_config(tmp_path, input_dir=str(tmp_path / "nope"))
+    result = snakemake("-n", "--directory", workdir, "--configfile", config)
+    assert result.returncode != 0
+    assert f"input folder {tmp_path / 'nope'} does not exist" in result.stdout + result.stderr
+
+
+def test_tiny_run_keeps_going_past_a_corrupt_video(tmp_path: Path) -> None:
+    workdir, config = workdir_with_config(tmp_path)
+    write_video(tmp_path / "input" / "good.mp4", N_VIDEO_FRAMES)
+    bad = tmp_path / "input" / "bad.mp4"
+    bad.write_bytes(b"not a video\n" * 100)
+    result = snakemake("--directory", workdir, "--configfile", config)
+    output = result.stdout + result.stderr
+    assert result.returncode != 0, output  # one subject failed ...
+
+    # ... but the good one went all the way through
+    frames = read_json(workdir / "results/good/frames/frames.json")["frames"]
+    assert [f["frame"] for f in frames] == ["000000", "000001", "000002"]
+    index = read_json(workdir / "results/good/segment/index.json")
+    assert index["n_frames"] == MAX_FRAMES and index["all_skipped"]  # gray frames: no person
+    assert (workdir / "logs/segment/good.log").is_file()
+    assert (workdir / "benchmarks/segment/good.tsv").is_file()
+    assert (workdir / "results/good/segment_sheet.png").is_file()
+
+    # the failed job left no output, and its log names the file and the fix
+    assert not (workdir / "results/bad/frames").exists()
+    log = (workdir / "logs/frames/bad.log").read_text()
+    assert f"{bad}: OpenCV cannot open this video" in log and "re-encode it" in log
+
+
+PROBE_SNAKEFILE = """
+configfile: "{config}"
+include: "{rules}/common.smk"
+include: "{rules}/frames.smk"
+include: "{rules}/segment.smk"
+
+rule probe_all:
+    input:
+        expand("results/{{subject}}/probe.txt", subject=subjects()),
+
+rule probe_frame:
+    input:
+        "results/{{subject}}/segment",
+    output:
+        "results/{{subject}}/probe/{{frame}}.txt",
+    shell:
+        "echo {{wildcards.frame}} > {{output}}"
+
+rule probe_subject:
+    input:
+        kept_frame_files("results/{{subject}}/probe/{{frame}}.txt"),
+    output:
+        "results/{{subject}}/probe.txt",
+    shell:
+        "echo {{input}} > {{output}}"
+"""
+
+
+def test_kept_frames_fans_out_over_the_segment_checkpoint(tmp_path: Path) -> None:
+    """A per-frame rule downstream of the checkpoint runs once per kept frame."""
+    from skimage import data
+
+    workdir, config = workdir_with_config(tmp_path)
+    write_image(tmp_path / "input" / "person.png", data.astronaut())
+    write_image(tmp_path / "input" / "empty.png", np.zeros((64, 64, 3), np.uint8))
+    snakefile = tmp_path / "Snakefile"
+    snakefile.write_text(PROBE_SNAKEFILE.format(config=config,
+                                                rules=REPO / "workflow" / "rules"))
+    command = [sys.executable, "-m", "snakemake", "--snakefile", str(snakefile), "--cores",
+               "2", "--directory", str(workdir)]
+    result = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True,
+                            timeout=SNAKEMAKE_TIMEOUT_S, check=False)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert (workdir / "results/person/probe.txt").read_text().split() == [
+        "results/person/probe/000000.txt"]
+    assert (workdir / "results/empty/probe.txt").read_text().strip() == ""
+    assert not (workdir / "results/empty/probe").exists()
+
+
+def test_tiny_demo_run_end_to_end(tmp_path: Path) -> None:
+    """The demo input (an anny body rendered by the project) through the whole workflow."""
+    from icon.stages.demo import make_demo_video
+
+    workdir, config = workdir_with_config(tmp_path)
+    make_demo_video(tmp_path / "input" / "demo.mp4", n_frames=3, size=256)
+    result = snakemake("--directory", workdir, "--configfile", config)
+    assert result.returncode == 0, result.stdout + result.stderr
+    index = read_json(workdir / "results/demo/segment/index.json")
+    assert index["kept"] == ["000000", "000001", "000002"], index
+    crop = read_image(workdir / "results/demo/segment/000000.png", keep_alpha=True)
+    assert crop.shape == (64, 64, 4)  # segment.size in this test's config
+    alpha = crop[..., 3] > 0
+    assert 0.1 < alpha.mean() < 0.6  # a person, centred with a margin
+    rows, cols = np.nonzero(alpha)
+    assert abs((rows.min() + rows.max()) / 2 - 32) < 4
+    assert abs((cols.min() + cols.max()) / 2 - 32) < 6
+    assert (workdir / "results/demo/segment_sheet.png").is_file()
+    # nothing to do on a second run
+    again = snakemake("-n", "--directory", workdir, "--configfile", config)
+    assert "Nothing to be done" in again.stdout + again.stderr

@@ -1,0 +1,69 @@
+# Helpers shared by the rules: config validation, subject discovery, wildcard
+# constraints, input functions and the final targets. Functions only, no rules.
+from functools import cache
+
+from icon.config import validate_config
+from icon.stages.frames import FRAME_PATTERN
+from icon.stages.inputs import SUBJECT_PATTERN, discover_subjects
+from icon.stages.segment import read_segment_index
+
+# Validate at start-up and fill the schema's defaults (in place: rules read `config`).
+config.update(
+    validate_config(
+        config, schema_path=workflow.source_path("../schemas/config.schema.yaml")
+    )
+)
+
+
+@cache
+def subjects():
+    """name -> Subject found in config["input_dir"] (looked up once, when the DAG is
+    built, so that linting works without inputs; a missing or empty input folder fails
+    the run with icon.stages.inputs.InputError)."""
+    return discover_subjects(config["input_dir"])
+
+
+wildcard_constraints:
+    subject=SUBJECT_PATTERN,
+    frame=FRAME_PATTERN,
+
+
+def subject_source(wildcards):
+    """The video file, image folder or image of a subject (input of rule frames)."""
+    try:
+        return str(subjects()[wildcards.subject].path)
+    except KeyError:
+        known = ", ".join(subjects())
+        raise ValueError(
+            f"unknown subject {wildcards.subject!r} (subjects in "
+            f"{config['input_dir']}: {known})"
+        ) from None
+
+
+def kept_frames(wildcards):
+    """Ids of the frames the segment checkpoint kept for ``wildcards.subject``.
+
+    Evaluating it makes Snakemake wait for (and re-evaluate the DAG after) the
+    checkpoint. Per-frame rules use it through :func:`kept_frame_files`.
+    """
+    segment_dir = checkpoints.segment.get(subject=wildcards.subject).output[0]
+    return read_segment_index(segment_dir)["kept"]
+
+
+def kept_frame_files(pattern):
+    """An input function listing ``pattern`` (with ``{subject}`` and ``{frame}``) for
+    every kept frame of the subject, e.g.
+    ``kept_frame_files("results/{subject}/normals/{frame}.png")``."""
+
+    def files(wildcards):
+        return expand(pattern, subject=wildcards.subject, frame=kept_frames(wildcards))
+
+    return files
+
+
+def all_targets(wildcards):
+    """Final products of every subject (extended as later stages are added)."""
+    return expand(
+        ["results/{subject}/segment", "results/{subject}/segment_sheet.png"],
+        subject=subjects(),
+    )

@@ -1,0 +1,81 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: ICON workflow configuration
+description: >
+  Science parameters of the workflow (config/config.yaml). Threads, resources and
+  executors do not belong here: they come from the command line or a profile
+  (profiles/<name>/config.yaml). Every key has a default; unknown keys are errors.
+type: object
+additionalProperties: false
+properties:
+  input_dir:
+    description: >
+      Folder holding the inputs, relative to the working directory. Each video file
+      (.mp4 .mov .avi .mkv .webm .gif) is one subject named after its stem; each
+      sub-folder of images is one subject named after the folder; a single image file
+      is a one-frame subject.
+    type: string
+    minLength: 1
+    default: resources/demo/input
+
+  frames:
+    description: Frame extraction (stage `frames`).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      stride:
+        description: Keep every stride-th source frame (ignored for videos when fps is set).
+        type: integer
+        minimum: 1
+        default: 1
+      fps:
+        description: >
+          If set, subsample videos to about this many frames per second (frames/s)
+          instead of using stride. Ignored for image folders, which have no timestamps.
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        default: null
+      max_frames:
+        description: Stop after this many kept frames per subject (null = no limit).
+        type: [integer, "null"]
+        minimum: 1
+        default: 100
+      max_side:
+        description: >
+          Downscale (area interpolation) frames whose longer side exceeds this many
+          pixels (null = keep the source resolution).
+        type: [integer, "null"]
+        minimum: 16
+        default: 1024
+
+  segment:
+    description: Person segmentation and square crops (stage `segment`, MediaPipe Pose).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      size:
+        description: Side of the square RGBA crop written per kept frame, pixels.
+        type: integer
+        minimum: 16
+        default: 512
+      margin:
+        description: >
+          Margin added on each side of the person's bounding box, as a fraction of its
+          longer side (crop side = longer bbox side * (1 + 2 * margin)).
+        type: number
+        minimum: 0
+        default: 0.1
+      threshold:
+        description: Threshold on MediaPipe's segmentation probability (0..1).
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.5
+      min_area:
+        description: >
+          Skip a frame whose person mask covers less than this fraction of the frame.
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.005
