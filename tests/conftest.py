@@ -35,14 +35,9 @@ def posed_body(body):
     """(vertices (V, 3) float64 numpy, faces (F, 3) int64) of a non-trivial pose."""
     import torch
 
-    p = body.default_params(1)
-    j = body.joint_names.index
-    p.body_pose[0, j("upperarm01.L")] = torch.tensor([-0.5, -0.6, 0.0])
-    p.body_pose[0, j("lowerarm01.R")] = torch.tensor([-0.7, 0.0, 0.2])
-    p.body_pose[0, j("upperleg01.R")] = torch.tensor([-0.8, 0.0, 0.0])
-    p.body_pose[0, j("lowerleg01.R")] = torch.tensor([0.8, 0.0, 0.0])
-    p.body_pose[0, j("spine03")] = torch.tensor([0.2, 0.1, 0.3])
-    p.global_orient[0] = torch.tensor([0.0, 0.0, 0.4])
+    from icon.body.anny_body import example_params
+
+    p = example_params(body)
     with torch.no_grad():
         out = body(p)
     return out.vertices[0].double().numpy(), body.faces.numpy()

@@ -22,15 +22,10 @@ import torch
 
 def _posed_body():
     from icon.body import load_body_model
+    from icon.body.anny_body import example_params
 
     body = load_body_model("anny")
-    p = body.default_params(1)
-    j = body.joint_names.index
-    p.body_pose[0, j("upperarm01.L")] = torch.tensor([-0.5, -0.6, 0.0])
-    p.body_pose[0, j("lowerarm01.R")] = torch.tensor([-0.7, 0.0, 0.2])
-    p.body_pose[0, j("upperleg01.R")] = torch.tensor([-0.8, 0.0, 0.0])
-    p.body_pose[0, j("lowerleg01.R")] = torch.tensor([0.8, 0.0, 0.0])
-    p.global_orient[0] = torch.tensor([0.0, 0.0, 0.4])
+    p = example_params(body)
     with torch.no_grad():
         out = body(p)
     return out.vertices[0].numpy(), body.faces.numpy()

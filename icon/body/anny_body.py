@@ -282,3 +282,17 @@ class AnnyBody(BodyModel):
         return BodyOutput(vertices=out["vertices"],
                           rest_vertices=out["rest_vertices"].expand(b, -1, -1),
                           joints=bone_poses[..., :3, 3], joint_transforms=transforms)
+
+
+def example_params(body: AnnyBody) -> BodyParams:
+    """A fixed, non-trivial pose (one arm raised, one leg stepping, twisted spine, body
+    turned 23 degrees), shared by benchmarks and tests so that they measure the same body."""
+    p = body.default_params(1)
+    j = body.joint_names.index
+    pose = {"upperarm01.L": (-0.5, -0.6, 0.0), "lowerarm01.R": (-0.7, 0.0, 0.2),
+            "upperleg01.R": (-0.8, 0.0, 0.0), "lowerleg01.R": (0.8, 0.0, 0.0),
+            "spine03": (0.2, 0.1, 0.3)}
+    for joint, rotvec in pose.items():
+        p.body_pose[0, j(joint)] = torch.tensor(rotvec, dtype=p.body_pose.dtype)
+    p.global_orient[0, 2] = 0.4
+    return p
