@@ -40,7 +40,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from icon.render.geometry import face_normals, mesh_edges, vertex_normals
+from icon.geometry.mesh import face_normals, mesh_edges, vertex_normals
 
 
 @dataclasses.dataclass

@@ -18,8 +18,8 @@ import dataclasses
 
 import numpy as np
 
+from icon.geometry.mesh import vertex_normals_np
 from icon.render.camera import OrthoCamera, encode_normals, pixel_centers_ndc
-from icon.render.geometry import vertex_normals_np
 
 #: open3d's id for "no primitive hit"
 _MISS = np.uint32(0xFFFFFFFF)

@@ -72,3 +72,35 @@ def mesh_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     has_two = count >= 2
     edge_faces[has_two, 1] = owner[order[first[has_two] + 1]]
     return edges, edge_faces
+
+
+def vertex_adjacency(faces: np.ndarray, num_vertices: int):
+    """(V, V) scipy CSR matrix, 1 where two vertices share an edge."""
+    from scipy.sparse import coo_matrix
+
+    edges, _ = mesh_edges(faces)
+    i = np.concatenate([edges[:, 0], edges[:, 1]])
+    j = np.concatenate([edges[:, 1], edges[:, 0]])
+    return coo_matrix((np.ones(len(i)), (i, j)), shape=(num_vertices, num_vertices)).tocsr()
+
+
+def smooth_vertex_values(values: np.ndarray, faces: np.ndarray, iterations: int,
+                         adjacency=None) -> np.ndarray:
+    """Diffuse per-vertex values over the mesh: ``x <- (x + mean of neighbours) / 2``.
+
+    Each iteration spreads a value by about one edge; ``iterations`` steps blur over
+    roughly ``sqrt(iterations)`` edge lengths.
+
+    Args:
+        values: (V,) or (V, C) float.
+        faces: (F, 3) int.
+        adjacency: optional precomputed :func:`vertex_adjacency`.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    adjacency = adjacency if adjacency is not None else vertex_adjacency(faces, len(values))
+    degree = np.asarray(adjacency.sum(axis=1)).reshape(-1)
+    inv_degree = 1.0 / np.maximum(degree, 1.0)
+    x = values.reshape(len(values), -1)
+    for _ in range(iterations):
+        x = 0.5 * (x + (adjacency @ x) * inv_degree[:, None])
+    return x.reshape(values.shape)
