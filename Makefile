@@ -48,7 +48,7 @@ $(STAMP_CACHE): $(STAMP_PY)
 	$(BIN)/icon setup-cache
 	@touch $@
 
-$(DEMO_INPUT): | $(STAMP_CACHE)
+$(DEMO_INPUT): icon/stages/demo.py icon/synth/garments.py | $(STAMP_CACHE)
 	$(BIN)/icon demo-input $(dir $(DEMO_INPUT))
 
 demo: $(STAMP_CACHE) $(DEMO_INPUT)

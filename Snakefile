@@ -12,6 +12,7 @@ configfile: "config/config.yaml"
 include: "workflow/rules/common.smk"
 include: "workflow/rules/frames.smk"
 include: "workflow/rules/segment.smk"
+include: "workflow/rules/synth.smk"
 
 
 rule all:

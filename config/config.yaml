@@ -17,3 +17,12 @@ segment:
   margin: 0.1        # margin on each side of the bbox, fraction of its longer side
   threshold: 0.5     # threshold on MediaPipe's segmentation probability
   min_area: 0.005    # skip frames whose person mask covers less of the frame
+
+# Synthetic training/test data (`snakemake synth`); not part of the default target.
+synth:
+  seed: 0
+  shards: {train: 2, val: 1, test-fp: 1, test-nfp: 1}
+  subjects_per_shard: 4
+  views: 12          # yaw angles per subject
+  size: 512          # pixels
+  resolution: 256    # ground-truth mesh grid

@@ -169,7 +169,7 @@ def test_tiny_demo_run_end_to_end(tmp_path: Path) -> None:
     from icon.stages.demo import make_demo_video
 
     workdir, config = workdir_with_config(tmp_path)
-    make_demo_video(tmp_path / "input" / "demo.mp4", n_frames=3, size=256)
+    make_demo_video(tmp_path / "input" / "demo.mp4", n_frames=3, size=256, resolution=128)
     result = snakemake("--directory", workdir, "--configfile", config)
     assert result.returncode == 0, result.stdout + result.stderr
     index = read_json(workdir / "results/demo/segment/index.json")
@@ -185,3 +185,21 @@ def test_tiny_demo_run_end_to_end(tmp_path: Path) -> None:
     # nothing to do on a second run
     again = snakemake("-n", "--directory", workdir, "--configfile", config)
     assert "Nothing to be done" in again.stdout + again.stderr
+
+
+def test_tiny_synth_target(tmp_path: Path) -> None:
+    """`snakemake synth` builds shards, their contact sheets and the split manifests."""
+    synth = {"seed": 1, "shards": {"train": 1, "val": 0, "test-fp": 0, "test-nfp": 1},
+             "subjects_per_shard": 1, "views": 2, "size": 64, "resolution": 64}
+    workdir, config = workdir_with_config(tmp_path, synth=synth)
+    result = snakemake("synth", "--directory", workdir, "--configfile", config)
+    assert result.returncode == 0, result.stdout + result.stderr
+    for split in ("train", "test-nfp"):
+        manifest = read_json(workdir / f"results/synth/{split}/manifest.json")
+        assert manifest["samples"] == 2 and manifest["seed"] == 1
+        assert (workdir / f"results/synth/{split}/shard_0000.png").is_file()
+    nfp = read_json(workdir / "results/synth/test-nfp/manifest.json")
+    from icon.synth.poses import HELD_OUT_FAMILIES
+
+    assert set(nfp["shards"][0]["pose_families"]) <= set(HELD_OUT_FAMILIES)
+    assert not (workdir / "results/synth/val").exists()

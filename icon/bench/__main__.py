@@ -1,23 +1,26 @@
-"""Entry point: ``python -m icon.bench {render}``; the last line printed is one JSON object."""
+"""``python -m icon.bench {render,synth}``: the last line printed is one JSON object."""
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import inspect
 import json
 import sys
 
-BENCHES = {"render": "icon.bench.render"}
+BENCHES = {"render": "icon.bench.render", "synth": "icon.bench.synth"}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m icon.bench", description=__doc__)
     parser.add_argument("name", choices=sorted(BENCHES), help="which benchmark")
-    parser.add_argument("--repeats", type=int, default=15, help="timed runs (median)")
+    parser.add_argument("--repeats", type=int, default=15,
+                        help="timed runs (median), where the benchmark repeats")
     args = parser.parse_args(argv)
     module = importlib.import_module(BENCHES[args.name])
     print(f"running benchmark {args.name!r} ...", file=sys.stderr, flush=True)
-    result = module.run(repeats=args.repeats)
+    accepts = inspect.signature(module.run).parameters
+    result = module.run(**({"repeats": args.repeats} if "repeats" in accepts else {}))
     print(json.dumps(result), flush=True)
     return 0
 

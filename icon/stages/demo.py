@@ -1,9 +1,11 @@
 """The bundled demo input, made by the project itself: no downloaded media.
 
-A short video of an anny body, coloured (skin, hair, a top, shorts, shoes, painted as
-vertex colours from the body-part labels), lit with Lambertian shading and soft shadows,
-turning on the spot and raising and lowering its arms, in front of a plain backdrop.
-Rendered with the ray-cast renderer from a fixed camera, as a person filmed on a tripod.
+A short video of a dressed anny body (a striped tee, loose trousers, shoes and hair from
+:mod:`icon.synth.garments`), lit with Lambertian shading and soft shadows, turning on the
+spot and raising and lowering its arms, in front of a plain backdrop. The clothed mesh is
+built once in the rest pose; each of its vertices takes the skinning weights of its
+closest body point, so the clothes follow the body in every frame. Rendered with the
+ray-cast renderer from a fixed camera, as a person filmed on a tripod.
 """
 
 from __future__ import annotations
@@ -23,41 +25,62 @@ log = logging.getLogger(__name__)
 SKIN = (0.80, 0.60, 0.48)
 HAIR = (0.16, 0.10, 0.07)
 TOP = (0.20, 0.38, 0.62)
-SHORTS = (0.22, 0.22, 0.26)
+TOP_STRIPE = (0.85, 0.85, 0.82)
+TROUSERS = (0.30, 0.27, 0.22)
 SHOES = (0.08, 0.08, 0.08)
+#: grid resolution of the demo's clothed mesh
+DEMO_RESOLUTION = 256
 BACKDROP_TOP, BACKDROP_BOTTOM = (0.78, 0.78, 0.76), (0.52, 0.50, 0.47)
 
 #: the light, camera frame (towards the light): above, left of the camera
 LIGHT_DIR = (-0.35, 0.55, 0.75)
 
 
-def demo_vertex_colors(body, rest_vertices: np.ndarray, seed: int = 0) -> np.ndarray:
-    """(V, 3) float colours in [0, 1] painting clothes and hair on an anny body.
+def demo_outfit():
+    """The demo's clothes and hair (fixed, so the demo looks the same everywhere)."""
+    from icon.synth.garments import Garment, Hair, Pattern
 
-    Args:
-        body: the :class:`~icon.body.BodyModel` (for its part labels).
-        rest_vertices: (V, 3) rest-pose vertices, body frame, metres.
+    def pattern(kind, c1, c2=(0.0, 0.0, 0.0), period=0.04):
+        return Pattern(kind, np.asarray(c1), np.asarray(c2), period, np.array([0.0, 0.0, 1.0]),
+                       seed=1)
+
+    common = {"flare_m": 0.0, "seed": 3}
+    garments = [
+        Garment("trousers_loose", thickness_m=0.012, loose_m=0.025, wrinkle_m=0.003, sleeve=0.0,
+                hem=0.97, rise=0.25, pattern=pattern("noise", TROUSERS, period=0.03), rank=0,
+                **common),
+        Garment("tee", thickness_m=0.006, loose_m=0.015, wrinkle_m=0.003, sleeve=0.35, hem=0.02,
+                rise=0.3, pattern=pattern("stripes", TOP, TOP_STRIPE), rank=1, **common),
+        Garment("shoes", thickness_m=0.01, loose_m=0.0, wrinkle_m=0.0005, sleeve=0.0, hem=0.0,
+                rise=0.3, pattern=pattern("solid", SHOES), rank=2, **common),
+    ]
+    hair = Hair("medium", length_m=0.0, thickness_m=0.016, rgb=np.asarray(HAIR), seed=5)
+    return garments, hair
+
+
+def dressed_rest_mesh(body, resolution: int = DEMO_RESOLUTION):
+    """The demo person's clothed mesh in the rest pose and per-vertex skinning weights.
+
+    Returns:
+        vertices (Vc, 3), faces (Fc, 3), colours (Vc, 3) float in [0, 1], and skinning
+        weights (Vc, J_all): each clothed vertex takes the weights of its closest body point.
     """
-    parts = np.asarray(body.part_labels)
-    names = body.part_names
-    z, y = rest_vertices[:, 2], rest_vertices[:, 1]
-    is_part = {name: parts == names.index(name) for name in names}
-    colors = np.tile(np.asarray(SKIN), (len(parts), 1))
-    head = is_part["head"]
-    head_z = z[head]
-    crown = head_z.max()
-    # hair: top and back of the head
-    hair = head & ((z > crown - 0.09) | ((y > 0.02) & (z > crown - 0.2)))
-    top = is_part["torso"] & (z > -0.02) | is_part["upper_arm_l"] | is_part["upper_arm_r"]
-    shorts = (is_part["torso"] & (z <= -0.02)) | is_part["upper_leg_l"] | is_part["upper_leg_r"]
-    shoes = is_part["foot_l"] | is_part["foot_r"]
-    colors[top] = TOP
-    colors[shorts] = SHORTS
-    colors[shoes] = SHOES
-    colors[hair] = HAIR
-    rng = np.random.default_rng(seed)
-    colors *= 1.0 + 0.04 * rng.standard_normal((len(colors), 1))
-    return np.clip(colors, 0.0, 1.0)
+    from icon.implicit.surface import extract_surface
+    from icon.synth.garments import ClothedBody
+
+    with torch.no_grad():
+        rest = body(body.default_params(1))
+    v, j = rest.vertices[0].numpy(), rest.joints[0].numpy()
+    garments, hair = demo_outfit()
+    clothed = ClothedBody(body, v, v, j, j, np.eye(3), garments, hair, SKIN)
+    lo, hi = clothed.bounds()
+    centre, half = (lo + hi) / 2, (hi - lo).max() / 2
+    surface = extract_surface(clothed.field, centre - half, centre + half, resolution=resolution,
+                              coarse_resolution=resolution // 8, level=0.0, inside="below")
+    colors = clothed.colors(surface.vertices)
+    closest = clothed.query.closest(surface.vertices, sign=False)
+    weights = closest.interpolate(body.skinning_weights.numpy()).astype(np.float32)
+    return surface.vertices, surface.faces, colors, weights
 
 
 def _backdrop(size: int) -> np.ndarray:
@@ -82,47 +105,50 @@ def demo_motion(body, n_frames: int):
     return params
 
 
-def render_demo_frames(n_frames: int = 24, size: int = 512, seed: int = 0) -> list[np.ndarray]:
+def render_demo_frames(n_frames: int = 24, size: int = 512, seed: int = 0,
+                       resolution: int = DEMO_RESOLUTION) -> list[np.ndarray]:
     """Render the demo motion; returns ``n_frames`` (size, size, 3) uint8 RGB images."""
-    from icon.body import load_body_model
+    from icon.body import lbs, load_body_model
     from icon.render.camera import OrthoCamera
     from icon.render.raycast import RayCaster, interpolate, shade
 
     if n_frames < 1 or size < 64:
         raise ValueError(f"need n_frames >= 1 and size >= 64, got {n_frames}, {size}")
     body = load_body_model("anny")
+    verts, faces, colors, weights = dressed_rest_mesh(body, resolution)
     params = demo_motion(body, n_frames)
     with torch.no_grad():
         out = body(params)
-        rest = body(body.default_params(1))
-    rest_v = rest.vertices[0].numpy()
-    colors = demo_vertex_colors(body, rest_v, seed=seed)
+        posed = lbs(torch.from_numpy(verts)[None].expand(n_frames, -1, -1).to(out.vertices),
+                    torch.from_numpy(weights).to(out.vertices), out.joint_transforms).numpy()
+    rng = np.random.default_rng(seed)
+    colors = np.clip(colors * (1.0 + 0.02 * rng.standard_normal((len(colors), 1))), 0, 1)
     # fixed camera: fitted to the rest pose with room for raised arms
-    camera = OrthoCamera.fit(rest_v, image_size=size, margin=0.12)
-    faces = body.faces.numpy()
-    backdrop = _backdrop(size)
+    camera = OrthoCamera.fit(verts, image_size=size, margin=0.12)
+    backdrop = np.rint(_backdrop(size) * 255).astype(np.uint8)
     frames = []
     for i in range(n_frames):
-        verts = out.vertices[i].numpy()
-        caster = RayCaster(verts, faces, size=size)
+        caster = RayCaster(posed[i], faces, size=size)
         maps = caster.render("front", camera)
         shadow = caster.shadow(maps, LIGHT_DIR, camera, samples=4, spread=0.08)
-        albedo = interpolate(maps, faces, colors)
-        rgb = shade(maps, albedo, LIGHT_DIR, ambient=0.45, shadow=shadow)
-        image = np.where(maps.mask[..., None], rgb, np.rint(backdrop * 255).astype(np.uint8))
-        frames.append(image.astype(np.uint8))
+        rgb = shade(maps, interpolate(maps, faces, colors), LIGHT_DIR, ambient=0.45,
+                    shadow=shadow)
+        frames.append(np.where(maps.mask[..., None], rgb, backdrop).astype(np.uint8))
     return frames
 
 
 def make_demo_video(path: str | Path, *, n_frames: int = 24, size: int = 512,
-                    fps: float = 12.0, seed: int = 0) -> Path:
-    """Write the demo video (MP4, ``size`` x ``size``, ``fps``) atomically and return its path."""
+                    fps: float = 12.0, seed: int = 0, resolution: int = DEMO_RESOLUTION) -> Path:
+    """Write the demo video (MP4, ``size`` x ``size``, ``fps``) atomically and return its path.
+
+    ``resolution`` is the grid of the clothed mesh (128 is enough for small test videos).
+    """
     import cv2
 
     path = Path(path)
     if path.suffix.lower() != ".mp4":
         raise ValueError(f"{path}: the demo video is written as .mp4")
-    frames = render_demo_frames(n_frames=n_frames, size=size, seed=seed)
+    frames = render_demo_frames(n_frames=n_frames, size=size, seed=seed, resolution=resolution)
     with atomic_path(path) as tmp:
         writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (size, size))
         if not writer.isOpened():

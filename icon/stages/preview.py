@@ -71,3 +71,31 @@ def segment_contact_sheet(segment_dir: str | os.PathLike, out_path: str | os.Pat
         sheet[r * tile:(r + 1) * tile, c * tile:(c + 1) * tile] = img
     write_image(out_path, sheet)
     return Path(out_path)
+
+
+def shard_contact_sheet(shard_path: str | os.PathLike, out_path: str | os.PathLike, *,
+                        max_rows: int = 12, tile: int = 160) -> Path:
+    """One row per sample (up to ``max_rows``, spread over the shard): RGB, mask, clothed
+    normals front and back, body normals front and back. Written atomically as PNG."""
+    import cv2
+
+    from icon.synth.shards import Shard
+
+    shard = Shard(shard_path)
+    n = len(shard)
+    if n == 0:
+        raise ValueError(f"{shard_path}: the shard holds no samples")
+    picks = np.unique(np.linspace(0, n - 1, min(n, max_rows)).astype(int))
+    rows = []
+    for i in picks:
+        s = shard.sample(int(i))
+        mask = np.repeat((s["mask"].astype(np.uint8) * 255)[..., None], 3, axis=2)
+        tiles = [s["rgb"], mask, s["normal_front"], s["normal_back"], s["body_normal_front"],
+                 s["body_normal_back"]]
+        tiles = [cv2.resize(t, (tile, tile), interpolation=cv2.INTER_AREA) for t in tiles]
+        meta = shard.manifest["subjects"][s["meta"]["subject"]]
+        _label(tiles[0], f"{meta['pose_family']} {s['meta']['yaw'] * 57.2958:.0f}deg")
+        rows.append(np.concatenate(tiles, axis=1))
+    shard.close()
+    write_image(out_path, np.concatenate(rows, axis=0))
+    return Path(out_path)

@@ -156,7 +156,7 @@ def test_small_person_below_min_area_is_skipped(tmp_path: Path) -> None:
 @pytest.mark.slow  # renders the anny body
 def test_demo_video_person_is_kept(tmp_path: Path) -> None:
     demo = pytest.importorskip("icon.stages.demo")
-    video = demo.make_demo_video(tmp_path / "demo.mp4", n_frames=2, size=256)
+    video = demo.make_demo_video(tmp_path / "demo.mp4", n_frames=2, size=256, resolution=128)
     extract_frames(video, tmp_path / "frames")
     index = segment_frames(tmp_path / "frames", tmp_path / "segment", size=128)
     assert index["n_kept"] >= 1

@@ -26,6 +26,8 @@ def subjects():
 wildcard_constraints:
     subject=SUBJECT_PATTERN,
     frame=FRAME_PATTERN,
+    split="train|val|test-fp|test-nfp",
+    shard=r"\d{4}",
 
 
 def subject_source(wildcards):
@@ -67,3 +69,31 @@ def all_targets(wildcards):
         ["results/{subject}/segment", "results/{subject}/segment_sheet.png"],
         subject=subjects(),
     )
+
+
+def _synth_shard_ids(split):
+    return [f"{i:04d}" for i in range(config["synth"]["shards"][split])]
+
+
+def synth_shard_files(wildcards):
+    """Every shard of ``wildcards.split`` (input of synth_manifest)."""
+    return expand(
+        "results/synth/{split}/shard_{shard}.zip",
+        split=wildcards.split,
+        shard=_synth_shard_ids(wildcards.split),
+    )
+
+
+def synth_sheet_files(wildcards):
+    """The contact sheet of every shard of ``wildcards.split``."""
+    return expand(
+        "results/synth/{split}/shard_{shard}.png",
+        split=wildcards.split,
+        shard=_synth_shard_ids(wildcards.split),
+    )
+
+
+def synth_targets(wildcards):
+    """The manifest of every split with at least one shard (target `synth`)."""
+    splits = [s for s, n in config["synth"]["shards"].items() if n > 0]
+    return expand("results/synth/{split}/manifest.json", split=splits)

@@ -79,3 +79,59 @@ properties:
         minimum: 0
         maximum: 1
         default: 0.005
+
+  synth:
+    description: >
+      Synthetic clothed humans (target `synth`): the project's own training and test data.
+      Every shard is an independent job; the same seed gives identical bytes.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      seed:
+        description: Dataset seed (with the split name and subject index it fixes every sample).
+        type: integer
+        minimum: 0
+        default: 0
+      shards:
+        description: >
+          Number of shards per split. test-nfp draws only from pose families held out of
+          the other splits.
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          train: {type: integer, minimum: 0, default: 2, description: Training shards.}
+          val: {type: integer, minimum: 0, default: 1, description: Validation shards.}
+          test-fp:
+            type: integer
+            minimum: 0
+            default: 1
+            description: Test shards with poses from the training families (as CAPE-FP).
+          test-nfp:
+            type: integer
+            minimum: 0
+            default: 1
+            description: Test shards with poses from held-out families (as CAPE-NFP).
+      subjects_per_shard:
+        description: Clothed subjects (meshes) per shard.
+        type: integer
+        minimum: 1
+        default: 4
+      views:
+        description: Yaw angles rendered per subject (the paper rendered 36).
+        type: integer
+        minimum: 1
+        default: 12
+      size:
+        description: Image side of every render, pixels.
+        type: integer
+        minimum: 64
+        default: 512
+      resolution:
+        description: >
+          Grid resolution of the ground-truth mesh extraction (isotropic voxels over the
+          subject's bounding cube; a multiple of 8 times a power of two, e.g. 128, 256, 384).
+        type: integer
+        minimum: 64
+        default: 256

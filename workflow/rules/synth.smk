@@ -1,0 +1,55 @@
+rule synth_shard:
+    """One shard of synthetic clothed humans (independent of every other shard)."""
+    output:
+        "results/synth/{split}/shard_{shard}.zip",
+    params:
+        seed=config["synth"]["seed"],
+        subjects_per_shard=config["synth"]["subjects_per_shard"],
+        views=config["synth"]["views"],
+        size=config["synth"]["size"],
+        resolution=config["synth"]["resolution"],
+    log:
+        "logs/synth_shard/{split}_{shard}.log",
+    benchmark:
+        "benchmarks/synth_shard/{split}_{shard}.tsv"
+    resources:
+        mem_mb=4000,
+    conda:
+        "../envs/icon.yaml"
+    script:
+        "../scripts/synth_shard.py"
+
+
+rule synth_sheet:
+    """Contact sheet of one shard: RGB, clothed normals front/back, body normals."""
+    input:
+        "results/synth/{split}/shard_{shard}.zip",
+    output:
+        report("results/synth/{split}/shard_{shard}.png", category="synth"),
+    log:
+        "logs/synth_sheet/{split}_{shard}.log",
+    conda:
+        "../envs/icon.yaml"
+    script:
+        "../scripts/synth_sheet.py"
+
+
+rule synth_manifest:
+    """The split's manifest: its shards, sample counts, seeds and generator version."""
+    input:
+        shards=synth_shard_files,
+        sheets=synth_sheet_files,
+    output:
+        "results/synth/{split}/manifest.json",
+    log:
+        "logs/synth_manifest/{split}.log",
+    conda:
+        "../envs/icon.yaml"
+    script:
+        "../scripts/synth_manifest.py"
+
+
+rule synth:
+    """Build the synthetic dataset of every split configured under `synth.shards`."""
+    input:
+        synth_targets,
