@@ -12,6 +12,8 @@ configfile: "config/config.yaml"
 include: "workflow/rules/common.smk"
 include: "workflow/rules/frames.smk"
 include: "workflow/rules/segment.smk"
+include: "workflow/rules/landmarks.smk"
+include: "workflow/rules/fit_body.smk"
 include: "workflow/rules/synth.smk"
 
 

@@ -18,6 +18,18 @@ segment:
   threshold: 0.5     # threshold on MediaPipe's segmentation probability
   min_area: 0.005    # skip frames whose person mask covers less of the frame
 
+hps:
+  params_dir: null     # or a folder of user body parameters ({subject}/{frame}.json)
+  video: null          # one shared shape over a subject's frames (null: when > 1 frame)
+  iterations: 150      # gradient steps
+  silhouette_size: 256 # side of the silhouettes of the mask term (pixels)
+  w_keypoints: 1.0     # 2D landmark reprojection
+  w_bones: 4.0         # 3D bone directions (MediaPipe world landmarks)
+  w_silhouette: 1.0    # body versus person mask
+  w_pose_prior: 0.005
+  w_shape_prior: 0.01
+  w_smooth: 0.1        # temporal smoothness (video)
+
 # Synthetic training/test data (`snakemake synth`); not part of the default target.
 synth:
   seed: 0

@@ -15,6 +15,9 @@ EXPECTED_DEFAULTS = {
     "input_dir": "resources/demo/input",
     "frames": {"stride": 1, "fps": None, "max_frames": 100, "max_side": 1024},
     "segment": {"size": 512, "margin": 0.1, "threshold": 0.5, "min_area": 0.005},
+    "hps": {"params_dir": None, "video": None, "iterations": 150, "silhouette_size": 256,
+            "w_keypoints": 1.0, "w_bones": 4.0, "w_silhouette": 1.0, "w_pose_prior": 0.005,
+            "w_shape_prior": 0.01, "w_smooth": 0.1},
     "synth": {"seed": 0, "shards": {"train": 2, "val": 1, "test-fp": 1, "test-nfp": 1},
               "subjects_per_shard": 4, "views": 12, "size": 512, "resolution": 256},
 }
@@ -62,7 +65,8 @@ def test_unknown_nested_key_is_named_with_allowed_keys() -> None:
 
 def test_unknown_top_level_key() -> None:
     assert error_of({"threads": 4}).startswith(
-        "config key 'threads' is not allowed (allowed keys: input_dir, frames, segment, synth)")
+        "config key 'threads' is not allowed "
+        "(allowed keys: input_dir, frames, segment, hps, synth)")
 
 
 @pytest.mark.parametrize("cfg, message", [

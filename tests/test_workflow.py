@@ -45,7 +45,8 @@ def workdir_with_config(tmp_path: Path, **overrides) -> tuple[Path, Path]:
     workdir = tmp_path / "work"
     workdir.mkdir()
     cfg = {"input_dir": str(tmp_path / "input"), "frames": {"max_frames": MAX_FRAMES},
-           "segment": {"size": 64}, **overrides}
+           "segment": {"size": 64}, "hps": {"iterations": 10, "silhouette_size": 32},
+           **overrides}
     config = tmp_path / "config.yaml"
     config.write_text(yaml.safe_dump(cfg))
     return workdir, config
@@ -63,7 +64,7 @@ def test_lint_is_clean() -> None:
     assert "Congratulations" in result.stdout + result.stderr
 
 
-def test_dry_run_lists_one_frames_and_segment_job_per_subject(tmp_path: Path) -> None:
+def test_dry_run_lists_one_job_per_stage_and_subject(tmp_path: Path) -> None:
     workdir, config = workdir_with_config(tmp_path)
     write_video(tmp_path / "input" / "walk.mp4", N_VIDEO_FRAMES)
     write_image(tmp_path / "input" / "seq" / "0.png", np.zeros((8, 8, 3), np.uint8))
@@ -71,10 +72,12 @@ def test_dry_run_lists_one_frames_and_segment_job_per_subject(tmp_path: Path) ->
     result = snakemake("-n", "--directory", workdir, "--configfile", config)
     output = result.stdout + result.stderr
     assert result.returncode == 0, output
-    assert job_counts(output) == {"frames": 3, "segment": 3, "segment_sheet": 3, "all": 1,
-                                 "total": 10}
+    assert job_counts(output) == {"frames": 3, "segment": 3, "segment_sheet": 3,
+                                  "landmarks": 3, "fit_body": 3, "fit_sheet": 3, "all": 1,
+                                  "total": 19}
     for subject in ("walk", "seq", "still"):
         assert f"results/{subject}/segment" in output
+        assert f"results/{subject}/fit_sheet.png" in output
 
 
 def test_config_errors_stop_the_run_naming_the_key(tmp_path: Path) -> None:
@@ -182,6 +185,13 @@ def test_tiny_demo_run_end_to_end(tmp_path: Path) -> None:
     assert abs((rows.min() + rows.max()) / 2 - 32) < 4
     assert abs((cols.min() + cols.max()) / 2 - 32) < 6
     assert (workdir / "results/demo/segment_sheet.png").is_file()
+    fit = read_json(workdir / "results/demo/fit/index.json")
+    assert fit["fitted"] == index["kept"] and fit["video"] is True, fit
+    assert fit["settings"]["iterations"] == 10  # the config reached the fit
+    for frame in fit["fitted"]:
+        for suffix in (".npz", ".json", ".ply", "_overlay.png"):
+            assert (workdir / f"results/demo/fit/{frame}{suffix}").is_file()
+    assert (workdir / "results/demo/fit_sheet.png").is_file()
     # nothing to do on a second run
     again = snakemake("-n", "--directory", workdir, "--configfile", config)
     assert "Nothing to be done" in again.stdout + again.stderr

@@ -1,4 +1,4 @@
-"""``python -m icon.bench {render,synth}``: the last line printed is one JSON object."""
+"""``python -m icon.bench {render,synth,hps}``: the last line printed is one JSON object."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import inspect
 import json
 import sys
 
-BENCHES = {"render": "icon.bench.render", "synth": "icon.bench.synth"}
+BENCHES = {"render": "icon.bench.render", "synth": "icon.bench.synth", "hps": "icon.bench.hps"}
 
 
 def main(argv: list[str] | None = None) -> int:

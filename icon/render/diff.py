@@ -241,6 +241,14 @@ class DiffRenderer:
         sign = torch.where(mask.reshape(-1)[band_pix], 1.0, -1.0).to(dist.dtype)
         return sil.index_put((band_pix,), torch.sigmoid(sign * dist / self.sigma_px))
 
+    def silhouette(self, vertices_ndc: torch.Tensor) -> torch.Tensor:
+        """(H, W) soft silhouette alone (no normal maps): for fitting to a mask."""
+        if vertices_ndc.ndim != 2 or vertices_ndc.shape[1] != 3:
+            raise ValueError(f"vertices_ndc must be (V, 3), got {tuple(vertices_ndc.shape)}")
+        face_front, _ = rasterize(vertices_ndc.detach(), self.faces, self.size)
+        sil = self._silhouette(vertices_ndc, face_front >= 0)
+        return sil.reshape(self.size, self.size)
+
     def render(self, vertices_ndc: torch.Tensor) -> DiffMaps:
         """Render one mesh.
 

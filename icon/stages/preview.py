@@ -99,3 +99,43 @@ def shard_contact_sheet(shard_path: str | os.PathLike, out_path: str | os.PathLi
     shard.close()
     write_image(out_path, np.concatenate(rows, axis=0))
     return Path(out_path)
+
+
+def fit_contact_sheet(fit_dir: str | os.PathLike, out_path: str | os.PathLike, *,
+                      columns: int = 6, tile: int = 192) -> Path:
+    """Grid of a subject's body-fit overlays (fitted body's normals over the crop, detected
+    landmarks as dots, fitted keypoints as crosses), labelled with the frame id.
+
+    Frames that were not fitted get a dark tile with the frame id and "not fitted" (the
+    reason is in the fit folder's ``index.json``). Written atomically as PNG.
+
+    Args:
+        fit_dir: output folder of the fit_body stage (with ``index.json``).
+        out_path: the PNG to write.
+        columns: tiles per row.
+        tile: tile side in pixels.
+    """
+    import cv2
+
+    from icon.stages.hps import OVERLAY_SUFFIX, SOURCE_USER, read_fit_index
+
+    fit_dir = Path(fit_dir)
+    records = read_fit_index(fit_dir)["frames"]
+    if not records:
+        raise ValueError(f"{fit_dir}: the fit index lists no frames")
+    rows = -(-len(records) // columns)
+    sheet = np.zeros((rows * tile, min(columns, len(records)) * tile, 3), dtype=np.uint8)
+    for i, rec in enumerate(records):
+        r, c = divmod(i, columns)
+        if rec["ok"]:
+            img = read_image(fit_dir / f"{rec['frame']}{OVERLAY_SUFFIX}")
+            img = cv2.resize(img, (tile, tile), interpolation=cv2.INTER_AREA)
+            user = rec.get("source") == SOURCE_USER
+            _label(img, f"{rec['frame']} user" if user else rec["frame"])
+        else:
+            img = np.empty((tile, tile, 3), dtype=np.uint8)
+            img[:] = SKIPPED_TILE
+            _label(img, f"{rec['frame']} not fitted")
+        sheet[r * tile:(r + 1) * tile, c * tile:(c + 1) * tile] = img
+    write_image(out_path, sheet)
+    return Path(out_path)

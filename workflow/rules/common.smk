@@ -1,9 +1,11 @@
 # Helpers shared by the rules: config validation, subject discovery, wildcard
 # constraints, input functions and the final targets. Functions only, no rules.
 from functools import cache
+from pathlib import Path
 
 from icon.config import validate_config
 from icon.stages.frames import FRAME_PATTERN
+from icon.stages.hps import read_fit_index
 from icon.stages.inputs import SUBJECT_PATTERN, discover_subjects
 from icon.stages.segment import read_segment_index
 
@@ -63,10 +65,52 @@ def kept_frame_files(pattern):
     return files
 
 
+def fitted_frames(wildcards):
+    """Ids of the frames the fit_body checkpoint fitted for ``wildcards.subject`` (a
+    subset of the kept frames: frames without landmarks or whose fit diverged are not)."""
+    fit_dir = checkpoints.fit_body.get(subject=wildcards.subject).output[0]
+    return read_fit_index(fit_dir)["fitted"]
+
+
+def fitted_frame_files(pattern):
+    """An input function listing ``pattern`` (with ``{subject}`` and ``{frame}``) for
+    every fitted frame of the subject, as :func:`kept_frame_files` does for kept ones."""
+
+    def files(wildcards):
+        return expand(pattern, subject=wildcards.subject, frame=fitted_frames(wildcards))
+
+    return files
+
+
+# The fit settings of config["hps"] (the fields of icon.hps.fit.FitSettings).
+HPS_NOT_SETTINGS = ("params_dir", "video")
+
+
+def fit_settings():
+    """config["hps"] without the keys that are not fit settings (a plain dict)."""
+    return {k: v for k, v in config["hps"].items() if k not in HPS_NOT_SETTINGS}
+
+
+def user_params_dir(wildcards):
+    """``{hps.params_dir}/{subject}`` if the user gave parameters for this subject, else
+    None (a params_dir that does not exist stops the run)."""
+    root = config["hps"]["params_dir"]
+    if root is None:
+        return None
+    if not Path(root).is_dir():
+        raise ValueError(f"config key 'hps.params_dir' = {root!r}: no such folder")
+    subject_dir = Path(root) / wildcards.subject
+    return str(subject_dir) if subject_dir.is_dir() else None
+
+
 def all_targets(wildcards):
     """Final products of every subject (extended as later stages are added)."""
     return expand(
-        ["results/{subject}/segment", "results/{subject}/segment_sheet.png"],
+        [
+            "results/{subject}/segment",
+            "results/{subject}/segment_sheet.png",
+            "results/{subject}/fit_sheet.png",
+        ],
         subject=subjects(),
     )
 

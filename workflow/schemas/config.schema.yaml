@@ -80,6 +80,72 @@ properties:
         maximum: 1
         default: 0.005
 
+  hps:
+    description: >
+      The body under the clothes (stages `landmarks` and `fit_body`): MediaPipe Pose's
+      landmarks and the person mask of every kept crop are fitted with the body model's
+      shape, pose and a weak-perspective camera.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      params_dir:
+        description: >
+          Optional folder of user-supplied body parameters, relative to the working
+          directory: `{params_dir}/{subject}/{frame}.json` (or `.npz`) with the keys of a
+          fit output (shape, global_orient, body_pose, transl, camera_rotation,
+          camera_scale, camera_translation, image_size) replaces the fit of that frame.
+          null = fit every frame.
+        type: [string, "null"]
+        minLength: 1
+        default: null
+      video:
+        description: >
+          Fit a subject's frames as one video (one shared shape, temporal smoothness):
+          true, false, or null = true when more than one frame is fitted.
+        type: [boolean, "null"]
+        default: null
+      iterations:
+        description: Gradient steps of the fit.
+        type: integer
+        minimum: 1
+        default: 150
+      silhouette_size:
+        description: Side of the silhouettes compared in the mask term, pixels.
+        type: integer
+        minimum: 16
+        default: 256
+      w_keypoints:
+        description: Weight of the robust 2D landmark reprojection term.
+        type: number
+        minimum: 0
+        default: 1.0
+      w_bones:
+        description: Weight of the 3D bone-direction term (MediaPipe's world landmarks).
+        type: number
+        minimum: 0
+        default: 4.0
+      w_silhouette:
+        description: Weight of the silhouette term (body versus person mask).
+        type: number
+        minimum: 0
+        default: 1.0
+      w_pose_prior:
+        description: Weight of the pose prior (towards the rest pose).
+        type: number
+        minimum: 0
+        default: 0.005
+      w_shape_prior:
+        description: Weight of the shape prior (towards the average phenotype).
+        type: number
+        minimum: 0
+        default: 0.01
+      w_smooth:
+        description: Weight of the temporal smoothness term (video only).
+        type: number
+        minimum: 0
+        default: 0.1
+
   synth:
     description: >
       Synthetic clothed humans (target `synth`): the project's own training and test data.

@@ -1,0 +1,327 @@
+"""Fitting the body to frames: pose and shape from landmarks and the person mask.
+
+The paper regresses its body with PyMAF (licence-gated body model, downloaded weights).
+We fit instead, in the spirit of SMPLify: MediaPipe's 33 landmarks (2D with visibility,
+and its 3D "world" landmarks) and the person mask constrain anny's shape, pose and a
+weak-perspective camera, by gradient descent on
+
+    w_keypoints * robust 2D reprojection of the body's MediaPipe-33 keypoints (weighted by
+                  visibility and by how well each landmark corresponds to a body point)
+  + w_bones     * (1 - cos) between the body's bone directions and MediaPipe's 3D ones
+  + w_silhouette* |S_body - S_mask| / area(S_mask) (about 1 - IoU), body-outside-mask
+                  counted fully, mask-not-covered at SILHOUETTE_INSIDE_WEIGHT
+  + w_pose_prior* |body_pose|^2 (towards anny's rest pose) + joint limits (projection
+                  onto the range-of-motion box after each step)
+  + w_shape_prior*|shape - default|^2 (+ projection onto the phenotype box)
+  + w_smooth    * robust (Charbonnier) acceleration of the 3D keypoints over time (video)
+
+Initialisation from the 3D landmarks: the global orientation comes from the torso frame
+(hips and shoulders) of MediaPipe's world landmarks, the camera scale and offset from the
+2D landmarks' extent, and a first phase fits the limbs to the 3D bone directions alone
+before the image terms join. The silhouette term, the costliest, is used in the last
+phase only. For a video, every frame is fitted in one batch with ONE shared shape.
+
+Frames (see :mod:`icon.render.camera`): the body lives in its body frame with zero
+translation; the camera (FRONT_VIEW rotation, fitted scale and 2D offset) maps it to the
+NDC frame of the square crop. MediaPipe's world frame is hip-centred metres with x to the
+image right, y down and z away from the camera; :data:`MP_WORLD_TO_CAMERA` maps it to our
+camera frame (x right, y up, z towards the viewer).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import torch
+
+from icon.body.keypoints import MEDIAPIPE33
+from icon.render.camera import FRONT_VIEW, OrthoCamera
+
+#: MediaPipe world (x right, y down, z away) -> camera frame (x right, y up, z to viewer)
+MP_WORLD_TO_CAMERA = np.diag([1.0, -1.0, -1.0])
+
+_I = {name: i for i, name in enumerate(MEDIAPIPE33)}
+#: bones compared as 3D directions (pairs of MediaPipe landmarks)
+BONES: tuple[tuple[str, str], ...] = tuple(
+    (f"{s}_{a}", f"{s}_{b}") for s in ("left", "right")
+    for a, b in (("shoulder", "elbow"), ("elbow", "wrist"), ("hip", "knee"), ("knee", "ankle"),
+                 ("ankle", "foot_index"), ("shoulder", "hip"))
+) + (("left_shoulder", "right_shoulder"), ("left_hip", "right_hip"), ("left_ear", "right_ear"))
+
+#: how much each landmark's 2D position is trusted as the body point of the same name
+#: (MediaPipe's hips sit higher and wider than the joint; face and hand points are small)
+LANDMARK_TRUST = np.ones(33)
+for _name in MEDIAPIPE33:
+    if _name.endswith("hip"):
+        LANDMARK_TRUST[_I[_name]] = 0.5
+    elif any(k in _name for k in ("eye", "mouth", "ear", "pinky", "index", "thumb")):
+        LANDMARK_TRUST[_I[_name]] = 0.3
+    elif _name == "nose":
+        LANDMARK_TRUST[_I[_name]] = 0.5
+
+#: weight of mask pixels the body does not cover (clothes), relative to body outside mask
+SILHOUETTE_INSIDE_WEIGHT = 1.0
+#: robust 2D residual scale, as a fraction of the image side
+KEYPOINT_SIGMA = 0.04
+#: Charbonnier epsilon of the temporal term (metres)
+SMOOTH_EPS_M = 0.01
+#: a fit whose median 2D keypoint error exceeds this fraction of the image side diverged
+DIVERGED_FRACTION = 0.08
+
+
+@dataclasses.dataclass
+class Observation:
+    """One frame, everything in CROP pixels of a ``size`` x ``size`` crop.
+
+    Attributes:
+        keypoints_px: (33, 2) MediaPipe 2D landmarks, pixels (u right, v down).
+        visibility: (33,) in [0, 1].
+        world: (33, 3) MediaPipe world landmarks (metres, hip-centred, x right, y down,
+            z away from the camera) or None.
+        mask: (size, size) bool person mask.
+        size: crop side, pixels.
+    """
+
+    keypoints_px: np.ndarray
+    visibility: np.ndarray
+    world: np.ndarray | None
+    mask: np.ndarray
+    size: int
+
+
+@dataclasses.dataclass
+class FitSettings:
+    """Optimisation settings (the workflow's ``hps`` config section)."""
+
+    iterations: int = 150
+    silhouette_size: int = 256
+    w_keypoints: float = 1.0
+    w_bones: float = 4.0
+    w_silhouette: float = 1.0
+    w_pose_prior: float = 0.005
+    w_shape_prior: float = 0.01
+    w_smooth: float = 0.1
+    lr: float = 0.03
+    #: fractions of the iterations: 3D-bones-only phase, then silhouette phase start
+    bones_phase: float = 0.2
+    silhouette_phase: float = 0.5
+
+
+@dataclasses.dataclass
+class FitResult:
+    """The fitted body and camera of one frame."""
+
+    params: object  # BodyParams, B = 1
+    camera: OrthoCamera
+    losses: dict[str, float]
+    ok: bool
+    reason: str | None
+
+
+def _rotvec_from_matrix(r: np.ndarray) -> np.ndarray:
+    import roma
+
+    return roma.rotmat_to_rotvec(torch.as_tensor(r, dtype=torch.float64)).numpy()
+
+
+def initial_orientation(obs: Observation) -> np.ndarray:
+    """(3,) global_orient (axis-angle) from the torso frame of the landmarks.
+
+    Uses the world landmarks when present; otherwise the 2D shoulders and hips, assuming
+    an upright person (facing the camera if the subject's left shoulder is on the right).
+    """
+    if obs.world is not None:
+        w = np.asarray(obs.world, dtype=np.float64) @ MP_WORLD_TO_CAMERA.T
+    else:  # 2D only: lift with zero depth
+        uv = np.asarray(obs.keypoints_px, dtype=np.float64)
+        w = np.stack([uv[:, 0], -uv[:, 1], np.zeros(len(uv))], 1)
+    left = w[_I["left_hip"]] - w[_I["right_hip"]] + w[_I["left_shoulder"]] - w[_I["right_shoulder"]]
+    up = (w[_I["left_shoulder"]] + w[_I["right_shoulder"]] - w[_I["left_hip"]] - w[_I["right_hip"]])
+    x = left / max(np.linalg.norm(left), 1e-9)
+    z = up - (up @ x) * x
+    if np.linalg.norm(z) < 1e-9:
+        z = np.array([0.0, 1.0, 0.0])
+    z /= np.linalg.norm(z)
+    y = np.cross(z, x)
+    r_obs = np.stack([x, y, z], axis=1)  # body axes in camera coordinates
+    return _rotvec_from_matrix(FRONT_VIEW.T @ r_obs)
+
+
+def _project(points: torch.Tensor, log_scale: torch.Tensor, offset: torch.Tensor,
+             rotation: torch.Tensor) -> torch.Tensor:
+    """Body frame (B, N, 3) -> NDC (B, N, 3) with per-frame scale and 2D offset."""
+    ndc = torch.exp(log_scale)[:, None, None] * (points @ rotation.T)
+    return ndc + torch.cat([offset, torch.zeros_like(offset[:, :1])], 1)[:, None, :]
+
+
+def _to_px(ndc_xy: torch.Tensor, size: int) -> torch.Tensor:
+    return torch.stack([(ndc_xy[..., 0] + 1) * size / 2, (1 - ndc_xy[..., 1]) * size / 2], -1)
+
+
+def _bone_loss(kp_cam: torch.Tensor, world_cam: torch.Tensor, vis: torch.Tensor,
+               has_world: torch.Tensor) -> torch.Tensor:
+    a = torch.tensor([_I[p] for p, _ in BONES])
+    b = torch.tensor([_I[q] for _, q in BONES])
+    d_body = torch.nn.functional.normalize(kp_cam[:, b] - kp_cam[:, a], dim=-1)
+    d_obs = torch.nn.functional.normalize(world_cam[:, b] - world_cam[:, a], dim=-1)
+    w = torch.minimum(vis[:, a], vis[:, b]) * has_world[:, None]
+    return ((1.0 - (d_body * d_obs).sum(-1)) * w).sum() / w.sum().clamp(min=1e-6)
+
+
+def fit_frames(body, observations: list[Observation], *, video: bool,
+               settings: FitSettings | None = None) -> list[FitResult]:
+    """Fit the body to every observation (one batch); see the module docstring.
+
+    Args:
+        body: a :class:`~icon.body.BodyModel`.
+        observations: the frames (all with the same crop size).
+        video: one shared shape and temporal smoothness (frames in time order).
+        settings: optimisation settings.
+
+    Returns:
+        One :class:`FitResult` per observation, in order.
+    """
+    from icon.body import BodyParams
+    from icon.render.diff import DiffRenderer
+
+    s = settings or FitSettings()
+    if not observations:
+        return []
+    sizes = {o.size for o in observations}
+    if len(sizes) != 1:
+        raise ValueError(f"observations must share one crop size, got {sorted(sizes)}")
+    size = sizes.pop()
+    n = len(observations)
+    dt = body.dtype
+    kp_obs = torch.tensor(np.stack([o.keypoints_px for o in observations]), dtype=dt)
+    vis = torch.tensor(np.stack([o.visibility for o in observations]), dtype=dt).clamp(0, 1)
+    trust = torch.tensor(LANDMARK_TRUST, dtype=dt)
+    has_world = torch.tensor([o.world is not None for o in observations], dtype=dt)
+    world = np.stack([(o.world if o.world is not None else np.zeros((33, 3))) @ MP_WORLD_TO_CAMERA.T
+                      for o in observations])
+    world_cam = torch.tensor(world, dtype=dt)
+    rotation = torch.tensor(FRONT_VIEW, dtype=dt)
+    masks = torch.tensor(np.stack([_resize_mask(o.mask, s.silhouette_size) for o in observations]),
+                         dtype=dt)
+
+    # ---- initial values -------------------------------------------------------------
+    params = body.default_params(1 if video else n)
+    shape = params.shape.clone().requires_grad_(True)
+    orient = torch.tensor(np.stack([initial_orientation(o) for o in observations]), dtype=dt)
+    orient.requires_grad_(True)
+    pose = torch.zeros(n, body.num_joints, 3, dtype=dt, requires_grad=True)
+    with torch.no_grad():
+        p0 = BodyParams(shape=shape.expand(n, -1), global_orient=orient, body_pose=pose,
+                        transl=torch.zeros(n, 3, dtype=dt))
+        kp0 = body.keypoints(body(p0), "mediapipe33")
+        log_scale, offset = _initial_camera(kp0, kp_obs, vis * trust, rotation, size)
+    log_scale.requires_grad_(True)
+    offset.requires_grad_(True)
+
+    lower, upper = body.bounds()
+    sl = body.param_slices()
+    pose_lo = lower[sl["body_pose"]].reshape(body.num_joints, 3)
+    pose_hi = upper[sl["body_pose"]].reshape(body.num_joints, 3)
+    opt = torch.optim.Adam([shape, orient, pose, log_scale, offset], lr=s.lr)
+    renderer = DiffRenderer(body.faces, size=s.silhouette_size)
+    iters = max(int(s.iterations), 1)
+    bones_end = int(iters * s.bones_phase)
+    sil_start = int(iters * s.silhouette_phase)
+    losses: dict[str, torch.Tensor] = {}
+    for it in range(iters):
+        opt.zero_grad()
+        p = BodyParams(shape=shape.expand(n, -1), global_orient=orient, body_pose=pose,
+                       transl=torch.zeros(n, 3, dtype=dt))
+        out = body(p)
+        kp = body.keypoints(out, "mediapipe33")
+        kp_cam = kp @ rotation.T
+        losses = {"bones": s.w_bones * _bone_loss(kp_cam, world_cam, vis, has_world),
+                  "pose_prior": s.w_pose_prior * pose.square().sum() / n,
+                  "shape_prior": s.w_shape_prior * (shape - body.default_shape).square().sum()}
+        if it >= bones_end:
+            px = _to_px(_project(kp, log_scale, offset, rotation)[..., :2], size)
+            r2 = ((px - kp_obs) / size).square().sum(-1)
+            rho = r2 / (r2 + KEYPOINT_SIGMA**2)
+            w = vis * trust
+            losses["keypoints"] = s.w_keypoints * (rho * w).sum() / w.sum().clamp(min=1e-6)
+        if video and n >= 3 and s.w_smooth > 0:
+            acc = kp_cam[2:] - 2 * kp_cam[1:-1] + kp_cam[:-2]
+            charb = torch.sqrt(acc.square().sum(-1) + SMOOTH_EPS_M**2) - SMOOTH_EPS_M
+            losses["smooth"] = s.w_smooth * charb.mean()
+        if it >= sil_start and s.w_silhouette > 0:
+            ndc = _project(out.vertices, log_scale, offset, rotation)
+            sil = torch.stack([renderer.silhouette(ndc[i]) for i in range(n)])
+            # normalised by the mask's area: about 1 - IoU, whatever the image size
+            area = masks.sum((1, 2)).clamp(min=1.0)
+            outside = (sil * (1 - masks)).sum((1, 2)) / area
+            uncovered = ((1 - sil) * masks).sum((1, 2)) / area
+            losses["silhouette"] = s.w_silhouette * (
+                outside + SILHOUETTE_INSIDE_WEIGHT * uncovered).mean()
+        total = sum(losses.values())
+        total.backward()
+        if it < bones_end:  # camera is meaningless before the image terms join
+            log_scale.grad, offset.grad = None, None
+        opt.step()
+        with torch.no_grad():  # projection onto the bounds
+            shape.clamp_(0.0, 1.0)
+            pose.copy_(torch.maximum(torch.minimum(pose, pose_hi), pose_lo))
+
+    return _results(body, observations, shape, orient, pose, log_scale, offset, rotation,
+                    {k: float(v.detach()) for k, v in losses.items()}, size, video)
+
+
+def _resize_mask(mask: np.ndarray, size: int) -> np.ndarray:
+    import cv2
+
+    m = np.asarray(mask, dtype=np.float32)
+    return cv2.resize(m, (size, size), interpolation=cv2.INTER_AREA)
+
+
+def _initial_camera(kp_body: torch.Tensor, kp_obs: torch.Tensor, w: torch.Tensor,
+                    rotation: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-frame log-scale and NDC offset matching the body's keypoints to the landmarks'
+    weighted centroid and spread (a weighted 2D similarity without rotation)."""
+    xy_body = (kp_body @ rotation.T)[..., :2]
+    obs_ndc = torch.stack([kp_obs[..., 0] * 2 / size - 1, 1 - kp_obs[..., 1] * 2 / size], -1)
+    wn = w / w.sum(1, keepdim=True).clamp(min=1e-6)
+    cb = (wn[..., None] * xy_body).sum(1)
+    co = (wn[..., None] * obs_ndc).sum(1)
+    sb = ((wn * (xy_body - cb[:, None]).square().sum(-1)).sum(1)).sqrt()
+    so = ((wn * (obs_ndc - co[:, None]).square().sum(-1)).sum(1)).sqrt()
+    scale = (so / sb.clamp(min=1e-6)).clamp(min=1e-3)
+    return torch.log(scale), co - scale[:, None] * cb
+
+
+def _results(body, observations, shape, orient, pose, log_scale, offset, rotation, losses,
+             size, video) -> list[FitResult]:
+    from icon.body import BodyParams
+
+    n = len(observations)
+    results = []
+    with torch.no_grad():
+        p = BodyParams(shape=shape.expand(n, -1).detach(), global_orient=orient.detach(),
+                       body_pose=pose.detach(), transl=torch.zeros(n, 3, dtype=body.dtype))
+        kp = body.keypoints(body(p), "mediapipe33")
+        px = _to_px(_project(kp, log_scale, offset, rotation)[..., :2], size).numpy()
+    for i, o in enumerate(observations):
+        err = np.linalg.norm(px[i] - o.keypoints_px, axis=1)
+        visible = o.visibility > 0.5
+        median = float(np.median(err[visible])) if visible.any() else float("nan")
+        finite = all(math.isfinite(v) for v in losses.values()) and math.isfinite(median)
+        ok = finite and median <= DIVERGED_FRACTION * size
+        reason = None if ok else (
+            "diverged: non-finite loss" if not finite else
+            f"diverged: median keypoint error {median:.1f} px > {DIVERGED_FRACTION * size:.0f} px")
+        scale = float(torch.exp(log_scale[i].detach()))
+        camera = OrthoCamera(rotation=FRONT_VIEW.copy(), scale=scale,
+                             translation=np.array([*offset[i].detach().numpy(), 0.0]),
+                             image_size=size)
+        one = slice(i, i + 1)
+        params_i = BodyParams(shape=p.shape[one].clone(), global_orient=p.global_orient[one],
+                              body_pose=p.body_pose[one], transl=p.transl[one])
+        results.append(FitResult(params=params_i, camera=camera,
+                                 losses=dict(losses, keypoint_median_px=median, video=video),
+                                 ok=ok, reason=reason))
+    return results

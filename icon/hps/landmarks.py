@@ -1,0 +1,223 @@
+"""MediaPipe Pose's 33 landmarks of a person image, and the fitting observation built on them.
+
+Two sets of coordinates come back per landmark (names and order: :data:`MEDIAPIPE33`):
+
+- **2D**, in the pixel convention of :mod:`icon.stages.segment`: x (u) to the right and
+  y (v) down, in pixels of the image given; pixel ``(u, v)`` covers ``[u, u+1) x [v, v+1)``
+  and its centre is ``(u + 0.5, v + 0.5)``. MediaPipe reports x, y normalised by the image
+  width and height (0 at the left/top edge, 1 at the right/bottom edge), so
+  ``u = x * W`` and ``v = y * H``.
+- **world**, in MediaPipe's own metric frame (:data:`WORLD_FRAME`): metres, origin at the
+  midpoint of the hips, x towards the image's right, y down, z AWAY from the camera
+  (a landmark with smaller z is closer to the viewer). Verified on the anny body turned
+  by a known yaw (``tests/hps/test_landmarks.py``): the hand turned towards the camera
+  gets the smaller z. It is a camera-aligned frame, not the body frame: map it to the
+  camera frame of :mod:`icon.render.camera` (x right, y up, z towards the viewer) by
+  flipping y and z (``icon.hps.fit.MP_WORLD_TO_CAMERA``).
+
+``visibility`` is MediaPipe's probability in [0, 1] that the landmark is visible (not
+occluded, inside the image). ``presence`` (probability that it is inside the image) is
+part of MediaPipe's landmark message, but the legacy ``mp.solutions`` graph bundled here
+never fills it: it is NaN (``null`` in JSON) wherever MediaPipe leaves it unset.
+
+Only ``model_complexity=1`` works offline (its model is bundled with the wheel); see
+:func:`create_pose`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from icon.body.keypoints import MEDIAPIPE33, mirror_name
+
+if TYPE_CHECKING:
+    from icon.hps.fit import Observation
+
+#: Number of MediaPipe Pose landmarks.
+NUM_LANDMARKS = len(MEDIAPIPE33)
+#: MediaPipe Pose model complexity; 1 is the only model bundled with the wheel.
+POSE_MODEL_COMPLEXITY = 1
+#: A crop's alpha above this value (0..255) is the person (the segment stage writes 0/255).
+MASK_ALPHA_THRESHOLD = 127
+#: Human-readable statement of the world-landmark frame, copied into landmark files.
+WORLD_FRAME = ("MediaPipe world landmarks: metres, origin at the hip midpoint, x to the "
+               "image right, y down, z away from the camera (smaller z = closer)")
+#: Human-readable statement of the 2D pixel convention (that of icon.stages.segment).
+PIXEL_CONVENTION = ("x right, y down, pixels of the crop; pixel (u, v) covers "
+                    "[u, u+1) x [v, v+1), centre (u+0.5, v+0.5); u = x_norm * W, v = y_norm * H")
+
+
+def _array(value: Any, shape: tuple[int, ...], name: str, where: str) -> np.ndarray:
+    """``value`` as a float64 array of exactly ``shape``, or a ValueError naming it."""
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: {name} is not numeric ({exc})") from None
+    if array.shape != shape:
+        raise ValueError(f"{where}: {name} has shape {array.shape}, expected {shape}")
+    return array
+
+
+@dataclasses.dataclass
+class Landmarks:
+    """MediaPipe Pose's landmarks of one image (see the module docstring for frames).
+
+    Attributes:
+        keypoints_px: (33, 2) float64, x, y in pixels of the image (u right, v down).
+        visibility: (33,) float64 in [0, 1].
+        presence: (33,) float64 in [0, 1], NaN where MediaPipe does not report it.
+        world: (33, 3) float64, metres, MediaPipe's world frame (:data:`WORLD_FRAME`),
+            or None if MediaPipe gave no world landmarks.
+    """
+
+    keypoints_px: np.ndarray
+    visibility: np.ndarray
+    presence: np.ndarray
+    world: np.ndarray | None
+
+    def __post_init__(self) -> None:
+        n = NUM_LANDMARKS
+        self.keypoints_px = _array(self.keypoints_px, (n, 2), "keypoints_px", "Landmarks")
+        self.visibility = _array(self.visibility, (n,), "visibility", "Landmarks")
+        self.presence = _array(self.presence, (n,), "presence", "Landmarks")
+        if self.world is not None:
+            self.world = _array(self.world, (n, 3), "world", "Landmarks")
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain lists for JSON: ``keypoints_px`` [[u, v]] * 33, ``visibility`` [33],
+        ``presence`` [33] (null where unreported), ``world`` [[x, y, z]] * 33 or null."""
+        return {
+            "keypoints_px": self.keypoints_px.tolist(),
+            "visibility": self.visibility.tolist(),
+            "presence": [None if math.isnan(p) else p for p in self.presence.tolist()],
+            "world": None if self.world is None else self.world.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, where: str = "landmarks") -> Landmarks:
+        """Inverse of :meth:`as_dict`; errors name ``where`` (e.g. the file and frame)."""
+        if not isinstance(data, Mapping):
+            raise ValueError(f"{where}: expected a mapping of landmark arrays, "
+                             f"got {type(data).__name__}")
+        missing = [k for k in ("keypoints_px", "visibility") if k not in data]
+        if missing:
+            raise ValueError(f"{where}: missing {', '.join(missing)}")
+        n = NUM_LANDMARKS
+        presence = data.get("presence")
+        if presence is None:
+            presence = [None] * n
+        if not isinstance(presence, list | tuple | np.ndarray) or len(presence) != n:
+            raise ValueError(f"{where}: presence must be a list of {n} values")
+        presence = [math.nan if p is None else p for p in presence]
+        world = data.get("world")
+        return cls(
+            keypoints_px=_array(data["keypoints_px"], (n, 2), "keypoints_px", where),
+            visibility=_array(data["visibility"], (n,), "visibility", where),
+            presence=_array(presence, (n,), "presence", where),
+            world=None if world is None else _array(world, (n, 3), "world", where),
+        )
+
+
+#: landmark index of each landmark's mirror image (left <-> right)
+_MIRROR_INDEX = np.array([MEDIAPIPE33.index(mirror_name(n)) for n in MEDIAPIPE33])
+#: mirroring the image negates MediaPipe's world x
+_MIRROR_X = np.array([-1.0, 1.0, 1.0])
+
+
+def create_pose() -> Any:
+    """A MediaPipe Pose for still images (complexity 1, no segmentation).
+
+    Create one per subject and reuse it for all its frames (the first ``process`` call
+    loads the graph, ~0.2 s); use it as a context manager, or call ``close()``.
+    """
+    import mediapipe as mp
+
+    return mp.solutions.pose.Pose(static_image_mode=True,
+                                  model_complexity=POSE_MODEL_COMPLEXITY,
+                                  enable_segmentation=False)
+
+
+def detect_landmarks(rgb: np.ndarray, pose: Any = None, *,
+                     mirror_average: bool = True) -> Landmarks | None:
+    """MediaPipe Pose's landmarks of the person in an RGB image.
+
+    Args:
+        rgb: (H, W, 3) uint8 RGB (e.g. the RGB of a segment crop).
+        pose: a MediaPipe Pose from :func:`create_pose` (reused across frames); None
+            creates and closes one for this call.
+        mirror_average: also run on the mirrored image and average its world landmarks
+            (mirrored back, left and right swapped) with the direct ones. MediaPipe's depth
+            errors on the two are largely independent: on the project's synthetic test
+            renders this cut its 3D error (PA-MPJPE, COCO-17) from 59 to 56 mm on
+            training-like poses and from 96 to 82 mm on held-out ones, for a second
+            MediaPipe call (~45 ms). The 2D landmarks are the direct ones.
+
+    Returns:
+        The landmarks (2D in pixels of ``rgb``; see the module docstring), or None if
+        MediaPipe found no person.
+    """
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise ValueError(f"rgb must be (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
+    if pose is None:
+        with create_pose() as own:
+            return detect_landmarks(rgb, own, mirror_average=mirror_average)
+    height, width = rgb.shape[:2]
+    result = pose.process(np.ascontiguousarray(rgb))
+    if result.pose_landmarks is None:
+        return None
+    marks = result.pose_landmarks.landmark
+    if len(marks) != NUM_LANDMARKS:
+        raise RuntimeError(f"MediaPipe returned {len(marks)} landmarks, expected "
+                           f"{NUM_LANDMARKS}")
+    world = None
+    if result.pose_world_landmarks is not None:
+        world = np.array([[w.x, w.y, w.z] for w in result.pose_world_landmarks.landmark])
+        if mirror_average:
+            mirrored = pose.process(np.ascontiguousarray(rgb[:, ::-1]))
+            if mirrored.pose_world_landmarks is not None:
+                m = np.array([[w.x, w.y, w.z] for w in mirrored.pose_world_landmarks.landmark])
+                world = 0.5 * (world + m[_MIRROR_INDEX] * _MIRROR_X)
+    return Landmarks(
+        keypoints_px=[[m.x * width, m.y * height] for m in marks],
+        visibility=[m.visibility for m in marks],
+        presence=[m.presence if m.HasField("presence") else math.nan for m in marks],
+        world=world,
+    )
+
+
+def mask_from_alpha(alpha: np.ndarray) -> np.ndarray:
+    """(H, W) bool person mask from a crop's (H, W) uint8 alpha (``> MASK_ALPHA_THRESHOLD``)."""
+    alpha = np.asarray(alpha)
+    if alpha.ndim != 2:
+        raise ValueError(f"alpha must be (H, W), got {alpha.shape}")
+    return alpha > MASK_ALPHA_THRESHOLD
+
+
+def observation_from(landmarks: Landmarks, mask: np.ndarray) -> Observation:
+    """The fitting core's observation of one crop.
+
+    Args:
+        landmarks: detected on the crop (2D in crop pixels).
+        mask: (size, size) bool person mask of the crop (see :func:`mask_from_alpha`).
+
+    Returns:
+        :class:`icon.hps.fit.Observation` with copies of the arrays.
+    """
+    from icon.hps.fit import Observation
+
+    mask = np.asarray(mask)
+    if mask.ndim != 2 or mask.shape[0] != mask.shape[1]:
+        raise ValueError(f"mask must be a square (size, size) array, got {mask.shape}")
+    return Observation(
+        keypoints_px=landmarks.keypoints_px.copy(),
+        visibility=landmarks.visibility.copy(),
+        world=None if landmarks.world is None else landmarks.world.copy(),
+        mask=mask.astype(bool),
+        size=int(mask.shape[0]),
+    )

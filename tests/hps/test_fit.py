@@ -1,0 +1,122 @@
+"""Body fitting: orientation from 3D landmarks, convergence, shared shape, divergence."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from icon.bench.hps import procrustes_align
+from icon.body import BodyParams
+from icon.hps.fit import (
+    MP_WORLD_TO_CAMERA,
+    FitSettings,
+    Observation,
+    fit_frames,
+    initial_orientation,
+)
+from icon.render.camera import FRONT_VIEW, OrthoCamera
+from icon.render.raycast import RayCaster
+
+SIZE = 256
+
+
+def _observe(body, params: BodyParams, camera: OrthoCamera) -> tuple[Observation, np.ndarray]:
+    """An exact observation of a body: its own keypoints, 3D landmarks and mask."""
+    with torch.no_grad():
+        out = body(params)
+    kp = body.keypoints(out, "mediapipe33")[0].numpy().astype(np.float64)
+    px = camera.to_pixels(kp)
+    cam = kp @ camera.rotation.T
+    hips = 0.5 * (cam[23] + cam[24])
+    world = (cam - hips) @ MP_WORLD_TO_CAMERA  # camera frame -> MediaPipe's frame
+    mask = RayCaster(out.vertices[0].numpy(), body.faces.numpy(), size=SIZE).render(
+        "front", camera).mask
+    coco = body.keypoints(out, "coco17")[0].numpy() @ camera.rotation.T
+    return Observation(px, np.ones(33), world, mask, SIZE), coco
+
+
+def _camera_for(body, params):
+    with torch.no_grad():
+        v = body(params).vertices[0].numpy()
+    return OrthoCamera.fit(v, image_size=SIZE)
+
+
+def _pose(body, yaw=0.3):
+    from icon.body.anny_body import example_params
+
+    p = example_params(body)
+    p.global_orient[0] = torch.tensor([0.0, 0.0, yaw])
+    return p
+
+
+def test_initial_orientation_from_world_landmarks(body):
+    for yaw in (-1.2, 0.0, 0.7, 2.5):
+        p = body.default_params(1)
+        p.global_orient[0, 2] = yaw
+        obs, _ = _observe(body, p, OrthoCamera(image_size=SIZE, scale=0.9))
+        est = torch.tensor(initial_orientation(obs))
+        import roma
+
+        diff = roma.rotvec_to_rotmat(est).T @ roma.rotvec_to_rotmat(p.global_orient[0].double())
+        angle = math.degrees(roma.rotmat_to_rotvec(diff).norm())
+        assert angle < 10.0, (yaw, angle)
+
+
+def test_fit_converges_on_a_rendered_body(body):
+    truth = _pose(body)
+    camera = _camera_for(body, truth)
+    obs, coco_true = _observe(body, truth, camera)
+    (res,) = fit_frames(body, [obs], video=False,
+                        settings=FitSettings(iterations=100, silhouette_size=128))
+    assert res.ok, res.reason
+    with torch.no_grad():
+        out = body(res.params)
+    coco_fit = body.keypoints(out, "coco17")[0].numpy() @ res.camera.rotation.T
+    err_mm = np.linalg.norm(procrustes_align(coco_fit, coco_true) - coco_true, axis=1).mean() * 1e3
+    assert err_mm < 30.0
+    with torch.no_grad():
+        start = body.keypoints(body(body.default_params(1)), "coco17")[0].numpy() @ FRONT_VIEW.T
+    start_mm = np.linalg.norm(procrustes_align(start, coco_true) - coco_true, axis=1).mean() * 1e3
+    assert err_mm < 0.5 * start_mm  # it moved from the rest pose towards the answer
+    sil = RayCaster(out.vertices[0].numpy(), body.faces.numpy(), size=SIZE).render(
+        "front", res.camera).mask
+    assert (sil & obs.mask).sum() / (sil | obs.mask).sum() > 0.85
+    assert res.losses["keypoint_median_px"] < 4.0
+
+
+def test_video_fit_shares_one_shape(body):
+    shape = torch.tensor([[0.2, 0.6, 0.5, 0.85, 0.7, 0.5]])
+    observations = []
+    for yaw, arm in ((0.0, 0.0), (0.3, -0.6), (0.6, -1.1)):
+        p = body.default_params(1)
+        p.shape = shape.clone()
+        p.global_orient[0, 2] = yaw
+        p.body_pose[0, body.joint_names.index("upperarm01.L"), 1] = arm
+        observations.append(_observe(body, p, _camera_for(body, p))[0])
+    results = fit_frames(body, observations, video=True,
+                         settings=FitSettings(iterations=150, silhouette_size=128))
+    shapes = torch.cat([r.params.shape for r in results])
+    assert torch.equal(shapes, shapes[:1].expand_as(shapes))
+    # the heavy, tall body's weight is recovered better than the default guess
+    assert abs(shapes[0, 3] - shape[0, 3]) < abs(0.5 - shape[0, 3])
+    assert all(r.ok for r in results)
+
+
+def test_divergence_is_reported(body):
+    truth = body.default_params(1)
+    obs, _ = _observe(body, truth, _camera_for(body, truth))
+    rng = np.random.default_rng(0)
+    obs.keypoints_px = rng.uniform(0, SIZE, size=(33, 2))  # landmarks that fit no body
+    (res,) = fit_frames(body, [obs], video=False,
+                        settings=FitSettings(iterations=20, silhouette_size=64))
+    assert not res.ok and "diverged" in res.reason
+
+
+def test_observations_must_share_a_size(body):
+    a, _ = _observe(body, body.default_params(1), OrthoCamera(image_size=SIZE, scale=0.9))
+    b = Observation(a.keypoints_px, a.visibility, a.world, a.mask[:128, :128], 128)
+    with pytest.raises(ValueError, match="share one crop size"):
+        fit_frames(body, [a, b], video=False)
