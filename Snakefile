@@ -15,6 +15,7 @@ include: "workflow/rules/segment.smk"
 include: "workflow/rules/landmarks.smk"
 include: "workflow/rules/fit_body.smk"
 include: "workflow/rules/synth.smk"
+include: "workflow/rules/train.smk"
 
 
 rule all:

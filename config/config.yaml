@@ -38,3 +38,11 @@ synth:
   views: 12          # yaw angles per subject
   size: 512          # pixels
   resolution: 256    # ground-truth mesh grid
+
+# Training the implicit function (`snakemake train_implicit`) on synth train/val.
+train_implicit:
+  steps: 3000
+  batch_size: 8192
+  lr: 0.001
+  seed: 0
+  use_body_normal: true

@@ -120,6 +120,16 @@ def _cmd_setup_cache(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train_implicit(args: argparse.Namespace) -> int:
+    train_settings = _import("icon.implicit.train", "TrainSettings")
+    train = _import("icon.implicit.train", "train_implicit")
+    settings = train_settings(steps=args.steps, batch_size=args.batch_size, lr=args.lr,
+                              seed=args.seed, use_body_normal=not args.no_body_normal)
+    path = train(args.train, args.val, args.out_dir, settings)
+    print(path)
+    return 0
+
+
 def _cmd_demo_input(args: argparse.Namespace) -> int:
     make_demo_video = _import("icon.stages.demo", "make_demo_video")
     out_dir = Path(args.out_dir)
@@ -170,6 +180,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="arguments passed on to snakemake (e.g. --dry-run)")
 
     add("setup-cache", _cmd_setup_cache, "build the body-model cache once")
+
+    p = add("train-implicit", _cmd_train_implicit,
+            "train (or resume) the implicit function on synth shards")
+    p.add_argument("--train", type=Path, nargs="+", required=True, help="training shards")
+    p.add_argument("--val", type=Path, nargs="+", required=True, help="validation shards")
+    p.add_argument("--out-dir", type=Path, required=True, help="checkpoint/log folder")
+    p.add_argument("--steps", type=int, default=3000)
+    p.add_argument("--batch-size", type=int, default=8192)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-body-normal", action="store_true",
+                   help='the paper\'s "w/o F_n^b" ablation')
 
     p = add("demo-input", _cmd_demo_input, f"render a demo video OUT_DIR/{DEMO_VIDEO_NAME}")
     p.add_argument("out_dir", type=Path)

@@ -20,6 +20,8 @@ EXPECTED_DEFAULTS = {
             "w_shape_prior": 0.01, "w_smooth": 0.1},
     "synth": {"seed": 0, "shards": {"train": 2, "val": 1, "test-fp": 1, "test-nfp": 1},
               "subjects_per_shard": 4, "views": 12, "size": 512, "resolution": 256},
+    "train_implicit": {"steps": 3000, "batch_size": 8192, "lr": 0.001, "seed": 0,
+                       "use_body_normal": True},
 }
 
 
@@ -66,7 +68,7 @@ def test_unknown_nested_key_is_named_with_allowed_keys() -> None:
 def test_unknown_top_level_key() -> None:
     assert error_of({"threads": 4}).startswith(
         "config key 'threads' is not allowed "
-        "(allowed keys: input_dir, frames, segment, hps, synth)")
+        "(allowed keys: input_dir, frames, segment, hps, synth, train_implicit)")
 
 
 @pytest.mark.parametrize("cfg, message", [

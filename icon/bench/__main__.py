@@ -1,4 +1,4 @@
-"""``python -m icon.bench {render,synth,hps}``: the last line printed is one JSON object."""
+"""``python -m icon.bench NAME`` (render, synth, hps, implicit): the last line is JSON."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import inspect
 import json
 import sys
 
-BENCHES = {"render": "icon.bench.render", "synth": "icon.bench.synth", "hps": "icon.bench.hps"}
+BENCHES = {"render": "icon.bench.render", "synth": "icon.bench.synth", "hps": "icon.bench.hps",
+           "implicit": "icon.bench.implicit"}
 
 
 def main(argv: list[str] | None = None) -> int:

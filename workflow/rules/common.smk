@@ -141,3 +141,9 @@ def synth_targets(wildcards):
     """The manifest of every split with at least one shard (target `synth`)."""
     splits = [s for s, n in config["synth"]["shards"].items() if n > 0]
     return expand("results/synth/{split}/manifest.json", split=splits)
+
+
+def synth_split_shards(split):
+    """All shard files of a synth split, as configured (input of the training rules)."""
+    return expand("results/synth/{split}/shard_{shard}.zip", split=split,
+                  shard=_synth_shard_ids(split))

@@ -201,3 +201,20 @@ properties:
         type: integer
         minimum: 64
         default: 256
+
+  train_implicit:
+    description: >
+      Training the implicit function (target `train_implicit`) on the synth splits
+      train (training) and val (validation).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      steps: {type: integer, minimum: 1, default: 3000, description: Optimiser steps.}
+      batch_size: {type: integer, minimum: 1, default: 8192, description: Points per step.}
+      lr: {type: number, exclusiveMinimum: 0, default: 0.001, description: Initial Adam learning rate.}
+      seed: {type: integer, minimum: 0, default: 0, description: Seed of initialisation and batches.}
+      use_body_normal:
+        type: boolean
+        default: true
+        description: Use the body-normal feature F_n^b (false is the paper's "w/o F_n^b" ablation).

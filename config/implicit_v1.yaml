@@ -1,0 +1,15 @@
+# The data and training settings that produced icon/implicit/weights/implicit.pt:
+#   snakemake synth train_implicit --configfile config/config.yaml config/implicit_v1.yaml
+synth:
+  seed: 0
+  shards: {train: 6, val: 1, test-fp: 0, test-nfp: 0}
+  subjects_per_shard: 4
+  views: 4
+  size: 512
+  resolution: 256
+train_implicit:
+  steps: 3000
+  batch_size: 8192
+  lr: 0.001
+  seed: 0
+  use_body_normal: true

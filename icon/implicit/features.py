@@ -1,0 +1,126 @@
+"""ICON's local features of a query point, for millions of points at once.
+
+For a query point P (body frame, metres) and one view (camera, clothed normal maps), the
+feature is F_P = [F_s, F_n^b, F_n^c] (7 numbers):
+
+- F_s: the signed distance from P to the closest body point P^b (metres times
+  :data:`SDF_SCALE`, negative inside the body);
+- F_n^b: the body's normal at P^b (barycentric interpolation of the vertex normals),
+  in the camera frame;
+- F_n^c: the clothed normal sampled (bilinearly) at P's projection from the FRONT
+  normal map if P^b is visible from the camera, else from the BACK map, camera frame.
+
+None of them depends on the body's global pose, which is why the implicit function
+generalises to unseen poses. Visibility of P^b is a depth test against the body's own
+front depth map (P^b is visible when it is no more than :data:`VISIBILITY_EPS_NDC` behind
+the front-most body surface at its pixel): continuous in P and independent of the
+renderer's pixel-sized faces.
+
+The ablation "w/o F_n^b" of the paper zeroes the three body-normal channels.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from icon.geometry.mesh import vertex_normals_np
+from icon.geometry.query import MeshQuery
+from icon.render.camera import OrthoCamera, decode_normals
+
+#: F_s is the signed distance in metres times this (about unit scale near the surface)
+SDF_SCALE = 10.0
+#: P^b counts as visible when at most this far (NDC z) behind the front depth map
+VISIBILITY_EPS_NDC = 0.01
+#: depth of background pixels (NDC z far behind any body)
+_NO_DEPTH = -10.0
+FEATURE_NAMES = ("sdf", "nb_x", "nb_y", "nb_z", "nc_x", "nc_y", "nc_z")
+NUM_FEATURES = len(FEATURE_NAMES)
+
+
+@dataclasses.dataclass
+class View:
+    """One image of a person: its camera and clothed normal maps (camera frame).
+
+    Attributes:
+        camera: body frame -> NDC.
+        normal_front: (H, W, 3) float32 unit normals (0 on background), front map.
+        normal_back: (H, W, 3) float32 back map, pixel-aligned with the front.
+    """
+
+    camera: OrthoCamera
+    normal_front: np.ndarray
+    normal_back: np.ndarray
+
+    @classmethod
+    def from_encoded(cls, camera: OrthoCamera, front_rgb: np.ndarray,
+                     back_rgb: np.ndarray) -> View:
+        """From 8-bit encoded normal maps (see :func:`icon.render.camera.encode_normals`)."""
+        return cls(camera, decode_normals(front_rgb)[0], decode_normals(back_rgb)[0])
+
+
+def bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Sample (H, W, C) at continuous pixel coordinates uv (N, 2) (u right, v down; pixel
+    centres at +0.5), clamping at the border."""
+    h, w = image.shape[:2]
+    x = np.clip(uv[:, 0] - 0.5, 0.0, w - 1.0)
+    y = np.clip(uv[:, 1] - 0.5, 0.0, h - 1.0)
+    x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    top = image[y0, x0] * (1 - fx) + image[y0, x1] * fx
+    bottom = image[y1, x0] * (1 - fx) + image[y1, x1] * fx
+    return (top * (1 - fy) + bottom * fy).astype(np.float32)
+
+
+class BodyFeatures:
+    """Feature extractor for one posed body (reused for every view and batch of points).
+
+    Args:
+        vertices: (V, 3) posed body, body frame, metres.
+        faces: (F, 3) int.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        self.vertices = np.asarray(vertices, dtype=np.float64)
+        self.faces = np.asarray(faces, dtype=np.int64)
+        self.query = MeshQuery(self.vertices, self.faces)
+        self.normals = vertex_normals_np(self.vertices, self.faces).astype(np.float32)
+        self._depth: dict[int, np.ndarray] = {}
+
+    def _front_depth(self, camera: OrthoCamera) -> np.ndarray:
+        from icon.render.raycast import RayCaster
+
+        key = id(camera)
+        if key not in self._depth:
+            maps = RayCaster(self.vertices, self.faces, size=camera.image_size).render(
+                "front", camera)
+            self._depth = {key: np.where(maps.mask, maps.depth, _NO_DEPTH).astype(np.float32)}
+        return self._depth[key]
+
+    def __call__(self, points: np.ndarray, view: View, use_body_normal: bool = True,
+                 return_visibility: bool = False):
+        """(N, 7) float32 features of (N, 3) body-frame points in ``view``."""
+        points = np.asarray(points, dtype=np.float32)
+        return self.from_closest(points, self.query.closest(points, sign=True), view,
+                                 use_body_normal, return_visibility)
+
+    def from_closest(self, points: np.ndarray, cp, view: View, use_body_normal: bool = True,
+                     return_visibility: bool = False):
+        """Features from precomputed closest points (they do not depend on the view)."""
+        sdf = cp.signed_distance * SDF_SCALE
+        camera = view.camera
+        nb = camera.rotate_normals(cp.interpolate(self.normals))
+        nb /= np.maximum(np.linalg.norm(nb, axis=1, keepdims=True), 1e-9)
+        pb_ndc = camera.to_ndc(cp.points.astype(np.float64))
+        pb_uv = camera.to_pixels(cp.points.astype(np.float64))
+        front_z = bilinear(self._front_depth(camera)[..., None], pb_uv)[:, 0]
+        visible = pb_ndc[:, 2] >= front_z - VISIBILITY_EPS_NDC
+        uv = camera.to_pixels(points.astype(np.float64))
+        nc = np.where(visible[:, None], bilinear(view.normal_front, uv),
+                      bilinear(view.normal_back, uv))
+        if not use_body_normal:
+            nb = np.zeros_like(nb)
+        feats = np.concatenate([sdf[:, None], nb, nc], axis=1).astype(np.float32)
+        return (feats, visible) if return_visibility else feats

@@ -1,0 +1,36 @@
+"""The implicit function: an MLP from ICON's 7-d local feature to occupancy.
+
+As in the paper: 7 -> 512 -> 256 -> 128 -> 1, with the input feature concatenated again
+to the input of every inner layer, LeakyReLU activations and a sigmoid output
+(occupancy in [0, 1], the surface at 0.5). About 170 k multiply-adds per point.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from icon.implicit.features import NUM_FEATURES
+
+WIDTHS = (512, 256, 128)
+
+
+class ImplicitMLP(nn.Module):
+    """Occupancy from (N, 7) features; see the module docstring."""
+
+    def __init__(self, in_dim: int = NUM_FEATURES, widths: tuple[int, ...] = WIDTHS):
+        super().__init__()
+        self.in_dim = in_dim
+        self.widths = tuple(widths)
+        dims = [in_dim, *widths]
+        self.layers = nn.ModuleList(
+            nn.Linear(dims[i] + (in_dim if i > 0 else 0), dims[i + 1]) for i in range(len(widths)))
+        self.out = nn.Linear(widths[-1] + in_dim, 1)
+        self.act = nn.LeakyReLU(0.1)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """(N, 7) -> (N,) occupancy in [0, 1]."""
+        h = features
+        for i, layer in enumerate(self.layers):
+            h = self.act(layer(h if i == 0 else torch.cat([h, features], dim=-1)))
+        return torch.sigmoid(self.out(torch.cat([h, features], dim=-1))).squeeze(-1)

@@ -1,0 +1,79 @@
+"""Per-frame implicit reconstruction: features -> implicit function -> surface.
+
+The clothed surface is the 0.5 level set of the implicit function evaluated on ICON's
+local features of the body and one view's clothed normal maps, localised coarse-to-fine
+(:func:`icon.implicit.surface.extract_surface`) over the cube around the body grown by
+``margin_m``, and returned in the body frame.
+
+Two facts of the setting bound the field, and are applied before the network's answer:
+a point that projects outside the person's mask in the view is outside the person (the
+visual hull of one view; the mask is the clothed normal map's foreground), and a point
+further than ``margin_m`` from the body is outside (clothes do not reach further). Only
+the largest connected piece of the surface is kept.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from icon.implicit.features import SDF_SCALE, BodyFeatures, View, bilinear
+from icon.implicit.surface import SurfaceResult, extract_surface
+
+#: how far clothes may reach from the body (metres): the extraction box margin
+DEFAULT_MARGIN_M = 0.15
+
+
+def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: View, *,
+                resolution: int = 256, margin_m: float = DEFAULT_MARGIN_M,
+                use_body_normal: bool = True, batch_size: int = 2**18) -> SurfaceResult:
+    """Mesh the clothed person of one view.
+
+    Args:
+        model: an :class:`~icon.implicit.model.ImplicitMLP`.
+        body_vertices: (V, 3) posed body, body frame, metres; body_faces: (F, 3).
+        view: camera and clothed normal maps.
+        resolution: final grid resolution over the cube (a multiple of 8 times 2^k).
+    """
+    features = BodyFeatures(body_vertices, body_faces)
+    device = next(model.parameters()).device
+
+    mask = (np.abs(view.normal_front).sum(-1) > 0).astype(np.float32)[..., None]
+
+    def field(points: np.ndarray) -> np.ndarray:
+        f = features(points, view, use_body_normal=use_body_normal)
+        with torch.no_grad():
+            occ = model(torch.from_numpy(f).to(device)).cpu().numpy()
+        in_hull = bilinear(mask, view.camera.to_pixels(points.astype(np.float64)))[:, 0] > 0.5
+        near = f[:, 0] / SDF_SCALE < margin_m
+        return np.where(in_hull & near, occ, 0.0).astype(np.float32)
+
+    lo = np.asarray(body_vertices).min(0) - margin_m
+    hi = np.asarray(body_vertices).max(0) + margin_m
+    centre, half = (lo + hi) / 2, (hi - lo).max() / 2
+    result = extract_surface(field, centre - half, centre + half, resolution=resolution,
+                             coarse_resolution=resolution // 8, level=0.5, inside="above",
+                             batch_size=batch_size)
+    return largest_component(result)
+
+
+def largest_component(result: SurfaceResult) -> SurfaceResult:
+    """The surface's connected piece with the most faces (vertices re-indexed)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = result.faces
+    if len(f) == 0:
+        return result
+    n = len(result.vertices)
+    edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]]])
+    graph = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    face_label = label[f[:, 0]]
+    keep = face_label == np.bincount(face_label).argmax()
+    used = np.unique(f[keep])
+    remap = np.full(n, -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    import dataclasses
+
+    return dataclasses.replace(result, vertices=result.vertices[used], faces=remap[f[keep]])

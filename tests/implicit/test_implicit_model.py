@@ -1,0 +1,49 @@
+"""The implicit MLP, its training loop, checkpoints and loading."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from icon.implicit.model import WIDTHS, ImplicitMLP
+
+
+def test_architecture():
+    model = ImplicitMLP()
+    assert [layer.in_features for layer in model.layers] == [7, WIDTHS[0] + 7, WIDTHS[1] + 7]
+    assert model.out.in_features == WIDTHS[2] + 7
+    occ = model(torch.randn(11, 7))
+    assert occ.shape == (11,) and (occ >= 0).all() and (occ <= 1).all()
+
+
+def test_training_resumes_and_loads(body, tmp_path):
+    from icon.implicit.train import TrainSettings, load_implicit, train_implicit
+    from icon.synth.generate import SynthSettings, generate_shard
+
+    tiny = SynthSettings(size=64, views=2, resolution=64, occ_near=1500, occ_uniform=500)
+    shard = generate_shard(tmp_path / "train.zip", split="train", shard=0,
+                           subjects_per_shard=1, seed=2, settings=tiny, body=body)
+    val = generate_shard(tmp_path / "val.zip", split="val", shard=0, subjects_per_shard=1,
+                         seed=2, settings=tiny, body=body)
+    out = tmp_path / "run"
+    settings = TrainSettings(steps=150, batch_size=1024, val_every=50)
+    ckpt = train_implicit([shard], [val], out, settings)
+    history = torch.load(ckpt, weights_only=False)["history"]
+    assert [h["step"] for h in history] == [50, 100, 150]
+    assert history[-1]["val_mse"] < history[0]["val_mse"]  # it learns
+    assert history[-1]["val_iou"] > 0.3
+    assert (out / "loss.png").is_file()
+    # resuming from the last checkpoint continues to the new step count
+    train_implicit([shard], [val], out, TrainSettings(steps=200, batch_size=1024, val_every=50))
+    assert torch.load(ckpt, weights_only=False)["step"] == 200
+    model = load_implicit(ckpt)
+    assert isinstance(model, ImplicitMLP) and not model.training
+    bad = torch.load(ckpt, weights_only=False)
+    bad["widths"] = [8, 8, 8]
+    torch.save(bad, tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match="does not match"):
+        load_implicit(tmp_path / "bad.pt")
+    with pytest.raises(FileNotFoundError, match="train one"):
+        load_implicit(tmp_path / "missing.pt")
+    assert np.isfinite(history[-1]["val_mse"])
