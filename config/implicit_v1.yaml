@@ -2,13 +2,13 @@
 #   snakemake synth train_implicit --configfile config/config.yaml config/implicit_v1.yaml
 synth:
   seed: 0
-  shards: {train: 6, val: 1, test-fp: 0, test-nfp: 0}
+  shards: {train: 16, val: 1, test-fp: 0, test-nfp: 0}
   subjects_per_shard: 4
   views: 4
   size: 512
   resolution: 256
 train_implicit:
-  steps: 3000
+  steps: 6000
   batch_size: 8192
   lr: 0.001
   seed: 0
