@@ -160,10 +160,14 @@ def _to_px(ndc_xy: torch.Tensor, size: int) -> torch.Tensor:
     return torch.stack([(ndc_xy[..., 0] + 1) * size / 2, (1 - ndc_xy[..., 1]) * size / 2], -1)
 
 
+#: landmark indices of the two ends of every bone
+_BONE_A = torch.tensor([_I[p] for p, _ in BONES])
+_BONE_B = torch.tensor([_I[q] for _, q in BONES])
+
+
 def _bone_loss(kp_cam: torch.Tensor, world_cam: torch.Tensor, vis: torch.Tensor,
                has_world: torch.Tensor) -> torch.Tensor:
-    a = torch.tensor([_I[p] for p, _ in BONES])
-    b = torch.tensor([_I[q] for _, q in BONES])
+    a, b = _BONE_A, _BONE_B
     d_body = torch.nn.functional.normalize(kp_cam[:, b] - kp_cam[:, a], dim=-1)
     d_obs = torch.nn.functional.normalize(world_cam[:, b] - world_cam[:, a], dim=-1)
     w = torch.minimum(vis[:, a], vis[:, b]) * has_world[:, None]

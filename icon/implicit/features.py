@@ -87,17 +87,21 @@ class BodyFeatures:
         self.faces = np.asarray(faces, dtype=np.int64)
         self.query = MeshQuery(self.vertices, self.faces)
         self.normals = vertex_normals_np(self.vertices, self.faces).astype(np.float32)
-        self._depth: dict[int, np.ndarray] = {}
+        self._depth: np.ndarray | None = None
+        self._depth_key: tuple | None = None
 
     def _front_depth(self, camera: OrthoCamera) -> np.ndarray:
+        """(H, W) body front depth for ``camera`` (the last camera's map is kept)."""
         from icon.render.raycast import RayCaster
 
-        key = id(camera)
-        if key not in self._depth:
+        key = (camera.rotation.tobytes(), float(camera.scale), camera.translation.tobytes(),
+               int(camera.image_size))
+        if self._depth_key != key:
             maps = RayCaster(self.vertices, self.faces, size=camera.image_size).render(
                 "front", camera)
-            self._depth = {key: np.where(maps.mask, maps.depth, _NO_DEPTH).astype(np.float32)}
-        return self._depth[key]
+            self._depth = np.where(maps.mask, maps.depth, _NO_DEPTH).astype(np.float32)
+            self._depth_key = key
+        return self._depth
 
     def __call__(self, points: np.ndarray, view: View, use_body_normal: bool = True,
                  return_visibility: bool = False):
