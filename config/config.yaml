@@ -30,6 +30,43 @@ hps:
   w_shape_prior: 0.01
   w_smooth: 0.1        # temporal smoothness (video)
 
+# The clothed-normal networks G_front / G_back (stage refine).
+normals:
+  checkpoint: null     # or a normals.pt from `snakemake train_normals` (null: the packaged one)
+
+# Normal-guided body refinement (stage refine; icon.refine.loop.RefineSettings).
+refine:
+  iterations: 50       # loss evaluations (0: no loop, the body stays as fitted)
+  size: 256            # loop resolution, pixels (a multiple of 32)
+  lambda_normal: 2.0   # weight of the front + back normal terms
+  lambda_silhouette: 1.0
+  front_weight: 1.0
+  back_weight: 1.0
+  lr: 0.01             # Adam step size
+  repredict_every: 2   # re-predict the clothed normals every k iterations
+  patience: 10         # stop after this many iterations without progress (null: never)
+  tolerance: 0.001     # relative improvement that counts as progress
+  optimize: [shape, global_orient, body_pose, transl]
+  snapshot_every: 5    # frames of loop.gif (0: fitted and refined only)
+
+# Implicit reconstruction of the clothed surface (stage reconstruct).
+reconstruct:
+  checkpoint: null     # or an implicit.pt from `snakemake train_implicit` (null: the packaged one)
+  resolution: 256      # final grid cells per axis over the body's cube (a multiple of 8)
+  margin_m: 0.15       # how far clothes may reach from the body, metres
+  use_body_normal: true
+
+# Mesh clean-up (stage clean; icon.post.clean.CleanSettings).
+clean:
+  repair: true
+  keep_largest: true
+  min_component_fraction: 0.0
+  fill_holes: 100      # close holes with at most this many edges (0: off)
+  remesh_edge_m: null  # isotropic remeshing edge length, metres (null: off)
+  remesh_iterations: 10
+  smooth_iterations: 0
+  smoother: taubin     # or laplacian
+
 # Synthetic training/test data (`snakemake synth`); not part of the default target.
 synth:
   seed: 0
@@ -46,3 +83,15 @@ train_implicit:
   lr: 0.001
   seed: 0
   use_body_normal: true
+
+# Training the normal networks (`snakemake train_normals`) on synth train/val.
+train_normals:
+  steps: 1500
+  batch_size: 8
+  crop: 256
+  lr: 0.001
+  detail_weight: 2.0
+  perturb_prob: 0.75
+  seed: 0
+  noprior: true
+  l1_control_steps: 0

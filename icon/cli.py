@@ -15,6 +15,7 @@ one line to stderr and exit with status 2.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import subprocess
 import sys
@@ -130,6 +131,17 @@ def _cmd_train_implicit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train_normals(args: argparse.Namespace) -> int:
+    train_settings = _import("icon.normals.train", "TrainSettings")
+    train = _import("icon.normals.train", "train_normals")
+    settings = train_settings(steps=args.steps, batch_size=args.batch_size, lr=args.lr,
+                              seed=args.seed, noprior=not args.no_ablation,
+                              l1_control_steps=args.l1_control_steps, precision=args.precision)
+    row = train(args.train, args.val, args.out_dir, settings)
+    print(json.dumps({k: v for k, v in row.items() if k.endswith("_deg")}))
+    return 0
+
+
 def _cmd_demo_input(args: argparse.Namespace) -> int:
     make_demo_video = _import("icon.stages.demo", "make_demo_video")
     out_dir = Path(args.out_dir)
@@ -192,6 +204,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-body-normal", action="store_true",
                    help='the paper\'s "w/o F_n^b" ablation')
+
+    p = add("train-normals", _cmd_train_normals,
+            "train (or resume) G_front / G_back and their no-body-prior ablation")
+    p.add_argument("--train", type=Path, nargs="+", required=True, help="training shards")
+    p.add_argument("--val", type=Path, nargs="+", required=True, help="validation shards")
+    p.add_argument("--out-dir", type=Path, required=True, help="checkpoint/log folder")
+    p.add_argument("--steps", type=int, default=1500)
+    p.add_argument("--batch-size", type=int, default=8)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--l1-control-steps", type=int, default=0,
+                   help="also train an L1-only front network for N steps (loss control)")
+    p.add_argument("--no-ablation", action="store_true",
+                   help="skip the network pair without the body prior")
+    p.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto")
 
     p = add("demo-input", _cmd_demo_input, f"render a demo video OUT_DIR/{DEMO_VIDEO_NAME}")
     p.add_argument("out_dir", type=Path)

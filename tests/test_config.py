@@ -21,7 +21,22 @@ EXPECTED_DEFAULTS = {
     "synth": {"seed": 0, "shards": {"train": 2, "val": 1, "test-fp": 1, "test-nfp": 1},
               "subjects_per_shard": 4, "views": 12, "size": 512, "resolution": 256},
     "train_implicit": {"steps": 3000, "batch_size": 8192, "lr": 0.001, "seed": 0,
-                       "use_body_normal": True},
+                       "use_body_normal": True, "robust_fraction": 0.0},
+    "train_normals": {"steps": 1500, "batch_size": 8, "crop": 256, "lr": 0.001,
+                      "lr_final": 5e-05, "detail_weight": 2.0, "perturb_prob": 0.75, "seed": 0,
+                      "val_every": 100, "val_samples": 24, "noprior": True,
+                      "l1_control_steps": 0, "precision": "auto", "max_train_samples": None},
+    "normals": {"checkpoint": None},
+    "refine": {"iterations": 50, "size": 256, "lambda_normal": 2.0, "lambda_silhouette": 1.0,
+               "front_weight": 1.0, "back_weight": 1.0, "lr": 0.01, "repredict_every": 2,
+               "patience": 10, "tolerance": 0.001,
+               "optimize": ["shape", "global_orient", "body_pose", "transl"],
+               "snapshot_every": 5},
+    "reconstruct": {"checkpoint": None, "resolution": 256, "margin_m": 0.15,
+                    "use_body_normal": True},
+    "clean": {"repair": True, "keep_largest": True, "min_component_fraction": 0.0,
+              "fill_holes": 100, "remesh_edge_m": None, "remesh_iterations": 10,
+              "smooth_iterations": 0, "smoother": "taubin"},
 }
 
 
@@ -68,7 +83,8 @@ def test_unknown_nested_key_is_named_with_allowed_keys() -> None:
 def test_unknown_top_level_key() -> None:
     assert error_of({"threads": 4}).startswith(
         "config key 'threads' is not allowed "
-        "(allowed keys: input_dir, frames, segment, hps, synth, train_implicit)")
+        "(allowed keys: input_dir, frames, segment, hps, normals, refine, reconstruct, clean, "
+        "synth, train_implicit, train_normals)")
 
 
 @pytest.mark.parametrize("cfg, message", [

@@ -46,7 +46,8 @@ def workdir_with_config(tmp_path: Path, **overrides) -> tuple[Path, Path]:
     workdir.mkdir()
     cfg = {"input_dir": str(tmp_path / "input"), "frames": {"max_frames": MAX_FRAMES},
            "segment": {"size": 64}, "hps": {"iterations": 10, "silhouette_size": 32},
-           **overrides}
+           "refine": {"iterations": 4, "size": 64, "snapshot_every": 2},
+           "reconstruct": {"resolution": 64}, **overrides}
     config = tmp_path / "config.yaml"
     config.write_text(yaml.safe_dump(cfg))
     return workdir, config
@@ -73,11 +74,12 @@ def test_dry_run_lists_one_job_per_stage_and_subject(tmp_path: Path) -> None:
     output = result.stdout + result.stderr
     assert result.returncode == 0, output
     assert job_counts(output) == {"frames": 3, "segment": 3, "segment_sheet": 3,
-                                  "landmarks": 3, "fit_body": 3, "fit_sheet": 3, "all": 1,
-                                  "total": 19}
+                                  "landmarks": 3, "fit_body": 3, "fit_sheet": 3,
+                                  "mesh_sheet": 3, "all": 1, "total": 22}
     for subject in ("walk", "seq", "still"):
         assert f"results/{subject}/segment" in output
         assert f"results/{subject}/fit_sheet.png" in output
+        assert f"results/{subject}/mesh_sheet.png" in output
 
 
 def test_config_errors_stop_the_run_naming_the_key(tmp_path: Path) -> None:
@@ -192,6 +194,15 @@ def test_tiny_demo_run_end_to_end(tmp_path: Path) -> None:
         for suffix in (".npz", ".json", ".ply", "_overlay.png"):
             assert (workdir / f"results/demo/fit/{frame}{suffix}").is_file()
     assert (workdir / "results/demo/fit_sheet.png").is_file()
+    # the packaged networks: refined bodies, clothed meshes, colours, the sheet
+    for frame in fit["fitted"]:
+        refine = read_json(workdir / f"results/demo/refine/{frame}/refine.json")
+        assert refine["iterations"] >= 1
+        assert refine["normals_checkpoint"].endswith("icon/normals/weights/normals.pt")
+        clean = read_json(workdir / f"results/demo/mesh/{frame}/clean.json")
+        assert clean["watertight"], clean
+        assert (workdir / f"results/demo/coloured/{frame}/turntable.png").is_file()
+    assert (workdir / "results/demo/mesh_sheet.png").is_file()
     # nothing to do on a second run
     again = snakemake("-n", "--directory", workdir, "--configfile", config)
     assert "Nothing to be done" in again.stdout + again.stderr

@@ -1,4 +1,5 @@
-"""``python -m icon.bench NAME`` (render, synth, hps, implicit): the last line is JSON."""
+"""``python -m icon.bench NAME`` (render, synth, hps, implicit, normals, frame): the last
+line is JSON."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ import json
 import sys
 
 BENCHES = {"render": "icon.bench.render", "synth": "icon.bench.synth", "hps": "icon.bench.hps",
-           "implicit": "icon.bench.implicit"}
+           "implicit": "icon.bench.implicit", "normals": "icon.bench.normals",
+           "frame": "icon.bench.frame"}
 
 
 def main(argv: list[str] | None = None) -> int:

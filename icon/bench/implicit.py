@@ -5,7 +5,8 @@ reconstructed from the ground-truth body and the ground-truth clothed normal map
 packaged implicit function, meshed at 256 coarse-to-fine, and compared with the
 ground-truth clothed mesh (:mod:`icon.metrics`: Chamfer and P2S in cm, 20,000 points per
 surface). ``chamfer_cm_body_only`` scores the naked body itself as the answer.
-``chamfer_cm_prednormals`` needs the normal networks (null until they exist).
+``chamfer_cm_prednormals``: the same with the clothed normals predicted by the packaged
+normal networks from the image and the ground-truth body.
 ``extract_s`` and ``queries`` are for one mesh at 256 (mean).
 """
 
@@ -32,9 +33,14 @@ def run(subjects: int = 3, seed: int = 0) -> dict:
 
     body = load_body_model("anny")
     faces = body.faces.numpy()
+    from icon.implicit.train import predicted_view
+    from icon.normals.predict import load_normals
+
     model = load_implicit()
+    normals = load_normals()
     settings = SynthSettings(views=1)
-    rows = {"chamfer": [], "p2s": [], "body_chamfer": [], "seconds": [], "queries": []}
+    rows = {"chamfer": [], "p2s": [], "body_chamfer": [], "seconds": [], "queries": [],
+            "pred_chamfer": []}
     per_split = {}
     for split in ("test-fp", "test-nfp"):
         split_rows = []
@@ -51,6 +57,10 @@ def run(subjects: int = 3, seed: int = 0) -> dict:
             rec = reconstruct(model, verts, faces, view)
             gt = (subject.mesh_vertices, subject.mesh_faces)
             m = surface_metrics(gt, (rec.vertices, rec.faces))
+            pview = predicted_view(normals, images["rgb"], images["mask"] > 127, verts, faces,
+                                   view.camera)
+            prec = reconstruct(model, verts, faces, pview)
+            rows["pred_chamfer"].append(surface_metrics(gt, (prec.vertices, prec.faces)).chamfer_cm)
             b = surface_metrics(gt, (verts, faces))
             rows["chamfer"].append(m.chamfer_cm)
             rows["p2s"].append(m.p2s_cm)
@@ -65,7 +75,7 @@ def run(subjects: int = 3, seed: int = 0) -> dict:
         "p2s_cm_gtnormals": round(float(np.mean(rows["p2s"])), 3),
         "chamfer_cm_gtnormals_fp": per_split["test-fp"],
         "chamfer_cm_gtnormals_nfp": per_split["test-nfp"],
-        "chamfer_cm_prednormals": None,
+        "chamfer_cm_prednormals": round(float(np.mean(rows["pred_chamfer"])), 3),
         "chamfer_cm_body_only": round(float(np.mean(rows["body_chamfer"])), 3),
         "extract_s": round(float(np.mean(rows["seconds"])), 2),
         "queries": int(np.mean(rows["queries"])),

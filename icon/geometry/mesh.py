@@ -61,7 +61,11 @@ def mesh_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     owner = np.tile(np.arange(f), 3)
     half.sort(axis=1)
-    edges, inverse = np.unique(half, axis=0, return_inverse=True)
+    # one int64 key per edge: same edges, same (lexicographic) order as a row-wise
+    # np.unique, ~10x faster
+    stride = np.int64(half.max(initial=0) + 1)
+    keys, inverse = np.unique(half[:, 0] * stride + half[:, 1], return_inverse=True)
+    edges = np.stack([keys // stride, keys % stride], 1)
     inverse = inverse.reshape(-1)
     order = np.argsort(inverse, kind="stable")
     sorted_inv = inverse[order]

@@ -59,21 +59,9 @@ def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: 
 
 def largest_component(result: SurfaceResult) -> SurfaceResult:
     """The surface's connected piece with the most faces (vertices re-indexed)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    f = result.faces
-    if len(f) == 0:
-        return result
-    n = len(result.vertices)
-    edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]]])
-    graph = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
-    _, label = connected_components(graph, directed=False)
-    face_label = label[f[:, 0]]
-    keep = face_label == np.bincount(face_label).argmax()
-    used = np.unique(f[keep])
-    remap = np.full(n, -1, dtype=np.int64)
-    remap[used] = np.arange(len(used))
     import dataclasses
 
-    return dataclasses.replace(result, vertices=result.vertices[used], faces=remap[f[keep]])
+    from icon.post.clean import largest_component as largest
+
+    vertices, faces = largest(result.vertices, result.faces)
+    return dataclasses.replace(result, vertices=vertices, faces=faces)

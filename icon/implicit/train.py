@@ -21,7 +21,8 @@ import torch
 
 from icon.implicit.features import NUM_FEATURES, BodyFeatures, View
 from icon.implicit.model import WIDTHS, ImplicitMLP
-from icon.io import atomic_path, write_json
+from icon.io import write_json
+from icon.training import curve_png, pick_device, save_checkpoint
 
 log = logging.getLogger(__name__)
 
@@ -39,20 +40,36 @@ class TrainSettings:
     seed: int = 0
     val_every: int = 250
     use_body_normal: bool = True  # False: the paper's "w/o F_n^b" ablation
+    robust_fraction: float = 0.0  # views with perturbed bodies + predicted normals
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
 
 
 def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
-                   max_views: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(M, 7) float32 features and (M,) float32 labels of every sample in the shards."""
+                   max_views: int | None = None, robust_fraction: float = 0.0,
+                   normals=None, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(M, 7) float32 features and (M,) float32 labels of every sample in the shards.
+
+    A view's features come from the ground-truth body and the ground-truth clothed normal
+    maps, except, with probability ``robust_fraction``, from the subject's body perturbed
+    (:func:`icon.body.perturb.perturb_params`, a random fraction of the paper's scale) and
+    the clothed normals that ``normals`` (a :class:`icon.normals.model.NormalPair`,
+    default: the packaged one) predicts from the image and that body: what the function
+    meets at inference. Labels always come from the ground-truth clothed mesh.
+    """
     from icon.body import BodyParams, load_body_model
+    from icon.body.perturb import perturb_params
     from icon.render.camera import OrthoCamera
     from icon.synth.shards import Shard
 
     body = body if body is not None else load_body_model("anny")
     faces = body.faces.numpy()
+    rng = np.random.default_rng(seed)
+    if robust_fraction > 0 and normals is None:
+        from icon.normals.predict import load_normals
+
+        normals = load_normals()
     feats, labels = [], []
     for path in shard_paths:
         shard = Shard(path)
@@ -68,17 +85,45 @@ def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
             sub = shard.subject(s)
             extractor = BodyFeatures(verts, faces)
             cp = extractor.query.closest(sub["occ_points"], sign=True)
+            robust = None
             for i in samples[:max_views]:
                 sample = shard.sample(i)
-                view = View.from_encoded(OrthoCamera.from_dict(sample["meta"]["camera"]),
-                                         sample["normal_front"], sample["normal_back"])
-                feats.append(extractor.from_closest(sub["occ_points"], cp, view,
-                                                    use_body_normal=use_body_normal))
+                camera = OrthoCamera.from_dict(sample["meta"]["camera"])
+                if rng.random() < robust_fraction:
+                    if robust is None:  # one perturbed body per subject
+                        noisy = perturb_params(body, params, rng, scale=float(rng.uniform()))
+                        with torch.no_grad():
+                            noisy_verts = body(noisy).vertices[0].numpy()
+                        ex = BodyFeatures(noisy_verts, faces)
+                        robust = (ex, ex.query.closest(sub["occ_points"], sign=True))
+                    ex, ex_cp = robust
+                    view = predicted_view(normals, sample["rgb"], sample["mask"], ex.vertices,
+                                          faces, camera)
+                    feats.append(ex.from_closest(sub["occ_points"], ex_cp, view,
+                                                 use_body_normal=use_body_normal))
+                else:
+                    view = View.from_encoded(camera, sample["normal_front"],
+                                             sample["normal_back"])
+                    feats.append(extractor.from_closest(sub["occ_points"], cp, view,
+                                                        use_body_normal=use_body_normal))
                 labels.append(sub["occ_inside"].astype(np.float32))
         shard.close()
     if not feats:
         raise ValueError(f"no samples in {list(map(str, shard_paths))}")
     return np.concatenate(feats), np.concatenate(labels)
+
+
+def predicted_view(normals, rgb: np.ndarray, mask: np.ndarray, body_vertices: np.ndarray,
+                   faces: np.ndarray, camera) -> View:
+    """A :class:`View` whose clothed normal maps the normal networks predict from the image
+    (H, W, 3) uint8, the person mask (H, W) bool and the body's own normal maps (rendered
+    with ``camera``)."""
+    from icon.normals.predict import predict_normals
+    from icon.render.raycast import RayCaster
+
+    front, back = RayCaster(body_vertices, faces, size=camera.image_size).render_pair(camera)
+    n_front, n_back = predict_normals(normals, rgb, mask, front.normal, back.normal)
+    return View(camera, n_front, n_back)
 
 
 def _metrics(model, feats: torch.Tensor, labels: torch.Tensor) -> dict[str, float]:
@@ -96,12 +141,14 @@ def train_implicit(train_shards, val_shards, out_dir: str | Path,
     s = settings or TrainSettings()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    device = device or ("cuda" if torch.cuda.is_available() else "cpu")
+    device = pick_device(device)
     torch.manual_seed(s.seed)
     rng = np.random.default_rng(s.seed)
     t0 = time.perf_counter()
-    x, y = shard_features(train_shards, use_body_normal=s.use_body_normal)
-    xv, yv = shard_features(val_shards, use_body_normal=s.use_body_normal)
+    x, y = shard_features(train_shards, use_body_normal=s.use_body_normal,
+                          robust_fraction=s.robust_fraction, seed=s.seed)
+    xv, yv = shard_features(val_shards, use_body_normal=s.use_body_normal,
+                            robust_fraction=s.robust_fraction, seed=s.seed + 1)
     log.info("features: %d train rows, %d val rows (%.1f s)", len(x), len(xv),
              time.perf_counter() - t0)
     x, y = torch.from_numpy(x).to(device), torch.from_numpy(y).to(device)
@@ -133,7 +180,8 @@ def train_implicit(train_shards, val_shards, out_dir: str | Path,
             log.info("step %d/%d train mse %.4f val mse %.4f acc %.4f iou %.4f", step + 1,
                      s.steps, float(loss), val["mse"], val["accuracy"], val["iou"])
             _save(ckpt_path, model, opt, sched, step + 1, history, s, len(x))
-    _loss_png(history, out_dir / "loss.png")
+    curve_png(history, {"train": "train_mse", "val": "val_mse"}, out_dir / "loss.png",
+              title="MSE")
     write_json(out_dir / "history.json", history)
     return ckpt_path
 
@@ -143,28 +191,7 @@ def _save(path, model, opt, sched, step, history, settings, rows) -> None:
                "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "step": step,
                "history": history, "settings": settings.as_dict(), "train_rows": rows,
                "in_dim": NUM_FEATURES, "widths": list(WIDTHS)}
-    with atomic_path(path) as tmp:
-        torch.save(payload, tmp)
-
-
-def _loss_png(history, path) -> None:
-    import cv2
-
-    from icon.io import write_image
-
-    h, w = 300, 500
-    img = np.full((h, w, 3), 255, np.uint8)
-    if len(history) >= 2:
-        steps = np.array([r["step"] for r in history], float)
-        for key, color in (("train_mse", (40, 90, 200)), ("val_mse", (220, 80, 40))):
-            v = np.log10(np.maximum([r[key] for r in history], 1e-6))
-            lo, hi = v.min() - 0.1, v.max() + 0.1
-            pts = np.stack([40 + (steps - steps[0]) / max(np.ptp(steps), 1) * (w - 60),
-                            h - 30 - (v - lo) / max(hi - lo, 1e-6) * (h - 60)], 1)
-            cv2.polylines(img, [pts.astype(np.int32)], False, color, 2, cv2.LINE_AA)
-        cv2.putText(img, "log10 MSE: train (blue), val (orange) vs step", (10, 18),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    write_image(path, img)
+    save_checkpoint(path, payload)
 
 
 def load_implicit(path: str | Path | None = None, device: str = "cpu") -> ImplicitMLP:

@@ -7,6 +7,7 @@ from icon.config import validate_config
 from icon.stages.frames import FRAME_PATTERN
 from icon.stages.hps import read_fit_index
 from icon.stages.inputs import SUBJECT_PATTERN, discover_subjects
+from icon.stages.reconstruct import PACKAGED_IMPLICIT, PACKAGED_NORMALS
 from icon.stages.segment import read_segment_index
 
 # Validate at start-up and fill the schema's defaults (in place: rules read `config`).
@@ -103,6 +104,30 @@ def user_params_dir(wildcards):
     return str(subject_dir) if subject_dir.is_dir() else None
 
 
+def _weights_file(value, packaged):
+    """A checkpoint's path: the config value, or the packaged file where it is null."""
+    return str(Path(value) if value is not None else packaged)
+
+
+def normals_checkpoint():
+    """The normal networks' weights (input `normals` of refine): ``normals.checkpoint``, or
+    the packaged ones (icon/normals/weights/normals.pt) when it is null. A file that does
+    not exist stops the run as a missing input."""
+    return _weights_file(config["normals"]["checkpoint"], PACKAGED_NORMALS)
+
+
+def implicit_checkpoint():
+    """The implicit function's weights (input `implicit` of reconstruct):
+    ``reconstruct.checkpoint``, or the packaged one when it is null."""
+    return _weights_file(config["reconstruct"]["checkpoint"], PACKAGED_IMPLICIT)
+
+
+def reconstruct_settings():
+    """config["reconstruct"] without ``checkpoint`` (an input file, not a setting):
+    the fields of icon.stages.reconstruct.ReconstructSettings."""
+    return {k: v for k, v in config["reconstruct"].items() if k != "checkpoint"}
+
+
 def all_targets(wildcards):
     """Final products of every subject (extended as later stages are added)."""
     return expand(
@@ -110,6 +135,7 @@ def all_targets(wildcards):
             "results/{subject}/segment",
             "results/{subject}/segment_sheet.png",
             "results/{subject}/fit_sheet.png",
+            "results/{subject}/mesh_sheet.png",
         ],
         subject=subjects(),
     )

@@ -17,3 +17,28 @@ rule train_implicit:
         "../envs/icon.yaml"
     script:
         "../scripts/train_implicit.py"
+
+
+rule train_normals:
+    """Train G_front / G_back (and the ablation without the body prior) on synth train/val."""
+    input:
+        train=synth_split_shards("train"),
+        val=synth_split_shards("val"),
+    output:
+        weights="results/train/normals/normals.pt",
+        curve=report("results/train/normals/loss.png", category="training"),
+        grid=report("results/train/normals/val_grid.png", category="training"),
+        history="results/train/normals/history.json",
+    params:
+        settings=config["train_normals"],
+    log:
+        "logs/train_normals/train.log",
+    benchmark:
+        "benchmarks/train_normals/train.tsv"
+    threads: 2
+    resources:
+        mem_mb=12000,
+    conda:
+        "../envs/icon.yaml"
+    script:
+        "../scripts/train_normals.py"

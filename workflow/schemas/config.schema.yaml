@@ -146,6 +146,195 @@ properties:
         minimum: 0
         default: 0.1
 
+  normals:
+    description: The clothed-normal networks G_front / G_back used by stage `refine`.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      checkpoint:
+        description: >
+          A normal-network checkpoint (normals.pt written by `snakemake train_normals`),
+          relative to the working directory; null = the packaged one
+          (icon/normals/weights/normals.pt). Its file is an input of rule refine, so new
+          weights re-run the refinement.
+        type: [string, "null"]
+        minLength: 1
+        default: null
+
+  refine:
+    description: >
+      Normal-guided body refinement (stage `refine`, the paper's Sec. 3.1;
+      icon.refine.loop.RefineSettings): the fitted body is moved so that its front and
+      back normal maps match the clothed normals predicted from the crop and the body,
+      and its silhouette the person mask. Afterwards the final clothed normals are
+      predicted at the crop's resolution from the refined body.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      iterations:
+        description: >
+          At most this many loss evaluations (the paper: 50). 0 = no loop: the body stays
+          as fitted and the final normals are predicted once (the "w/o refinement"
+          variant).
+        type: integer
+        minimum: 0
+        default: 50
+      size:
+        description: >
+          Render resolution of the loop, pixels (the crop, its mask and the body maps are
+          resized to it; a multiple of 32, as the normal networks need).
+        type: integer
+        minimum: 32
+        multipleOf: 32
+        default: 256
+      lambda_normal:
+        description: Weight of the normal terms (front + back; the paper 2.0).
+        type: number
+        minimum: 0
+        default: 2.0
+      lambda_silhouette:
+        description: Weight of the silhouette term (body versus person mask; the paper 1.0).
+        type: number
+        minimum: 0
+        default: 1.0
+      front_weight:
+        description: Relative weight of the front normal term inside lambda_normal.
+        type: number
+        minimum: 0
+        default: 1.0
+      back_weight:
+        description: Relative weight of the back normal term inside lambda_normal.
+        type: number
+        minimum: 0
+        default: 1.0
+      lr:
+        description: Adam step size (see icon/refine/loop.py for the measurements behind 0.01).
+        type: number
+        exclusiveMinimum: 0
+        default: 0.01
+      repredict_every:
+        description: Re-predict the clothed normals at iteration 0 and every this many iterations.
+        type: integer
+        minimum: 1
+        default: 2
+      patience:
+        description: >
+          Stop early when the loss has not improved by more than `tolerance` for this many
+          consecutive iterations (null = never stop early).
+        type: [integer, "null"]
+        minimum: 1
+        default: 10
+      tolerance:
+        description: Relative improvement of the loss that counts as progress.
+        type: number
+        minimum: 0
+        default: 0.001
+      optimize:
+        description: Which body parameters move (the others stay as fitted).
+        type: array
+        items: {type: string, enum: [shape, global_orient, body_pose, transl]}
+        uniqueItems: true
+        default: [shape, global_orient, body_pose, transl]
+      snapshot_every:
+        description: >
+          Keep the body every this many iterations for loop.gif (0 = only the fitted and
+          the refined body).
+        type: integer
+        minimum: 0
+        default: 5
+
+  reconstruct:
+    description: >
+      Implicit reconstruction of the clothed surface (stage `reconstruct`): the implicit
+      function on ICON's local features of the refined body and the final clothed normal
+      maps, localised coarse-to-fine.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      checkpoint:
+        description: >
+          An implicit-function checkpoint (implicit.pt written by `snakemake
+          train_implicit`), relative to the working directory; null = the packaged one
+          (icon/implicit/weights/implicit.pt). Its file is an input of rule reconstruct.
+        type: [string, "null"]
+        minLength: 1
+        default: null
+      resolution:
+        description: >
+          Final grid cells per axis over the cube around the body (a multiple of 8; the
+          coarse level is resolution / 8). 256 is about 8 mm per cell for a standing
+          adult.
+        type: integer
+        minimum: 16
+        multipleOf: 8
+        default: 256
+      margin_m:
+        description: How far clothes may reach from the body, metres (the cube's margin).
+        type: number
+        exclusiveMinimum: 0
+        default: 0.15
+      use_body_normal:
+        description: >
+          Feed the body-normal feature F_n^b (false = the paper's "w/o F_n^b" ablation;
+          must match how the checkpoint was trained).
+        type: boolean
+        default: true
+
+  clean:
+    description: >
+      Clean-up of each raw mesh (stage `clean`; icon.post.clean.CleanSettings), in this
+      order: repair, connected pieces, fill holes, remesh, smooth.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      repair:
+        description: >
+          Merge duplicate vertices, drop degenerate and duplicate faces, repair
+          non-manifold edges and vertices.
+        type: boolean
+        default: true
+      keep_largest:
+        description: Keep only the connected piece with the most faces.
+        type: boolean
+        default: true
+      min_component_fraction:
+        description: >
+          With keep_largest false, drop the pieces with fewer than this fraction of all
+          faces (0 keeps everything).
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.0
+      fill_holes:
+        description: Close holes with at most this many boundary edges (0 = off).
+        type: integer
+        minimum: 0
+        default: 100
+      remesh_edge_m:
+        description: Isotropic remeshing to this edge length, metres (null = off).
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        default: null
+      remesh_iterations:
+        description: Remeshing passes (when remesh_edge_m is set).
+        type: integer
+        minimum: 1
+        default: 10
+      smooth_iterations:
+        description: Smoothing steps (0 = off).
+        type: integer
+        minimum: 0
+        default: 0
+      smoother:
+        description: taubin (keeps the volume) or laplacian (cotangent weights; shrinks).
+        type: string
+        enum: [taubin, laplacian]
+        default: taubin
+
   synth:
     description: >
       Synthetic clothed humans (target `synth`): the project's own training and test data.
@@ -218,3 +407,35 @@ properties:
         type: boolean
         default: true
         description: Use the body-normal feature F_n^b (false is the paper's "w/o F_n^b" ablation).
+      robust_fraction:
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.0
+        description: >
+          Fraction of training views whose features come from a perturbed body and the
+          normals the packaged normal networks predict from it (robustness), instead of the
+          ground-truth body and normals.
+
+  train_normals:
+    description: >
+      Training the clothed-normal networks G_front / G_back (target `train_normals`) on the
+      synth splits train and val; see icon/normals/train.py.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      steps: {type: integer, minimum: 1, default: 1500, description: Optimiser steps.}
+      batch_size: {type: integer, minimum: 1, default: 8, description: Crops per step.}
+      crop: {type: integer, minimum: 32, multipleOf: 32, default: 256, description: Side of the training crops (pixels at the 512^2 image scale).}
+      lr: {type: number, exclusiveMinimum: 0, default: 0.001, description: Adam learning rate (constant for 70% of the steps, then cosine decay).}
+      lr_final: {type: number, exclusiveMinimum: 0, default: 0.00005, description: Learning rate at the last step.}
+      detail_weight: {type: number, minimum: 0, default: 2.0, description: Weight of the multi-scale gradient loss (the perceptual-loss substitute).}
+      perturb_prob: {type: number, minimum: 0, maximum: 1, default: 0.75, description: Probability of a perturbed body's normal maps as input.}
+      seed: {type: integer, minimum: 0, default: 0, description: Seed of initialisation, perturbations and batches.}
+      val_every: {type: integer, minimum: 1, default: 100, description: Validate every N steps.}
+      val_samples: {type: integer, minimum: 1, default: 24, description: Validation images (whole, 512^2).}
+      noprior: {type: boolean, default: true, description: Also train the ablation without the body normal input (ICON_N-dagger).}
+      l1_control_steps: {type: integer, minimum: 0, default: 0, description: Also train an L1-only front network for this many steps (the control for the gradient loss).}
+      precision: {type: string, enum: [auto, fp32, bf16], default: auto, description: bf16 autocast where the hardware has it (auto), or forced.}
+      max_train_samples: {type: [integer, "null"], minimum: 1, default: null, description: Use at most this many training samples.}

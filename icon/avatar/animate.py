@@ -1,0 +1,269 @@
+"""Posing a trained avatar, and pictures of it: sequences (GIF / MP4) and turntables (PNG).
+
+For a pose ``theta`` (:func:`pose_avatar`): the pose-conditioned canonical SDF
+``f(., theta)`` is meshed on a canonical grid (:func:`~icon.implicit.surface.extract_surface`,
+coarse-to-fine, a cube around the canonical box), then every vertex is skinned forward
+with the learned forward weights ``w_fwd`` and the bone transforms canonical -> posed of
+``theta`` (:mod:`icon.avatar.canonical`). The faces keep their orientation.
+
+Pictures are ray-cast (:mod:`icon.render.raycast`) with a grey albedo under a fixed
+light, one orthographic camera for a whole sequence (framed on all of its meshes, so the
+person does not jump).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from icon.avatar.canonical import (
+    CanonicalSkinning,
+    WeightGrid,
+    forward_lbs,
+    pose_vector,
+)
+from icon.avatar.shape import CanonicalShape
+from icon.body.model import BodyModel, BodyParams
+
+#: default marching-cubes grid of a posed avatar
+DEFAULT_RESOLUTION = 160
+#: grey albedo and light (camera frame) of the pictures
+ALBEDO = (0.72, 0.72, 0.74)
+LIGHT = (0.3, 0.5, 1.0)
+
+
+class Avatar(nn.Module):
+    """A trained avatar: skinning fields, canonical shape, and what posing needs.
+
+    Buffers: ``body_shape`` (1, S) the subject's shape coefficients; ``body_weights``
+    (V, J_all) the body's skinning weights (the weight grid is rebuilt from them);
+    ``canonical_inverse`` (J_all, 4, 4) the inverse of the canonical body's skinning
+    transforms; ``canonical_pose`` (J, 3) axis-angle of the canonical pose; ``lo``, ``hi``
+    (3,) the canonical box, metres. ``settings``: the :class:`AvatarSettings` it was
+    built with (a dict); ``meta``: facts about its training.
+    """
+
+    def __init__(self, skinning: CanonicalSkinning, shape: CanonicalShape,
+                 body_shape: torch.Tensor, body_weights: torch.Tensor,
+                 canonical_inverse: torch.Tensor, canonical_pose: torch.Tensor,
+                 lo: torch.Tensor, hi: torch.Tensor, settings: dict):
+        super().__init__()
+        self.skinning = skinning
+        self.shape = shape
+        self.register_buffer("body_shape", body_shape)
+        self.register_buffer("body_weights", body_weights)
+        self.register_buffer("canonical_inverse", canonical_inverse)
+        self.register_buffer("canonical_pose", canonical_pose)
+        self.register_buffer("lo", lo)
+        self.register_buffer("hi", hi)
+        self.settings = dict(settings)
+        self.meta: dict = {}
+
+    @property
+    def device(self) -> torch.device:
+        return self.lo.device
+
+    def transforms(self, body: BodyModel, params: BodyParams) -> torch.Tensor:
+        """(B, J_all, 4, 4) canonical -> posed transforms of ``params`` (the avatar's shape
+        replaces ``params.shape``)."""
+        p = dataclasses.replace(params.to(dtype=body.dtype, device=body.device),
+                                shape=self.body_shape.to(body.device, body.dtype)
+                                .expand(params.batch_size, -1))
+        with torch.no_grad():
+            out = body(p)
+        return (out.joint_transforms.float().to(self.device)
+                @ self.canonical_inverse.to(self.device))
+
+    def pose_codes(self, params: BodyParams) -> torch.Tensor:
+        """(B, J, 9) pose codes of ``params`` (:func:`~icon.avatar.canonical.pose_vector`)."""
+        return pose_vector(params.body_pose.float().to(self.device), self.canonical_pose)
+
+
+def save_avatar(avatar: Avatar, path: str | Path) -> None:
+    """Write an avatar (its constructor arguments and state), atomically."""
+    from icon.training import save_checkpoint
+
+    config = {"settings": avatar.settings, "meta": avatar.meta,
+              "num_joints": int(avatar.canonical_pose.shape[0])}
+    save_checkpoint(path, {"config": config, "state": {k: v.cpu() for k, v in
+                                                        avatar.state_dict().items()}})
+
+
+def load_avatar(path: str | Path, device: str | None = None) -> Avatar:
+    """Read an avatar written by :func:`save_avatar` (CPU unless ``device``)."""
+    payload = torch.load(path, map_location="cpu", weights_only=False)
+    cfg, state = payload["config"], payload["state"]
+    s = cfg["settings"]
+    grid = WeightGrid.from_body(state["shape.body_vertices"].numpy(),
+                                state["shape.body_faces"].numpy(), state["body_weights"].numpy(),
+                                state["lo"].numpy(), state["hi"].numpy(), s["weight_grid_voxel_m"])
+    skinning = CanonicalSkinning(grid, cfg["num_joints"], s["skin_width"], s["skin_depth"],
+                                 s["skin_frequencies"])
+    shape = CanonicalShape(state["shape.body_vertices"], state["shape.body_faces"], grid,
+                           state["shape.regions"], s["sdf_width"], s["sdf_depth"],
+                           s["sdf_frequencies"], s["pose_dim"])
+    avatar = Avatar(skinning, shape, state["body_shape"], state["body_weights"],
+                    state["canonical_inverse"], state["canonical_pose"], state["lo"],
+                    state["hi"], s)
+    avatar.load_state_dict(state)
+    avatar.meta = dict(cfg.get("meta", {}))
+    return avatar.to(device or "cpu").eval()
+
+
+@dataclasses.dataclass
+class PosedMesh:
+    """A posed avatar mesh.
+
+    Attributes:
+        vertices: (V, 3) float32 posed, body frame, metres.
+        faces: (F, 3) int64.
+        canonical_vertices: (V, 3) float32 the same vertices in canonical space.
+        queries: SDF evaluations the extraction took.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    canonical_vertices: np.ndarray
+    queries: int
+
+
+def canonical_mesh(avatar: Avatar, pose: torch.Tensor | None = None,
+                   resolution: int = DEFAULT_RESOLUTION, batch_size: int = 65536
+                   ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Mesh the canonical SDF for pose codes ``pose`` (1, J, 9) (default: the canonical
+    pose, zero codes). Returns (V, 3) vertices, (F, 3) faces (canonical space) and the
+    number of queries."""
+    from icon.avatar.data import coarse_for
+    from icon.implicit.surface import extract_surface
+
+    if pose is None:
+        pose = torch.zeros(1, avatar.canonical_pose.shape[0], 9, device=avatar.device)
+    lo, hi = avatar.lo.cpu().numpy(), avatar.hi.cpu().numpy()
+    centre, half = (lo + hi) / 2.0, (hi - lo).max() / 2.0
+
+    def field(points: np.ndarray) -> np.ndarray:
+        x = torch.as_tensor(points, dtype=torch.float32, device=avatar.device)[None]
+        with torch.no_grad():
+            return avatar.shape(x, pose)[0].cpu().numpy()
+
+    surface = extract_surface(field, centre - half, centre + half, resolution=resolution,
+                              level=0.0, inside="below", coarse_resolution=coarse_for(resolution),
+                              batch_size=batch_size)
+    return surface.vertices.astype(np.float32), surface.faces.astype(np.int64), surface.queries
+
+
+def skin_vertices(avatar: Avatar, canonical_vertices: np.ndarray, transforms: torch.Tensor,
+                  refined: bool = True, chunk: int = 65536) -> np.ndarray:
+    """Forward-skin (V, 3) canonical vertices with ``w_fwd`` and (1, J_all, 4, 4)
+    transforms -> (V, 3) float32 posed vertices."""
+    out = []
+    x_all = torch.as_tensor(canonical_vertices, dtype=torch.float32, device=avatar.device)
+    with torch.no_grad():
+        for start in range(0, len(x_all), chunk):
+            x = x_all[None, start:start + chunk]
+            w, _ = avatar.skinning.forward_weights(x, refined)
+            out.append(forward_lbs(x, w, transforms)[0].cpu().numpy())
+    return np.concatenate(out) if out else np.zeros((0, 3), np.float32)
+
+
+def pose_avatar(avatar: Avatar, body: BodyModel, params: BodyParams,
+                resolution: int = DEFAULT_RESOLUTION, refined: bool = True) -> PosedMesh:
+    """The avatar in the pose of ``params`` (B = 1): see the module docstring.
+
+    Args:
+        refined: use the learned forward weights (False: the body's, for comparison).
+    """
+    if params.batch_size != 1:
+        raise ValueError(f"pose_avatar takes one pose (B = 1), got B = {params.batch_size}")
+    verts_c, faces, queries = canonical_mesh(avatar, avatar.pose_codes(params), resolution)
+    verts = skin_vertices(avatar, verts_c, avatar.transforms(body, params), refined)
+    return PosedMesh(vertices=verts, faces=faces, canonical_vertices=verts_c, queries=queries)
+
+
+# ---------------------------------------------------------------- pictures
+def _camera_for(vertex_sets, yaw: float, size: int):
+    """One camera for several meshes and any yaw: centred on their joint box, with a scale
+    that does not depend on the yaw (the box's height or its horizontal diagonal, whichever
+    is larger, fills the frame, with the synthetic views' margin)."""
+    from icon.avatar.data import CROP_MARGIN_NDC
+    from icon.render.camera import OrthoCamera, yaw_view
+
+    pts = np.concatenate([np.asarray(v, dtype=np.float64) for v in vertex_sets])
+    lo, hi = pts.min(0), pts.max(0)
+    return OrthoCamera.fit(pts, rotation=yaw_view(yaw), image_size=size, margin=CROP_MARGIN_NDC,
+                           center=(lo + hi) / 2.0,
+                           extent=float(max(hi[2] - lo[2], np.hypot(*(hi - lo)[:2]))))
+
+
+def render_mesh(vertices: np.ndarray, faces: np.ndarray, camera) -> np.ndarray:
+    """(H, W, 3) uint8 grey shaded image of a mesh (white background)."""
+    from icon.render.raycast import RayCaster, shade
+
+    caster = RayCaster(vertices, faces, size=camera.image_size)
+    maps = caster.render("front", camera)
+    albedo = np.broadcast_to(np.asarray(ALBEDO, np.float32), maps.mask.shape + (3,))
+    return shade(maps, albedo, LIGHT, ambient=0.3, background=(1.0, 1.0, 1.0))
+
+
+def render_sequence(meshes, path: str | Path, size: int = 256, fps: float = 8.0,
+                    yaw: float = 0.0) -> Path:
+    """Render (vertices, faces) meshes as a video: ``.gif`` (imageio) or ``.mp4`` (OpenCV,
+    mp4v), chosen by the extension. One camera frames every mesh."""
+    from icon.io import atomic_path
+
+    meshes = [(np.asarray(v), np.asarray(f)) for v, f in meshes]
+    if not meshes:
+        raise ValueError("no meshes to render")
+    camera = _camera_for([v for v, _ in meshes], yaw, size)
+    frames = [render_mesh(v, f, camera) for v, f in meshes]
+    path = Path(path)
+    suffix = path.suffix.lower()
+    with atomic_path(path) as tmp:
+        if suffix == ".gif":
+            import imageio.v2 as imageio
+
+            imageio.mimsave(tmp, frames, format="GIF", duration=1.0 / fps, loop=0)
+        elif suffix == ".mp4":
+            import cv2
+
+            writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps,
+                                     (size, size))
+            if not writer.isOpened():
+                raise RuntimeError("OpenCV cannot write MP4 here; use a .gif path")
+            for frame in frames:
+                writer.write(np.ascontiguousarray(frame[..., ::-1]))
+            writer.release()
+        else:
+            raise ValueError(f"unknown video format {suffix!r}: use .gif or .mp4")
+    return path
+
+
+def turntable_png(vertices: np.ndarray, faces: np.ndarray, path: str | Path, views: int = 8,
+                  size: int = 256) -> Path:
+    """A row of ``views`` renders of one mesh, the camera orbiting it (yaw 0 = the front)."""
+    from icon.io import write_image
+
+    yaws = [2.0 * math.pi * k / views for k in range(views)]
+    tiles = [render_mesh(vertices, faces, _camera_for([vertices], yaw, size)) for yaw in yaws]
+    write_image(path, np.concatenate(tiles, axis=1))
+    return Path(path)
+
+
+def animate(avatar: Avatar, body: BodyModel, poses: BodyParams, out_dir: str | Path,
+            resolution: int = DEFAULT_RESOLUTION, fps: float = 8.0, size: int = 256
+            ) -> list[PosedMesh]:
+    """Pose the avatar in each of ``poses`` (B = T), write ``sequence.gif`` and
+    ``turntable.png`` (the first pose) under ``out_dir``, and return the meshes."""
+    out_dir = Path(out_dir)
+    meshes = []
+    for t in range(poses.batch_size):
+        p = BodyParams(*(x[t:t + 1] for x in dataclasses.astuple(poses)))
+        meshes.append(pose_avatar(avatar, body, p, resolution))
+    render_sequence([(m.vertices, m.faces) for m in meshes], out_dir / "sequence.gif", size, fps)
+    turntable_png(meshes[0].vertices, meshes[0].faces, out_dir / "turntable.png", size=size)
+    return meshes

@@ -1,0 +1,119 @@
+"""``python -m icon.bench normals``: the normal networks on held-out synthetic people.
+
+``subjects`` subjects of each test split (test-fp: training pose families; test-nfp: held-out
+families), ``views`` views each (3: 120 degrees apart, so that no view's back is another
+view's front), rendered at 512^2 by the synthetic-data generator (the
+same subjects as the test shards of seed 0). Mean angle (degrees) between predicted and
+ground-truth clothed normals inside the ground-truth mask, averaged over images:
+
+- ``err_*``: the packaged G_front / G_back given the ground-truth body's normal maps;
+- ``baseline_*``: copying the body's normals (where the body does not cover a pixel of
+  the person, the normal facing that side's camera: :func:`icon.normals.train.copy_body`);
+- ``noprior_*``: the same design trained without the body input (ICON_N-dagger);
+- ``*_perturbed``: the same with the body perturbed at the paper's full scale
+  (:func:`icon.body.perturb.perturb_params`), as a fit would give;
+- ``infer_ms``: G_front + G_back on one 512^2 image (median of ``repeats``), float32;
+  ``infer_ms_bf16`` with bfloat16 autocast where the CPU supports it (else null).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+
+def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15) -> dict:
+    from icon.body import BodyParams, load_body_model
+    from icon.body.perturb import perturb_params
+    from icon.normals.data import decode_maps
+    from icon.normals.losses import angular_error_deg
+    from icon.normals.predict import load_normals, predict_normals_torch
+    from icon.normals.train import copy_body
+    from icon.render.camera import OrthoCamera
+    from icon.render.raycast import RayCaster
+    from icon.synth.generate import (
+        STREAM_VIEWS,
+        SynthSettings,
+        make_subject,
+        render_views,
+        split_rng,
+    )
+    from icon.training import bf16_supported
+
+    body = load_body_model("anny")
+    faces = body.faces.numpy()
+    nets = {"prior": load_normals(variant="prior"), "noprior": load_normals(variant="noprior")}
+    settings = SynthSettings(views=views)
+    rng = np.random.default_rng(seed)
+    errs: dict[str, list[float]] = {}
+    per_split: dict[str, dict[str, list[float]]] = {}
+    example = None
+
+    def add(key: str, split: str, value: float) -> None:
+        errs.setdefault(key, []).append(value)
+        per_split.setdefault(split, {}).setdefault(key, []).append(value)
+
+    for split in ("test-fp", "test-nfp"):
+        for index in range(subjects):
+            subject = make_subject(body, split, index, seed, settings)
+            params = BodyParams.from_numpy({k: np.asarray(v) for k, v in
+                                            subject.meta["body_params"].items()})
+            noisy = perturb_params(body, params, rng, scale=1.0)
+            with torch.no_grad():
+                noisy_verts = body(noisy).vertices[0].numpy()
+            for images, meta in render_views(subject, faces, settings,
+                                             split_rng(split, index, seed, STREAM_VIEWS)):
+                camera = OrthoCamera.from_dict(meta["camera"])
+                nf, nb = RayCaster(noisy_verts, faces, size=camera.image_size).render_pair(camera)
+                t = torch.from_numpy
+                rgb = t(np.moveaxis(images["rgb"].astype(np.float32) / 255.0, -1, 0))[None]
+                mask = t((images["mask"] > 127).astype(np.float32))[None, None]
+                target = {s: t(decode_maps(images[f"normal_{s}"]))[None] for s in ("front", "back")}
+                bodies = {"": {s: t(decode_maps(images[f"body_normal_{s}"]))[None]
+                               for s in ("front", "back")},
+                          "_perturbed": {"front": t(decode_maps(nf.normal_rgb()))[None],
+                                         "back": t(decode_maps(nb.normal_rgb()))[None]}}
+                for suffix, b in bodies.items():
+                    for side in ("front", "back"):
+                        add(f"baseline_{side}_deg{suffix}", split, float(angular_error_deg(
+                            copy_body(b[side], side), target[side], mask)))
+                    for name, net in nets.items():
+                        if name == "noprior" and suffix:
+                            continue  # no body input: perturbing it changes nothing
+                        front, back = predict_normals_torch(net, rgb, mask, b["front"], b["back"])
+                        prefix = "err" if name == "prior" else "noprior"
+                        for side, pred in (("front", front), ("back", back)):
+                            add(f"{prefix}_{side}_deg{suffix}", split,
+                                float(angular_error_deg(pred, target[side], mask)))
+                if example is None:
+                    example = (rgb, mask, bodies[""]["front"], bodies[""]["back"])
+
+    net = nets["prior"]
+    infer = {}
+    for precision in ("fp32", "bf16"):
+        if precision == "bf16" and not bf16_supported("cpu"):
+            infer[precision] = None
+            continue
+        predict_normals_torch(net, *example, precision=precision)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            predict_normals_torch(net, *example, precision=precision)
+            times.append(time.perf_counter() - t0)
+        infer[precision] = round(1000 * float(np.median(times)), 1)
+
+    out = {"bench": "normals", "subjects_per_split": subjects, "views": views,
+           "images": len(errs["err_front_deg"])}
+    for key, values in errs.items():
+        out[key] = round(float(np.mean(values)), 2)
+    for split, d in per_split.items():
+        for key in ("err_front_deg", "err_back_deg", "baseline_front_deg", "baseline_back_deg"):
+            out[f"{key}_{split.split('-')[1]}"] = round(float(np.mean(d[key])), 2)
+    out["ratio_front"] = round(out["err_front_deg"] / out["baseline_front_deg"], 3)
+    out["ratio_back"] = round(out["err_back_deg"] / out["baseline_back_deg"], 3)
+    out["infer_ms"] = infer["fp32"]
+    out["infer_ms_bf16"] = infer["bf16"]
+    out["targets"] = {"ratio_front": 0.7, "ratio_back": 0.8, "infer_ms": 500}
+    return out

@@ -1,0 +1,265 @@
+"""Training data of the normal networks: synthetic shards in memory, crops, augmentation.
+
+Each shard sample gives the person image, its mask, the clothed normal maps (front and
+back: the targets) and the ground-truth body's normal maps. At inference the body comes
+from a fit, not from ground truth, so :func:`load_samples` also renders, for every sample,
+the normal maps of a *perturbed* body (:func:`icon.body.perturb.perturb_params` at a
+random fraction of the paper's perturbation scale) with the sample's own camera; training
+draws the perturbed maps with probability ``perturb_prob``.
+
+:class:`Batches` draws random ``crop`` x ``crop`` windows (the networks are fully
+convolutional and see the same pixel scale as at 512^2 inference) that contain part of the
+person, and augments them towards real photos:
+
+- colour: brightness, contrast, saturation, per-channel gain, gamma;
+- blur (Gaussian), sensor noise, JPEG re-compression;
+- segmentation errors: the input mask eroded or dilated by a few pixels (the RGB is masked
+  by the *input* mask; the loss uses the true mask);
+- partial occlusion: a random block pasted over the image (and cut out of the input mask
+  half of the time, as a segmenter would);
+- out-of-frame crops: everything beyond a random edge of the window is blanked, as when the
+  person leaves the frame; the loss ignores the blanked part;
+- horizontal flips (image and maps mirrored, normals' x negated).
+
+Arrays: images (N, H, W, 3) uint8; masks (N, H, W) bool; normal maps (N, H, W, 3) uint8
+encoded as :func:`icon.render.camera.encode_normals`. Batches are float32 torch tensors,
+channels first.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+
+import numpy as np
+import torch
+
+log = logging.getLogger(__name__)
+
+MAP_KEYS = ("normal_front", "normal_back", "body_normal_front", "body_normal_back",
+            "pert_normal_front", "pert_normal_back")
+
+
+@dataclasses.dataclass
+class Samples:
+    """Every sample of some shards, in memory (see the module docstring for the arrays)."""
+
+    rgb: np.ndarray
+    mask: np.ndarray
+    maps: dict[str, np.ndarray]  # MAP_KEYS -> (N, H, W, 3) uint8
+    meta: list[dict]
+
+    def __len__(self) -> int:
+        return len(self.rgb)
+
+
+def load_samples(shard_paths, *, perturb_seed: int = 0, max_samples: int | None = None,
+                 body=None) -> Samples:
+    """Read the shards' samples and render a perturbed body's normal maps for each."""
+    from icon.body import BodyParams, load_body_model
+    from icon.body.perturb import perturb_params
+    from icon.render.camera import OrthoCamera
+    from icon.render.raycast import RayCaster
+    from icon.synth.shards import Shard
+
+    body = body if body is not None else load_body_model("anny")
+    faces = body.faces.numpy()
+    rng = np.random.default_rng(perturb_seed)
+    rgb, mask, meta = [], [], []
+    maps: dict[str, list] = {k: [] for k in MAP_KEYS}
+    t0 = time.perf_counter()
+    for path in shard_paths:
+        shard = Shard(path)
+        for i in range(len(shard)):
+            if max_samples is not None and len(rgb) >= max_samples:
+                break
+            s = shard.sample(i)
+            subject = shard.manifest["subjects"][s["meta"]["subject"]]
+            params = BodyParams.from_numpy({k: np.asarray(v) for k, v in
+                                            subject["body_params"].items()}, dtype=body.dtype)
+            params = perturb_params(body, params, rng, scale=float(rng.uniform(0.0, 1.0)))
+            with torch.no_grad():
+                verts = body(params).vertices[0].numpy()
+            camera = OrthoCamera.from_dict(s["meta"]["camera"])
+            front, back = RayCaster(verts, faces, size=camera.image_size).render_pair(camera)
+            rgb.append(s["rgb"])
+            mask.append(s["mask"])
+            for key in MAP_KEYS[:4]:
+                maps[key].append(s[key])
+            maps["pert_normal_front"].append(front.normal_rgb())
+            maps["pert_normal_back"].append(back.normal_rgb())
+            meta.append(dict(s["meta"], shard=str(path), pose_family=subject["pose_family"]))
+        shard.close()
+    if not rgb:
+        raise ValueError(f"no samples in {[str(p) for p in shard_paths]}; build them with "
+                         "`snakemake synth`")
+    log.info("loaded %d samples from %d shards in %.1f s", len(rgb), len(list(shard_paths)),
+             time.perf_counter() - t0)
+    return Samples(rgb=np.stack(rgb), mask=np.stack(mask),
+                   maps={k: np.stack(v) for k, v in maps.items()}, meta=meta)
+
+
+def decode_maps(encoded: np.ndarray) -> np.ndarray:
+    """(..., H, W, 3) uint8 encoded normal maps -> (..., 3, H, W) float32 unit normals."""
+    from icon.render.camera import decode_normals
+
+    n, _ = decode_normals(encoded)
+    return np.moveaxis(n, -1, -3)
+
+
+@dataclasses.dataclass
+class Augment:
+    """Probabilities and ranges of the augmentations (see the module docstring)."""
+
+    colour: float = 0.9
+    blur: float = 0.3
+    noise: float = 0.3
+    jpeg: float = 0.3
+    mask_morph: float = 0.5
+    mask_morph_px: int = 6
+    occlusion: float = 0.2
+    out_of_frame: float = 0.15
+    flip: float = 0.5
+
+
+@dataclasses.dataclass
+class Batch:
+    """One training batch; all (B, C, h, w) float32."""
+
+    rgb: torch.Tensor  # (B, 3) in [0, 1], augmented
+    mask_in: torch.Tensor  # (B, 1) the input mask (possibly eroded / dilated / occluded)
+    mask: torch.Tensor  # (B, 1) where the loss applies: true mask AND input mask
+    body_front: torch.Tensor  # (B, 3) unit normals, zeros off the body
+    body_back: torch.Tensor
+    target_front: torch.Tensor  # (B, 3) clothed normals
+    target_back: torch.Tensor
+
+    def to(self, device) -> Batch:
+        return Batch(*(t.to(device) for t in dataclasses.astuple(self)))
+
+
+class Batches:
+    """Random augmented crops of :class:`Samples` (see the module docstring)."""
+
+    def __init__(self, samples: Samples, *, batch_size: int = 8, crop: int = 256,
+                 perturb_prob: float = 0.75, augment: Augment | None = None, seed: int = 0):
+        self.samples, self.batch_size, self.crop = samples, batch_size, crop
+        self.perturb_prob = perturb_prob
+        self.augment = augment if augment is not None else Augment()
+        self.rng = np.random.default_rng(seed)
+        size = samples.rgb.shape[1]
+        if crop > size:
+            raise ValueError(f"crop {crop} is larger than the images ({size})")
+        # person pixels per sample, to centre crops on the person
+        self._rows = [np.nonzero(m.any(1))[0] for m in samples.mask]
+
+    def _window(self, i: int) -> tuple[int, int]:
+        size, c = self.samples.rgb.shape[1], self.crop
+        rows = self._rows[i]
+        r = int(self.rng.integers(rows[0], rows[-1] + 1))
+        cols = np.nonzero(self.samples.mask[i, r])[0]
+        col = int(self.rng.choice(cols)) if len(cols) else size // 2
+        top = int(np.clip(r - self.rng.integers(c // 4, 3 * c // 4), 0, size - c))
+        left = int(np.clip(col - self.rng.integers(c // 4, 3 * c // 4), 0, size - c))
+        return top, left
+
+    def __iter__(self):
+        return self
+
+    def __next__(self) -> Batch:
+        items = [self._item(int(self.rng.integers(len(self.samples))))
+                 for _ in range(self.batch_size)]
+        return Batch(*(torch.from_numpy(np.stack(x)) for x in zip(*items, strict=True)))
+
+    def _item(self, i: int):
+        s, a, rng, c = self.samples, self.augment, self.rng, self.crop
+        top, left = self._window(i)
+        win = (slice(top, top + c), slice(left, left + c))
+        rgb = s.rgb[i][win].astype(np.float32) / 255.0
+        mask = s.mask[i][win].copy()
+        prefix = "pert_" if rng.random() < self.perturb_prob else "body_"
+        body_f = decode_maps(s.maps[prefix + "normal_front"][i][win])
+        body_b = decode_maps(s.maps[prefix + "normal_back"][i][win])
+        tgt_f = decode_maps(s.maps["normal_front"][i][win])
+        tgt_b = decode_maps(s.maps["normal_back"][i][win])
+        rgb = _photometric(rgb, a, rng)
+        mask_in = mask.copy()
+        if rng.random() < a.mask_morph:
+            mask_in = _morph(mask_in, int(rng.integers(1, a.mask_morph_px + 1)),
+                             dilate=bool(rng.random() < 0.5))
+        if rng.random() < a.occlusion:
+            rgb, mask_in = _occlude(rgb, mask_in, rng)
+        frame = np.ones((c, c), bool)
+        if rng.random() < a.out_of_frame:
+            frame = _frame_cut(c, rng)
+        mask_in &= frame
+        loss_mask = mask & mask_in  # no loss where the input hides the person
+        fr = frame[None]
+        body_f, body_b = body_f * fr, body_b * fr
+        rgb = rgb * frame[..., None]
+        arrays = [np.moveaxis(rgb, -1, 0), mask_in[None].astype(np.float32),
+                  loss_mask[None].astype(np.float32), body_f, body_b, tgt_f, tgt_b]
+        if rng.random() < a.flip:
+            arrays = [np.ascontiguousarray(x[..., ::-1]) for x in arrays]
+            for x in arrays[3:]:
+                x[0] = -x[0]  # mirrored normals: x component negated
+        return [np.ascontiguousarray(x, dtype=np.float32) for x in arrays]
+
+
+def _photometric(rgb: np.ndarray, a: Augment, rng: np.random.Generator) -> np.ndarray:
+    """(h, w, 3) float32 [0, 1] -> augmented copy (colour, blur, noise, JPEG)."""
+    import cv2
+
+    if rng.random() < a.colour:
+        grey = rgb.mean(-1, keepdims=True)
+        rgb = grey + (rgb - grey) * rng.uniform(0.5, 1.4)  # saturation
+        rgb = (rgb - 0.5) * rng.uniform(0.7, 1.3) + 0.5  # contrast
+        rgb = rgb * rng.uniform(0.7, 1.3) * rng.uniform(0.9, 1.1, size=3)  # brightness, gain
+        rgb = np.clip(rgb, 0.0, 1.0) ** rng.uniform(0.8, 1.25)  # gamma
+    if rng.random() < a.blur:
+        rgb = cv2.GaussianBlur(rgb, (0, 0), float(rng.uniform(0.5, 2.0)))
+    if rng.random() < a.noise:
+        rgb = rgb + rng.normal(0.0, rng.uniform(0.005, 0.04), size=rgb.shape)
+    rgb = np.clip(rgb, 0.0, 1.0).astype(np.float32)
+    if rng.random() < a.jpeg:
+        u8 = np.rint(rgb * 255).astype(np.uint8)
+        ok, buf = cv2.imencode(".jpg", u8, [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(30, 91))])
+        rgb = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED).astype(np.float32) / 255.0
+    return rgb
+
+
+def _morph(mask: np.ndarray, radius: int, dilate: bool) -> np.ndarray:
+    import cv2
+
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+    op = cv2.dilate if dilate else cv2.erode
+    return op(mask.astype(np.uint8), kernel).astype(bool)
+
+
+def _occlude(rgb: np.ndarray, mask: np.ndarray, rng: np.random.Generator):
+    c = rgb.shape[0]
+    h, w = (rng.uniform(0.1, 0.3, size=2) * c).astype(int) + 1
+    top, left = int(rng.integers(0, c - h)), int(rng.integers(0, c - w))
+    rgb, mask = rgb.copy(), mask.copy()
+    block = rng.uniform(0, 1, size=3) + rng.normal(0, 0.1, size=(h, w, 3))
+    rgb[top:top + h, left:left + w] = np.clip(block, 0, 1)
+    if rng.random() < 0.5:
+        mask[top:top + h, left:left + w] = False
+    return rgb, mask
+
+
+def _frame_cut(c: int, rng: np.random.Generator) -> np.ndarray:
+    """(c, c) bool: True inside the frame; one random side cut at 10-40% of the window."""
+    frame = np.ones((c, c), bool)
+    k = int(rng.uniform(0.1, 0.4) * c)
+    side = int(rng.integers(4))
+    if side == 0:
+        frame[:k] = False
+    elif side == 1:
+        frame[-k:] = False
+    elif side == 2:
+        frame[:, :k] = False
+    else:
+        frame[:, -k:] = False
+    return frame

@@ -1,0 +1,85 @@
+"""Inference with the trained normal networks.
+
+Typical use::
+
+    g = load_normals()                      # the packaged G_front / G_back
+    front, back = predict_normals(g, rgb, mask, body_front, body_back)
+
+Arrays in and out are numpy, one image: ``rgb`` (H, W, 3) uint8, ``mask`` (H, W) bool,
+body normal maps (H, W, 3) float32 unit normals (front camera frame, zeros off the body;
+decode encoded PNGs with :func:`icon.render.camera.decode_normals`). Outputs: (H, W, 3)
+float32 unit normals inside the mask, zeros outside. H and W must be multiples of
+``NormalNet.multiple`` (32); the pipeline's crops are 512^2.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from icon.normals.model import WIDTHS, NormalNet, NormalPair
+from icon.normals.train import CHECKPOINT_FORMAT, PACKAGED
+from icon.training import autocast
+
+
+def load_normals(path: str | Path | None = None, *, variant: str = "prior",
+                 device: str = "cpu") -> NormalPair:
+    """A trained :class:`NormalPair` (default: the packaged checkpoint of ``variant``,
+    "prior" or "noprior"), in eval mode."""
+    if path is None:
+        if variant not in PACKAGED:
+            raise ValueError(f"variant must be one of {sorted(PACKAGED)}, not {variant!r}")
+        path = PACKAGED[variant]
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"{path}: no normal-network checkpoint; train one with `snakemake train_normals` "
+            "(see icon/normals/weights/README.md)")
+    ckpt = torch.load(path, map_location=device, weights_only=False)
+    if ckpt.get("format") != CHECKPOINT_FORMAT or ckpt.get("kind") != "NormalPair" or \
+            tuple(ckpt.get("widths", ())) != WIDTHS:
+        raise ValueError(f"{path}: not a normal-network pair of this version (format "
+                         f"{ckpt.get('format')}, kind {ckpt.get('kind')}, widths "
+                         f"{ckpt.get('widths')}); retrain it with `snakemake train_normals`")
+    net = NormalPair(use_body=bool(ckpt["use_body"])).to(device)
+    net.load_state_dict(ckpt["model"])
+    net.eval()
+    return net
+
+
+def _tensor(image: np.ndarray, device) -> torch.Tensor:
+    return torch.from_numpy(np.ascontiguousarray(np.moveaxis(image, -1, 0)))[None].to(device)
+
+
+@torch.no_grad()
+def predict_normals_torch(net: NormalPair, rgb: torch.Tensor, mask: torch.Tensor,
+                          body_front: torch.Tensor | None, body_back: torch.Tensor | None,
+                          precision: str = "fp32") -> tuple[torch.Tensor, torch.Tensor]:
+    """Batched tensors in and out, as :meth:`NormalPair.forward` (no gradients)."""
+    device = str(rgb.device)
+    with autocast(device, precision):
+        front, back = net(rgb, mask, body_front, body_back)
+    return front.float(), back.float()
+
+
+def predict_normals(net: NormalPair, rgb: np.ndarray, mask: np.ndarray,
+                    body_front: np.ndarray | None = None, body_back: np.ndarray | None = None,
+                    precision: str = "fp32") -> tuple[np.ndarray, np.ndarray]:
+    """Clothed normal maps front and back of one image (see the module docstring)."""
+    h, w = mask.shape
+    if rgb.shape != (h, w, 3):
+        raise ValueError(f"rgb has shape {rgb.shape}, the mask {mask.shape}")
+    if net.use_body and (body_front is None or body_back is None):
+        raise ValueError("these networks take the body's normal maps: pass body_front/back")
+    device = next(net.parameters()).device
+    t_rgb = _tensor(rgb.astype(np.float32) / 255.0, device)
+    t_mask = torch.from_numpy(mask.astype(np.float32))[None, None].to(device)
+    bodies = [None if b is None else _tensor(b.astype(np.float32), device)
+              for b in (body_front, body_back)]
+    front, back = predict_normals_torch(net, t_rgb, t_mask, *bodies, precision=precision)
+    return (np.moveaxis(front[0].cpu().numpy(), 0, -1), np.moveaxis(back[0].cpu().numpy(), 0, -1))
+
+
+__all__ = ["NormalNet", "NormalPair", "load_normals", "predict_normals", "predict_normals_torch"]

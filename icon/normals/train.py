@@ -1,0 +1,282 @@
+"""Training G_front and G_back (and their ablations) on the synthetic shards.
+
+One run trains, on the same batches:
+
+- ``prior``: the two networks with the body normal input (what the pipeline uses);
+- ``noprior``: the same design without the body input (the paper's ICON_N-dagger), when
+  ``settings.noprior`` — so the ablation sees exactly the same data, steps and seeds;
+- ``l1``: a front network with the body input trained with L1 alone, for the first
+  ``settings.l1_control_steps`` steps, when that is > 0: the control that shows what the
+  gradient (perceptual substitute) loss changes. Its validation rows sit next to the
+  ``prior`` front network's at the same step; the learning rate is constant over that
+  span (see :func:`lr_at`), so the comparison is like for like.
+
+Loss per network: masked L1 + ``detail_weight`` x :func:`icon.normals.losses.detail_loss`.
+Adam; constant learning rate for the first 70% of the steps, then a cosine decay to
+``lr_final``. Validation every ``val_every`` steps on whole 512^2 validation images with
+*perturbed* bodies (what inference sees): mean angular error per side and variant, the
+body-copy baseline, and a grid image (input | body normals | predicted | ground truth).
+Resumable (``checkpoint.pt``, atomic), seeded, CPU by default and CUDA when present,
+bfloat16 autocast where the hardware has it (``precision``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from icon.io import write_image, write_json
+from icon.normals.data import Augment, Batches, Samples, decode_maps, load_samples
+from icon.normals.losses import (
+    angular_error_deg,
+    detail_loss,
+    gradient_energy_ratio,
+    gradient_error,
+    masked_l1,
+)
+from icon.normals.model import WIDTHS, NormalNet, NormalPair
+from icon.training import autocast, curve_png, pick_device, save_checkpoint
+
+log = logging.getLogger(__name__)
+
+CHECKPOINT_FORMAT = 1
+#: the packaged checkpoints (see icon/normals/weights/README.md)
+WEIGHTS_DIR = Path(__file__).with_name("weights")
+PACKAGED = {"prior": WEIGHTS_DIR / "normals.pt", "noprior": WEIGHTS_DIR / "normals_noprior.pt"}
+
+
+@dataclasses.dataclass
+class TrainSettings:
+    steps: int = 1500
+    batch_size: int = 8
+    crop: int = 256
+    lr: float = 1e-3
+    lr_final: float = 5e-5
+    detail_weight: float = 2.0
+    perturb_prob: float = 0.75
+    seed: int = 0
+    val_every: int = 100
+    val_samples: int = 24
+    noprior: bool = True
+    l1_control_steps: int = 0
+    precision: str = "auto"
+    max_train_samples: int | None = None
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def lr_at(step: int, s: TrainSettings) -> float:
+    """Constant for the first 70% of the steps, then cosine decay to ``lr_final``."""
+    flat = int(0.7 * s.steps)
+    if step < flat:
+        return s.lr
+    t = (step - flat) / max(s.steps - flat, 1)
+    return s.lr_final + 0.5 * (s.lr - s.lr_final) * (1 + math.cos(math.pi * min(t, 1.0)))
+
+
+def _variants(s: TrainSettings) -> dict[str, torch.nn.Module]:
+    nets: dict[str, torch.nn.Module] = {"prior": NormalPair(use_body=True)}
+    if s.noprior:
+        nets["noprior"] = NormalPair(use_body=False)
+    if s.l1_control_steps > 0:
+        nets["l1"] = NormalNet(use_body=True)
+    return nets
+
+
+def _pair_loss(net, batch, detail_weight: float) -> tuple[torch.Tensor, dict[str, float]]:
+    out: dict[str, float] = {}
+    total = 0.0
+    sides = (("front", net.front, batch.body_front, batch.target_front),
+             ("back", net.back, batch.body_back, batch.target_back)) if isinstance(
+        net, NormalPair) else (("front", net, batch.body_front, batch.target_front),)
+    for side, g, body, target in sides:
+        pred = g(batch.rgb, batch.mask_in, body if g.use_body else None)
+        l1 = masked_l1(pred, target, batch.mask)
+        loss = l1 + detail_weight * detail_loss(pred, target, batch.mask) if detail_weight else l1
+        out[f"{side}_l1"] = float(l1.detach())
+        total = total + loss
+    return total, out
+
+
+class _Val:
+    """Whole validation images with perturbed bodies, as tensors (1, C, H, W) each."""
+
+    def __init__(self, samples: Samples, n: int, seed: int):
+        idx = np.random.default_rng(seed).permutation(len(samples))[:n]
+        self.idx = idx
+        t = torch.from_numpy
+        self.rgb = t(np.moveaxis(samples.rgb[idx].astype(np.float32) / 255.0, -1, 1).copy())
+        self.mask = t(samples.mask[idx][:, None].astype(np.float32))
+        self.body = {side: t(decode_maps(samples.maps[f"pert_normal_{side}"][idx]))
+                     for side in ("front", "back")}
+        self.target = {side: t(decode_maps(samples.maps[f"normal_{side}"][idx]))
+                       for side in ("front", "back")}
+
+    def baseline(self) -> dict[str, float]:
+        return {side: float(angular_error_deg(copy_body(self.body[side], side),
+                                              self.target[side], self.mask).mean())
+                for side in ("front", "back")}
+
+
+def copy_body(body: torch.Tensor, side: str) -> torch.Tensor:
+    """The body-copy baseline: the body's normals, and where the body does not cover the
+    pixel the normal facing that side's camera ((0, 0, 1) front, (0, 0, -1) back)."""
+    facing = torch.tensor([0.0, 0.0, 1.0 if side == "front" else -1.0]).view(1, 3, 1, 1)
+    empty = (body.abs().sum(1, keepdim=True) == 0).to(body.dtype)
+    return body + empty * facing.to(body)
+
+
+@torch.no_grad()
+def _validate(nets, val: _Val, device: str, precision: str) -> tuple[dict, dict]:
+    row: dict[str, float] = {}
+    preds: dict[str, dict[str, torch.Tensor]] = {}
+    for name, net in nets.items():
+        net.eval()
+        pairs = (("front", net.front), ("back", net.back)) if isinstance(net, NormalPair) \
+            else (("front", net),)
+        preds[name] = {}
+        for side, g in pairs:
+            outs = []
+            for i in range(len(val.rgb)):
+                with autocast(device, precision):
+                    body = val.body[side][i:i + 1].to(device) if g.use_body else None
+                    outs.append(g(val.rgb[i:i + 1].to(device), val.mask[i:i + 1].to(device),
+                                  body).float().cpu())
+            pred = torch.cat(outs)
+            preds[name][side] = pred
+            row[f"val_{name}_{side}_deg"] = float(
+                angular_error_deg(pred, val.target[side], val.mask).mean())
+            row[f"val_{name}_{side}_graderr"] = gradient_error(pred, val.target[side], val.mask)
+            row[f"val_{name}_{side}_gradratio"] = gradient_energy_ratio(
+                pred, val.target[side], val.mask)
+        net.train()
+    return row, preds
+
+
+def _grid(val: _Val, preds: dict, path: Path, n: int = 4) -> None:
+    """Rows: validation samples; columns: input | body front | pred front | gt front |
+    body back | pred back | gt back (normals encoded as in icon.render.camera)."""
+    def enc(t):  # (3, H, W) unit -> (H, W, 3) uint8, black background
+        n_ = t.permute(1, 2, 0).numpy()
+        m = np.abs(n_).sum(-1, keepdims=True) > 0
+        return np.where(m, np.clip(np.rint((n_ + 1) * 127.5), 0, 255), 0).astype(np.uint8)
+
+    rows = []
+    for i in range(min(n, len(val.rgb))):
+        rgb = np.rint(val.rgb[i].permute(1, 2, 0).numpy() * 255).astype(np.uint8)
+        cells = [rgb]
+        for side in ("front", "back"):
+            cells += [enc(val.body[side][i]), enc(preds["prior"][side][i]),
+                      enc(val.target[side][i])]
+        rows.append(np.concatenate(cells, 1))
+    grid = np.concatenate(rows, 0)
+    import cv2
+
+    grid = cv2.resize(grid, (grid.shape[1] // 2, grid.shape[0] // 2),
+                      interpolation=cv2.INTER_AREA)
+    write_image(path, grid)
+
+
+def train_normals(train_shards, val_shards, out_dir: str | Path,
+                  settings: TrainSettings | None = None, device: str | None = None) -> dict:
+    """Train (or resume) and write into ``out_dir``: ``normals.pt`` (and
+    ``normals_noprior.pt``, ``normals_l1.pt``), ``checkpoint.pt``, ``history.json``,
+    ``loss.png``, ``val_grid.png``. Returns the last validation row."""
+    s = settings or TrainSettings()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    device = pick_device(device)
+    torch.manual_seed(s.seed)
+    t0 = time.perf_counter()
+    train = load_samples(train_shards, perturb_seed=s.seed, max_samples=s.max_train_samples)
+    val = _Val(load_samples(val_shards, perturb_seed=s.seed + 1), s.val_samples, s.seed)
+    log.info("%d training samples, %d validation images (%.0f s)", len(train), len(val.rgb),
+             time.perf_counter() - t0)
+    nets = {k: v.to(device) for k, v in _variants(s).items()}
+    opts = {k: torch.optim.Adam(v.parameters(), lr=s.lr) for k, v in nets.items()}
+    ckpt_path, start, history = out_dir / "checkpoint.pt", 0, []
+    if ckpt_path.exists():
+        ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
+        if _resume_key(ckpt.get("settings", {})) != _resume_key(s.as_dict()):
+            raise ValueError(f"{ckpt_path}: written with other settings "
+                             f"({ckpt.get('settings')}); delete it to start afresh")
+        for k in nets:
+            nets[k].load_state_dict(ckpt["models"][k])
+            opts[k].load_state_dict(ckpt["optimizers"][k])
+        start, history = ckpt["step"], ckpt["history"]
+        log.info("resumed at step %d", start)
+    batches = Batches(train, batch_size=s.batch_size, crop=s.crop, perturb_prob=s.perturb_prob,
+                      augment=Augment(), seed=s.seed * 1000 + start)
+    baseline = val.baseline()
+    log.info("validation baseline (copy the perturbed body): front %.2f deg, back %.2f deg",
+             baseline["front"], baseline["back"])
+    running: dict[str, list[float]] = {}
+    t_steps = time.perf_counter()
+    for step in range(start, s.steps):
+        batch = next(batches).to(device)
+        for group in opts.values():
+            for g in group.param_groups:
+                g["lr"] = lr_at(step, s)
+        for name, net in nets.items():
+            if name == "l1" and step >= s.l1_control_steps:
+                continue
+            with autocast(device, s.precision):
+                loss, parts = _pair_loss(net, batch, 0.0 if name == "l1" else s.detail_weight)
+            opts[name].zero_grad(set_to_none=True)
+            loss.backward()
+            opts[name].step()
+            for k, v in parts.items():
+                running.setdefault(f"train_{name}_{k}", []).append(v)
+        done = step + 1
+        if done % 10 == 0:
+            rate = (time.perf_counter() - t_steps) / (done - start)
+            log.info("step %d/%d  %.2f s/step  eta %.0f min  prior front L1 %.3f", done, s.steps,
+                     rate, rate * (s.steps - done) / 60,
+                     np.mean(running["train_prior_front_l1"][-10:]))
+        if done % s.val_every == 0 or done == s.steps:
+            vrow, preds = _validate(nets, val, device, s.precision)
+            row = {"step": done, "lr": lr_at(step, s), "seconds": time.perf_counter() - t0,
+                   **{k: float(np.mean(v)) for k, v in running.items()},
+                   **{f"val_baseline_{k}_deg": v for k, v in baseline.items()}, **vrow}
+            running = {}
+            history.append(row)
+            log.info("validation at step %d: %s", done, ", ".join(
+                f"{k[4:]} {v:.2f}" for k, v in vrow.items() if k.endswith("_deg")))
+            _grid(val, preds, out_dir / "val_grid.png")
+            save_checkpoint(ckpt_path, {"format": CHECKPOINT_FORMAT, "step": done,
+                                        "history": history, "settings": s.as_dict(),
+                                        "models": {k: v.state_dict() for k, v in nets.items()},
+                                        "optimizers": {k: o.state_dict()
+                                                       for k, o in opts.items()}})
+            curve_png(history, {k: f"val_{k}_front_deg" for k in nets} |
+                      {f"{k} back": f"val_{k}_back_deg" for k in nets if k != "l1"} |
+                      {"copy body front": "val_baseline_front_deg",
+                       "copy body back": "val_baseline_back_deg"},
+                      out_dir / "loss.png", title="val angular error (deg)", log_scale=False)
+    for name, net in nets.items():
+        export_weights(net, out_dir / f"normals{'' if name == 'prior' else '_' + name}.pt",
+                       s, len(train), history)
+    write_json(out_dir / "history.json", history)
+    return history[-1] if history else {}
+
+
+def _resume_key(settings: dict) -> dict:
+    """Settings that must not change when a run resumes (steps and val_every may)."""
+    return {k: v for k, v in settings.items() if k not in ("steps", "val_every")}
+
+
+def export_weights(net: torch.nn.Module, path: Path, settings: TrainSettings, samples: int,
+                   history: list[dict]) -> None:
+    """Weights only (no optimiser state), with what is needed to check them on load."""
+    save_checkpoint(path, {"format": CHECKPOINT_FORMAT, "kind": type(net).__name__,
+                           "use_body": net.use_body, "widths": list(WIDTHS),
+                           "model": {k: v.detach().cpu() for k, v in net.state_dict().items()},
+                           "settings": settings.as_dict(), "train_samples": samples,
+                           "final_validation": history[-1] if history else None})

@@ -1,0 +1,156 @@
+"""Write meshes with vertex colours as OBJ, PLY and GLB, atomically.
+
+- **OBJ**: ``v x y z r g b`` lines (colours as floats in [0, 1], the extension MeshLab,
+  Blender and trimesh read) and 1-based ``f`` lines; body frame as given.
+- **PLY**: binary little-endian, float32 ``x y z``, uchar ``red green blue [alpha]``;
+  body frame as given.
+- **GLB**: binary glTF 2.0 (written by trimesh), colours as the ``COLOR_0`` attribute.
+  glTF fixes its axes (+Y up, the asset's front towards +Z), so the body frame (Z up,
+  facing -Y) is turned by :data:`GLTF_FROM_BODY` unless ``gltf_axes=False``; any glTF
+  viewer then shows the person upright and facing the viewer. glTF also fixes the
+  colour space of ``COLOR_0``: linear. Our colours are sRGB-encoded (they come from
+  images), so they are converted (``colour_space="linear"``, the default; Blender and
+  three.js then show the image's colours) and stored as 8-bit normalised values, which
+  costs precision in the darkest tones (sRGB levels below ~13 share linear levels 0-1).
+  ``colour_space="srgb"`` stores the sRGB values unconverted, bit-exact, as trimesh does
+  by itself (viewers show them too light). trimesh's loader returns ``COLOR_0`` as stored,
+  without converting back.
+
+Every writer goes through :func:`icon.io.atomic_path`: an interrupted write never leaves
+a half-written file under the target name.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from icon.io import atomic_path, write_bytes
+from icon.render.camera import FRONT_VIEW
+
+#: body (X, Y, Z) -> glTF (X, Z, -Y): Z up becomes +Y up, facing -Y becomes facing +Z.
+#: The same rotation as the front camera's (a glTF viewer's default camera looks down -Z).
+GLTF_FROM_BODY = FRONT_VIEW.copy()
+#: accepted ``colour_space`` values of :func:`write_glb`
+GLB_COLOUR_SPACES = ("linear", "srgb")
+
+
+def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """sRGB-encoded values in [0, 1] -> linear (IEC 61966-2-1)."""
+    c = np.asarray(c, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def _check(vertices, faces, colours) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ValueError(f"vertices must be (V, 3), got {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.integer):
+        raise ValueError(f"faces must be (F, 3) int, got {f.shape} {f.dtype}")
+    f = f.astype(np.int64)
+    if len(f) and (f.min() < 0 or f.max() >= len(v)):
+        raise ValueError("faces index vertices that do not exist")
+    return v, f, _colours_u8(colours, len(v))
+
+
+def _colours_u8(colours, n: int) -> np.ndarray | None:
+    """(V, 3|4) uint8, or float in [0, 1] (converted), or None."""
+    if colours is None:
+        return None
+    c = np.asarray(colours)
+    if c.ndim != 2 or c.shape[0] != n or c.shape[1] not in (3, 4):
+        raise ValueError(f"colours must be (V={n}, 3 or 4), got {c.shape}")
+    if c.dtype == np.uint8:
+        return c
+    if np.issubdtype(c.dtype, np.floating):
+        if c.size and (c.min() < 0.0 or c.max() > 1.0):
+            raise ValueError("float colours must lie in [0, 1]")
+        return np.clip(np.rint(c * 255.0), 0, 255).astype(np.uint8)
+    raise ValueError(f"colours must be uint8 or float in [0, 1], got {c.dtype}")
+
+
+def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
+              colours: np.ndarray | None = None) -> Path:
+    """Wavefront OBJ with optional per-vertex RGB (alpha is dropped: OBJ has none).
+
+    Args:
+        vertices: (V, 3) float, written as given (body frame, metres).
+        faces: (F, 3) int, 0-based (written 1-based).
+        colours: (V, 3|4) uint8 or float in [0, 1]; None = no colours.
+    """
+    v, f, c = _check(vertices, faces, colours)
+    head = "# icon mesh: body frame (Z up, facing -Y), metres\n"
+    if c is None:
+        rows, line = v, "v %.6f %.6f %.6f\n"
+    else:
+        rows = np.concatenate([v, c[:, :3].astype(np.float64) / 255.0], axis=1)
+        line = "v %.6f %.6f %.6f %.6f %.6f %.6f\n"
+    text = head + (line * len(rows)) % tuple(rows.ravel().tolist())
+    text += ("f %d %d %d\n" * len(f)) % tuple((f + 1).ravel().tolist())
+    write_bytes(path, text.encode("ascii"))
+    return Path(path)
+
+
+def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
+              colours: np.ndarray | None = None) -> Path:
+    """Binary little-endian PLY: float32 positions, uchar colours (RGB or RGBA).
+
+    Args: as :func:`write_obj`; an alpha channel is kept.
+    """
+    v, f, c = _check(vertices, faces, colours)
+    fields = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
+    names = ("red", "green", "blue", "alpha")
+    if c is not None:
+        fields += [(names[k], "u1") for k in range(c.shape[1])]
+    vert = np.empty(len(v), dtype=fields)
+    vert["x"], vert["y"], vert["z"] = v[:, 0], v[:, 1], v[:, 2]
+    if c is not None:
+        for k in range(c.shape[1]):
+            vert[names[k]] = c[:, k]
+    face = np.empty(len(f), dtype=[("n", "u1"), ("i", "<i4", (3,))])
+    face["n"], face["i"] = 3, f
+    ptype = {"<f4": "float", "u1": "uchar"}
+    header = ["ply", "format binary_little_endian 1.0",
+              "comment icon mesh: body frame (Z up, facing -Y), metres",
+              f"element vertex {len(v)}"]
+    header += [f"property {ptype[t]} {name}" for name, t in fields]
+    header += [f"element face {len(f)}", "property list uchar int vertex_indices",
+               "end_header"]
+    data = ("\n".join(header) + "\n").encode("ascii") + vert.tobytes() + face.tobytes()
+    write_bytes(path, data)
+    return Path(path)
+
+
+def write_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
+              colours: np.ndarray | None = None, *, gltf_axes: bool = True,
+              colour_space: str = "linear") -> Path:
+    """Binary glTF (GLB) with vertex colours (``COLOR_0``), via trimesh.
+
+    Args: as :func:`write_obj` (colours sRGB-encoded; alpha kept, never converted), plus
+        gltf_axes: turn the body frame into glTF's axes (:data:`GLTF_FROM_BODY`); False
+            writes the vertices as given.
+        colour_space: "linear" (glTF's, converted from sRGB) or "srgb" (unconverted);
+            see the module docstring.
+    """
+    import trimesh
+
+    if colour_space not in GLB_COLOUR_SPACES:
+        raise ValueError(f"colour_space must be one of {GLB_COLOUR_SPACES}, "
+                         f"got {colour_space!r}")
+    v, f, c = _check(vertices, faces, colours)
+    if gltf_axes:
+        v = v @ GLTF_FROM_BODY.T
+    mesh = trimesh.Trimesh(vertices=v, faces=f, process=False)
+    if c is not None:
+        if colour_space == "linear":
+            c = c.copy()
+            c[:, :3] = np.rint(_srgb_to_linear(c[:, :3] / 255.0) * 255.0).astype(np.uint8)
+        rgba = c if c.shape[1] == 4 else np.concatenate(
+            [c, np.full((len(c), 1), 255, dtype=np.uint8)], axis=1)
+        mesh.visual = trimesh.visual.ColorVisuals(mesh, vertex_colors=rgba)
+    with atomic_path(path) as tmp:
+        mesh.export(str(tmp), file_type="glb")
+    return Path(path)

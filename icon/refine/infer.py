@@ -1,0 +1,95 @@
+"""One frame's refinement with the normal networks, on arrays: what the ``refine`` stage
+and the ``frame`` benchmark share.
+
+:func:`refine_with_networks` binds the person image and mask (resized to the loop's
+resolution) into a predictor that feeds G_front / G_back the current body's
+differentiable normal maps, runs :func:`icon.refine.loop.refine_body`, then ray-casts the
+refined body's normal maps at the image's own resolution and predicts the FINAL clothed
+normals there (what the implicit reconstruction reads).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import torch
+
+from icon.refine.loop import RefineResult, RefineSettings, refine_body
+
+#: a resized mask pixel counts as person at or above this coverage
+MASK_CUT = 0.5
+
+
+def resize_square(image: np.ndarray, size: int) -> np.ndarray:
+    """Square image -> (size, size, ...): area when shrinking, bilinear when growing."""
+    import cv2
+
+    if image.shape[0] == size and image.shape[1] == size:
+        return image
+    interp = cv2.INTER_AREA if image.shape[0] > size else cv2.INTER_LINEAR
+    return cv2.resize(image, (size, size), interpolation=interp)
+
+
+def network_inputs(rgb: np.ndarray, mask: np.ndarray, size: int
+                   ) -> tuple[torch.Tensor, torch.Tensor]:
+    """(1, 3, size, size) float32 RGB in [0, 1] and (1, 1, size, size) float32 {0, 1} mask
+    from (S, S, 3) uint8 RGB and an (S, S) bool mask."""
+    small = resize_square(rgb, size).astype(np.float32) / 255.0
+    m = resize_square(mask.astype(np.float32), size) >= MASK_CUT
+    t_rgb = torch.from_numpy(np.ascontiguousarray(np.moveaxis(small, -1, 0)))[None]
+    return t_rgb, torch.from_numpy(m.astype(np.float32))[None, None]
+
+
+@dataclasses.dataclass
+class FrameRefinement:
+    """What :func:`refine_with_networks` returns.
+
+    Attributes:
+        result: the loop's :class:`~icon.refine.loop.RefineResult` (refined params, history).
+        vertices: (V, 3) float64 refined body, body frame, metres.
+        cloth_front, cloth_back: (S, S, 3) float32 final clothed normal maps (front camera
+            frame, zeros off the mask) at the image's resolution.
+        seconds: {"loop": ..., "final_normals": ...}.
+    """
+
+    result: RefineResult
+    vertices: np.ndarray
+    cloth_front: np.ndarray
+    cloth_back: np.ndarray
+    seconds: dict[str, float]
+
+
+def refine_with_networks(body, params, camera, rgb: np.ndarray, mask: np.ndarray, net,
+                         settings: RefineSettings) -> FrameRefinement:
+    """Refine ``params`` against the clothed normals that ``net`` (a
+    :class:`icon.normals.model.NormalPair`) predicts from ``rgb`` (S, S, 3) uint8 and
+    ``mask`` (S, S) bool; ``camera`` maps the body to the image (see the module docstring).
+    ``settings.iterations`` counts loop steps; with ``optimize=()`` nothing moves (the
+    no-loop variant: the normals are predicted once, from the given body)."""
+    from icon.normals.predict import predict_normals_torch
+    from icon.render.raycast import RayCaster
+
+    size = rgb.shape[0]
+    t0 = time.perf_counter()
+    loop_rgb, loop_mask = network_inputs(rgb, mask, int(settings.size))
+
+    def predict(body_front: torch.Tensor, body_back: torch.Tensor):
+        front, back = predict_normals_torch(net, loop_rgb, loop_mask,
+                                            body_front[None].float(), body_back[None].float())
+        return front[0], back[0]
+
+    result = refine_body(body, params, camera, mask, predict, settings)
+    with torch.no_grad():
+        vertices = body(result.params).vertices[0].cpu().numpy().astype(np.float64)
+    t1 = time.perf_counter()
+    faces = body.faces.cpu().numpy()
+    body_front, body_back = RayCaster(vertices, faces, size=size).render_pair(camera)
+    full_rgb, full_mask = network_inputs(rgb, mask, size)
+    as_chw = [torch.from_numpy(np.ascontiguousarray(np.moveaxis(m.normal, -1, 0)))[None]
+              for m in (body_front, body_back)]
+    front, back = predict_normals_torch(net, full_rgb, full_mask, *as_chw)
+    cloth_front, cloth_back = (np.moveaxis(c[0].cpu().numpy(), 0, -1) for c in (front, back))
+    return FrameRefinement(result, vertices, cloth_front, cloth_back,
+                           {"loop": t1 - t0, "final_normals": time.perf_counter() - t1})

@@ -1,0 +1,88 @@
+"""What every training loop of the project shares: device choice, atomic checkpoints,
+loss-curve pictures, mixed precision on CPUs that support it."""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from icon.io import atomic_path, write_image
+
+#: line colours (BGR) of :func:`curve_png`, in order
+_COLOURS = ((200, 90, 40), (40, 80, 220), (60, 160, 60), (160, 60, 160), (30, 160, 200),
+            (90, 90, 90), (0, 0, 0), (40, 200, 230))
+
+
+def pick_device(device: str | None = None) -> str:
+    """``device`` if given, else CUDA when present, else the CPU."""
+    return device or ("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def bf16_supported(device: str) -> bool:
+    """Whether bfloat16 autocast is fast here: CUDA with bf16, or a CPU with native bf16
+    matrix units (oneDNN reports it; elsewhere bf16 on the CPU is emulated and slower)."""
+    if device.startswith("cuda"):
+        return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
+def autocast(device: str, precision: str):
+    """A context for the forward pass: ``precision`` "fp32", "bf16" or "auto" (bf16 where
+    :func:`bf16_supported`)."""
+    if precision not in ("fp32", "bf16", "auto"):
+        raise ValueError(f"precision must be fp32, bf16 or auto, not {precision!r}")
+    use = precision == "bf16" or (precision == "auto" and bf16_supported(device))
+    if not use:
+        return contextlib.nullcontext()
+    return torch.autocast("cuda" if device.startswith("cuda") else "cpu", dtype=torch.bfloat16)
+
+
+def save_checkpoint(path: str | Path, payload: dict) -> None:
+    """``torch.save`` written atomically (a crash leaves the previous checkpoint)."""
+    with atomic_path(path) as tmp:
+        torch.save(payload, tmp)
+
+
+def curve_png(history: list[dict], series: dict[str, str], path: str | Path, *,
+              title: str, log_scale: bool = True, size=(300, 500)) -> None:
+    """Plot ``history[i][key]`` against ``history[i]["step"]`` for each ``label: key`` of
+    ``series`` (rows lacking a key are skipped) into a small PNG with a legend."""
+    import cv2
+
+    h, w = size
+    img = np.full((h, w, 3), 255, np.uint8)
+    lines = []
+    for label, key in series.items():
+        rows = [r for r in history if r.get(key) is not None]
+        if len(rows) >= 2:
+            steps = np.array([r["step"] for r in rows], float)
+            v = np.array([r[key] for r in rows], float)
+            lines.append((label, steps, np.log10(np.maximum(v, 1e-9)) if log_scale else v))
+    if lines:
+        s_lo = min(s[0] for _, s, _ in lines)
+        s_hi = max(s[-1] for _, s, _ in lines)
+        lo = min(v.min() for *_, v in lines)
+        hi = max(v.max() for *_, v in lines)
+        pad = 0.05 * max(hi - lo, 1e-6)
+        lo, hi = lo - pad, hi + pad
+        for k, (label, steps, v) in enumerate(lines):
+            colour = _COLOURS[k % len(_COLOURS)]
+            pts = np.stack([40 + (steps - s_lo) / max(s_hi - s_lo, 1) * (w - 60),
+                            h - 30 - (v - lo) / max(hi - lo, 1e-9) * (h - 70)], 1)
+            cv2.polylines(img, [pts.astype(np.int32)], False, colour, 2, cv2.LINE_AA)
+            cv2.putText(img, label, (w - 150, 40 + 16 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                        colour, 1, cv2.LINE_AA)
+        for value, y in ((hi - pad, 40), (lo + pad, h - 30)):  # the y range, labelled
+            text = f"{10 ** value:.3g}" if log_scale else f"{value:.3g}"
+            cv2.putText(img, text, (2, y), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1,
+                        cv2.LINE_AA)
+        cv2.putText(img, f"{'log10 ' if log_scale else ''}{title} vs step "
+                    f"({int(s_lo)}-{int(s_hi)})", (10, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                    (0, 0, 0), 1, cv2.LINE_AA)
+    write_image(path, np.ascontiguousarray(img[..., ::-1]))

@@ -1,0 +1,154 @@
+"""Avatar data, training (resumable, seeded) and animation, on tiny problems."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from icon.avatar.animate import (
+    load_avatar,
+    pose_avatar,
+    render_sequence,
+    save_avatar,
+    skin_vertices,
+    turntable_png,
+)
+from icon.avatar.data import frame_camera, vertex_visibility
+from icon.avatar.train import AvatarSettings, build_avatar, sample_mesh, train_avatar
+from icon.body.model import BodyParams
+
+TINY = AvatarSettings(points_per_frame=256, skin_steps=4, skin_frames_per_step=2,
+                      skin_points_per_step=64, skin_width=16, skin_depth=1,
+                      shape_steps=4, shape_frames_per_step=2, shape_points_per_step=64,
+                      sdf_width=16, sdf_depth=2, sdf_frequencies=2, pose_dim=4,
+                      weight_grid_voxel_m=0.08, log_every=2, checkpoint_every=2)
+
+
+@pytest.fixture(scope="module")
+def frames(body):
+    """Two frames whose 'clothed meshes' are the naked body, half of each seen."""
+    from icon.body.anny_body import example_params
+
+    params = [body.default_params(1), example_params(body)]
+    faces = body.faces.numpy()
+    meshes, vis = [], []
+    for p in params:
+        with torch.no_grad():
+            v = body(p).vertices[0].numpy()
+        meshes.append((v, faces))
+        vis.append(v[:, 1] < np.median(v[:, 1]))  # the front half (the body faces -Y)
+    return meshes, params, vis
+
+
+def test_vertex_visibility_sees_the_front_of_a_sphere():
+    import trimesh
+
+    m = trimesh.creation.icosphere(subdivisions=3, radius=0.5)
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    camera = frame_camera(v, 0.0, 128)  # yaw 0: looking at the body's front, from -Y
+    seen = vertex_visibility(v, f, camera)
+    assert seen[v[:, 1] < -0.1].all()
+    assert not seen[v[:, 1] > 0.1].any()
+
+
+def test_sample_mesh_interpolates_visibility():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=np.float64)
+    f = np.array([[0, 1, 2]])
+    pts, nrm, vis = sample_mesh(v, f, np.array([True, True, False]), 500,
+                                np.random.default_rng(0))
+    assert np.allclose(nrm, [0, 0, 1], atol=1e-6)
+    assert np.allclose(vis, 1.0 - pts[:, 1], atol=1e-5)  # barycentric weight of vertex 2 = y
+
+
+def test_untrained_avatar_poses_as_the_body(body, frames, tmp_path):
+    """g = 0 at initialisation: the avatar is the canonical body, skinned by the body's
+    weights; posed, it must be the posed body (up to the grid's resolution)."""
+    from icon.metrics.surface import surface_metrics
+
+    meshes, params, _ = frames
+    avatar = build_avatar(body, params[1].shape, TINY)
+    mesh = pose_avatar(avatar, body, params[1], resolution=80)
+    assert len(mesh.faces) > 1000 and mesh.vertices.shape == mesh.canonical_vertices.shape
+    m = surface_metrics(meshes[1], (mesh.vertices, mesh.faces), n=4000)
+    assert m.chamfer_cm < 1.0  # 80^3 grid over a ~2 m cube: 2.5 cm voxels
+    # the unrefined forward weights skin the canonical body onto the posed body
+    from icon.avatar.canonical import canonical_body
+
+    verts_c = canonical_body(body, params[1].shape).vertices[0].numpy()
+    posed = skin_vertices(avatar, verts_c, avatar.transforms(body, params[1]), refined=False)
+    assert float(np.linalg.norm(posed - meshes[1][0], axis=1).mean()) < 0.005
+    # pictures
+    gif = render_sequence([(mesh.vertices, mesh.faces), meshes[0]], tmp_path / "s.gif", size=64)
+    png = turntable_png(mesh.vertices, mesh.faces, tmp_path / "t.png", views=3, size=64)
+    assert gif.stat().st_size > 0
+    from icon.io import read_image
+
+    assert read_image(png).shape == (64, 192, 3)
+
+
+def test_save_and_load_avatar_round_trip(body, frames, tmp_path):
+    _, params, _ = frames
+    avatar = build_avatar(body, params[0].shape, TINY)
+    torch.nn.init.normal_(avatar.shape.net[-1].weight, std=0.01)
+    save_avatar(avatar, tmp_path / "a.pt")
+    again = load_avatar(tmp_path / "a.pt")
+    x = torch.rand(1, 50, 3) - 0.5
+    pose = torch.randn(1, body.num_joints, 9)
+    with torch.no_grad():
+        assert torch.equal(avatar.shape(x, pose), again.shape(x, pose))
+        assert torch.equal(avatar.skinning.forward_weights(x)[0],
+                           again.skinning.forward_weights(x)[0])
+
+
+def test_training_resumes_to_the_same_parameters(body, frames, tmp_path):
+    meshes, params, vis = frames
+    full = train_avatar(meshes, params, vis, tmp_path / "full", TINY, body=body)
+    assert (tmp_path / "full" / "loss_curve.png").exists()
+    assert (tmp_path / "full" / "history.jsonl").read_text().count("\n") == 4
+    # interrupted in stage 1 and again in stage 2, then finished
+    assert train_avatar(meshes, params, vis, tmp_path / "cut", TINY, body=body,
+                        stop_after=3) is None
+    assert train_avatar(meshes, params, vis, tmp_path / "cut", TINY, body=body,
+                        stop_after=3) is None
+    resumed = train_avatar(meshes, params, vis, tmp_path / "cut", TINY, body=body)
+    a, b = full.state_dict(), resumed.state_dict()
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    # the trained avatar changed something, and was saved
+    assert load_avatar(tmp_path / "full" / "avatar.pt").meta["train_seconds"] > 0
+    fresh = build_avatar(body, params[0].shape, TINY)
+    assert not torch.equal(fresh.shape.net[-1].weight, full.shape.net[-1].weight)
+    # other settings: refuse to resume
+    with pytest.raises(ValueError, match="other settings"):
+        train_avatar(meshes, params, vis, tmp_path / "cut",
+                     dataclasses.replace(TINY, shape_steps=5), body=body)
+
+
+def test_train_avatar_checks_its_inputs(body, frames, tmp_path):
+    meshes, params, vis = frames
+    with pytest.raises(ValueError, match="one of each per frame"):
+        train_avatar(meshes, params[:1], vis, tmp_path, TINY, body=body)
+    with pytest.raises(ValueError, match="visibility must be"):
+        train_avatar(meshes, params, [vis[0][:10], vis[1]], tmp_path, TINY, body=body)
+    batched = BodyParams(*(torch.cat([getattr(p, f.name) for p in params])
+                           for f in dataclasses.fields(BodyParams)))
+    assert train_avatar(meshes, batched, vis, tmp_path, TINY, body=body, stop_after=1) is None
+
+
+def test_avatar_dataset_tiny(body):
+    from icon.avatar.data import AvatarDataSettings, make_avatar_dataset
+
+    data = make_avatar_dataset(body, AvatarDataSettings(train_poses=1, heldout=(("test-nfp", 1),),
+                                                        resolution=40, image_size=128))
+    assert len(data.train) == 1 and len(data.heldout) == 1
+    frame = data.heldout[0]
+    assert frame.name == "test-nfp/0" and frame.family == "kick"
+    assert frame.vertices.shape[1] == 3 and len(frame.faces) > 500
+    assert frame.visibility.shape == (len(frame.vertices),)
+    assert 0.15 < frame.visibility.mean() < 0.7
+    assert np.allclose(frame.params.shape[0].numpy(), data.shape)
+    assert data.meta["garments"] == ["shorts", "long_sleeve", "shoes"]

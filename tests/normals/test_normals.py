@@ -1,0 +1,189 @@
+"""The normal networks: architecture, losses, training batches, training and loading."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from icon.normals.data import Augment, Batches, Samples
+from icon.normals.losses import (
+    angular_error_deg,
+    detail_loss,
+    gradient_energy_ratio,
+    gradient_error,
+    masked_l1,
+)
+from icon.normals.model import NormalNet, NormalPair
+from icon.normals.train import copy_body
+
+
+def _inputs(b=2, size=64, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    rgb = torch.rand(b, 3, size, size, generator=g)
+    mask = torch.zeros(b, 1, size, size)
+    mask[..., size // 4: 3 * size // 4, size // 3: 2 * size // 3] = 1
+    body = F.normalize(torch.randn(b, 3, size, size, generator=g), dim=1) * mask
+    return rgb, mask, body
+
+
+def test_network_outputs_unit_normals_inside_the_mask_only():
+    rgb, mask, body = _inputs()
+    net = NormalNet()
+    n = net(rgb, mask, body)
+    assert n.shape == (2, 3, 64, 64)
+    norm = n.norm(dim=1, keepdim=True)
+    assert torch.allclose(norm[mask > 0], torch.ones(1), atol=1e-4)
+    assert (n * (1 - mask)).abs().max() == 0
+    with pytest.raises(ValueError, match="multiples of 32"):
+        net(rgb[..., :48], mask[..., :48], body[..., :48])
+    with pytest.raises(ValueError, match="body"):
+        net(rgb, mask)
+
+
+def test_the_ablation_ignores_the_body():
+    rgb, mask, body = _inputs()
+    net = NormalNet(use_body=False)
+    assert torch.equal(net(rgb, mask, body), net(rgb, mask, -body))
+    with_body = NormalNet(use_body=True)
+    assert not torch.equal(with_body(rgb, mask, body), with_body(rgb, mask, -body))
+
+
+def test_pixels_off_the_mask_do_not_change_the_prediction_inside():
+    rgb, mask, body = _inputs()
+    net = NormalPair()
+    other = rgb.clone()
+    other[mask.expand_as(rgb) == 0] = 0.5  # another background
+    for a, b in zip(net(rgb, mask, body, body), net(other, mask, body, body), strict=True):
+        assert torch.allclose(a, b, atol=1e-6)
+
+
+def test_angular_error_of_a_known_rotation():
+    _, mask, body = _inputs(b=1)
+    n = F.normalize(torch.randn(1, 3, 64, 64), dim=1)
+    n[:, 0] = 0  # perpendicular to the rotation axis: every normal turns by exactly 30 deg
+    n = F.normalize(n, dim=1)
+    a = math.radians(30)
+    rot = torch.tensor([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+    turned = torch.einsum("ij,bjhw->bihw", rot, n)
+    err = angular_error_deg(turned, n, mask)
+    assert err.shape == (1,) and abs(float(err) - 30.0) < 0.01  # mask-restricted mean
+
+
+def test_detail_loss_sees_blur_and_is_zero_for_the_truth():
+    _, mask, _ = _inputs(b=1)
+    x = torch.linspace(0, 12 * math.pi, 64)
+    sharp = F.normalize(torch.stack([torch.sin(x)[None].expand(64, 64), torch.zeros(64, 64),
+                                     torch.ones(64, 64)])[None], dim=1)
+    blurred = F.normalize(F.avg_pool2d(sharp, 5, stride=1, padding=2, count_include_pad=False),
+                          dim=1)
+    assert float(detail_loss(sharp, sharp, mask)) == 0.0
+    assert float(detail_loss(blurred, sharp, mask)) > 0.01
+    assert gradient_energy_ratio(blurred, sharp, mask) < 0.8
+    assert abs(gradient_energy_ratio(sharp, sharp, mask) - 1.0) < 1e-6
+    assert gradient_error(sharp, sharp, mask) == 0.0
+    # the silhouette is not an edge the loss compares: values off the mask do not count
+    off = sharp.clone()
+    off[mask.expand_as(off) == 0] = 0
+    assert float(detail_loss(off, sharp, mask)) == 0.0
+    assert float(masked_l1(off, sharp, mask)) == 0.0
+
+
+def test_copy_body_fills_uncovered_person_pixels_with_the_facing_normal():
+    body = torch.zeros(1, 3, 4, 4)
+    body[0, :, 0, 0] = torch.tensor([1.0, 0.0, 0.0])
+    front, back = copy_body(body, "front"), copy_body(body, "back")
+    assert torch.equal(front[0, :, 0, 0], torch.tensor([1.0, 0.0, 0.0]))
+    assert torch.equal(front[0, :, 2, 2], torch.tensor([0.0, 0.0, 1.0]))
+    assert torch.equal(back[0, :, 2, 2], torch.tensor([0.0, 0.0, -1.0]))
+
+
+def _samples(n=3, size=64) -> Samples:
+    from icon.render.camera import encode_normals
+
+    rng = np.random.default_rng(0)
+    mask = np.zeros((n, size, size), bool)
+    mask[:, 8:56, 20:44] = True
+    normals = np.zeros((n, size, size, 3))
+    normals[..., 0] = 0.6  # pointing to the image right
+    normals[..., 2] = 0.8
+    enc = np.stack([encode_normals(normals[i], mask[i]) for i in range(n)])
+    maps = {k: enc.copy() for k in ("normal_front", "normal_back", "body_normal_front",
+                                    "body_normal_back", "pert_normal_front", "pert_normal_back")}
+    rgb = rng.integers(0, 256, (n, size, size, 3), dtype=np.uint8)
+    return Samples(rgb=rgb, mask=mask, maps=maps, meta=[{}] * n)
+
+
+def test_batches_crops_masks_and_flips():
+    samples = _samples()
+    batch = next(Batches(samples, batch_size=16, crop=32, seed=1))
+    assert batch.rgb.shape == (16, 3, 32, 32) and batch.mask.shape == (16, 1, 32, 32)
+    assert (batch.mask.flatten(1).sum(1) > 0).all()  # every crop sees the person
+    assert (batch.mask <= batch.mask_in).all()  # no loss where the input hides the person
+    assert batch.rgb.min() >= 0 and batch.rgb.max() <= 1
+    inside = batch.mask[:, 0] > 0
+    nx = batch.target_front[:, 0][inside]
+    # flipped crops have the x component negated, the others not; nothing else changes
+    assert torch.allclose(nx.abs(), torch.full_like(nx, 0.6), atol=0.01)
+    assert (nx < 0).any() and (nx > 0).any()
+    norm = batch.target_front.norm(dim=1)[inside]
+    assert torch.allclose(norm, torch.ones_like(norm), atol=1e-3)
+
+
+def test_batches_without_augmentation_reproduce_the_data():
+    samples = _samples()
+    off = Augment(colour=0, blur=0, noise=0, jpeg=0, mask_morph=0, occlusion=0,
+                  out_of_frame=0, flip=0)
+    a = next(Batches(samples, batch_size=4, crop=64, augment=off, seed=3))
+    b = next(Batches(samples, batch_size=4, crop=64, augment=off, seed=3))
+    assert torch.equal(a.rgb, b.rgb)
+    assert torch.equal(a.mask, a.mask_in)
+    ref = torch.from_numpy(samples.rgb.astype(np.float32) / 255).permute(0, 3, 1, 2)
+    assert any(torch.allclose(a.rgb[0], r) for r in ref)
+
+
+def test_training_resumes_exports_and_loads(body, tmp_path):
+    from icon.normals.predict import load_normals, predict_normals
+    from icon.normals.train import TrainSettings, train_normals
+    from icon.synth.generate import SynthSettings, generate_shard
+
+    tiny = SynthSettings(size=64, views=2, resolution=64, occ_near=100, occ_uniform=100)
+    train = generate_shard(tmp_path / "train.zip", split="train", shard=0,
+                           subjects_per_shard=1, seed=2, settings=tiny, body=body)
+    val = generate_shard(tmp_path / "val.zip", split="val", shard=0, subjects_per_shard=1,
+                         seed=2, settings=tiny, body=body)
+    out = tmp_path / "run"
+    s = TrainSettings(steps=4, batch_size=2, crop=64, val_every=2, val_samples=2,
+                      l1_control_steps=2, precision="fp32")
+    last = train_normals([train], [val], out, s)
+    assert last["step"] == 4
+    for key in ("val_prior_front_deg", "val_prior_back_deg", "val_noprior_front_deg",
+                "val_l1_front_deg", "val_baseline_front_deg"):
+        assert np.isfinite(last[key])
+    for name in ("normals.pt", "normals_noprior.pt", "normals_l1.pt", "checkpoint.pt",
+                 "loss.png", "val_grid.png", "history.json"):
+        assert (out / name).is_file(), name
+    resumed = train_normals([train], [val], out, TrainSettings(**{**s.as_dict(), "steps": 6}))
+    assert resumed["step"] == 6
+    with pytest.raises(ValueError, match="other settings"):
+        train_normals([train], [val], out, TrainSettings(**{**s.as_dict(), "lr": 0.5}))
+
+    net = load_normals(out / "normals.pt")
+    assert net.use_body and not net.training
+    assert not load_normals(out / "normals_noprior.pt").use_body
+    rgb = np.zeros((64, 64, 3), np.uint8)
+    mask = np.zeros((64, 64), bool)
+    mask[10:50, 20:40] = True
+    body_n = np.zeros((64, 64, 3), np.float32)
+    body_n[mask] = (0, 0, 1)
+    front, back = predict_normals(net, rgb, mask, body_n, -body_n)
+    assert front.shape == (64, 64, 3) and np.allclose(np.linalg.norm(front[mask], axis=1), 1,
+                                                      atol=1e-4)
+    assert np.abs(back[~mask]).max() == 0
+    with pytest.raises(ValueError, match="normal-network pair"):
+        load_normals(out / "normals_l1.pt")
+    with pytest.raises(FileNotFoundError, match="train_normals"):
+        load_normals(tmp_path / "missing.pt")

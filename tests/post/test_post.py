@@ -1,0 +1,431 @@
+"""Mesh post-processing (icon.post): cleaning, colours, exports, pictures."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from icon.io import read_image
+from icon.post import (
+    GLTF_FROM_BODY,
+    CleanSettings,
+    clean_mesh,
+    contact_sheet,
+    diffuse_colours,
+    face_components,
+    keep_faces,
+    largest_component,
+    mesh_topology,
+    overlay_image,
+    overlay_png,
+    turntable_cameras,
+    turntable_png,
+    vertex_colours,
+    visible_vertices,
+    write_glb,
+    write_obj,
+    write_ply,
+)
+from icon.post.colour import FALLBACK_COLOUR
+from icon.post.views import TURNTABLE_BACKGROUND
+from icon.render.camera import OrthoCamera
+
+RED, BLUE = (220, 30, 30), (30, 40, 210)
+
+
+def _sphere(subdivisions: int = 3, radius: float = 0.5, centre=(0.0, 0.0, 0.0)):
+    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    return np.asarray(m.vertices) + np.asarray(centre), np.asarray(m.faces, dtype=np.int64)
+
+
+def _join(*meshes):
+    vs, fs, n = [], [], 0
+    for v, f in meshes:
+        vs.append(v)
+        fs.append(f + n)
+        n += len(v)
+    return np.concatenate(vs), np.concatenate(fs)
+
+
+def _trimesh_watertight(v, f) -> bool:
+    m = trimesh.Trimesh(v, f, process=False)
+    return bool(m.is_watertight and m.is_winding_consistent)
+
+
+# ---------------------------------------------------------------- topology and components
+
+
+def test_mesh_topology_counts_match_trimesh() -> None:
+    v, f = _sphere(2)
+    closed = mesh_topology(f)
+    assert closed.watertight and closed.holes == 0
+    # open a hole: the fan of faces around vertex 0 (5 or 6 faces, one boundary loop)
+    fan = np.any(f == 0, axis=1)
+    hv, hf, _ = keep_faces(v, f, ~fan)
+    holed = mesh_topology(hf)
+    assert holed.boundary_edges == fan.sum() and holed.holes == 1 and not holed.watertight
+    # one face flipped: its three edges are traversed twice the same way
+    flipped = f.copy()
+    flipped[0] = flipped[0, ::-1]
+    assert mesh_topology(flipped).misoriented_edges == 3
+    # a third face on an edge
+    extra = np.concatenate([f, [[f[0, 0], f[0, 1], len(v)]]])
+    assert mesh_topology(extra).non_manifold_edges == 1
+    for faces, verts in ((f, v), (hf, hv), (flipped, v)):
+        assert mesh_topology(faces).watertight == _trimesh_watertight(verts, faces)
+
+
+def test_face_components_are_ordered_by_size() -> None:
+    small = _sphere(1, 0.1, (2.0, 0, 0))
+    big = _sphere(3, 0.5)
+    mid = _sphere(2, 0.3, (-2.0, 0, 0))
+    v, f = _join(small, big, mid)
+    label, n = face_components(f, len(v))
+    assert n == 3
+    sizes = np.bincount(label)
+    assert list(sizes) == sorted(sizes, reverse=True)
+    np.testing.assert_array_equal(label[: len(small[1])], 2)
+    lv, lf = largest_component(v, f)
+    np.testing.assert_allclose(lv, big[0])
+    np.testing.assert_array_equal(lf, big[1])
+    # keep_faces carries the original indices along
+    kv, kf, index = keep_faces(v, f, label == 1)
+    np.testing.assert_array_equal(kv, v[index])
+    np.testing.assert_array_equal(index[kf], f[label == 1])
+
+
+# ---------------------------------------------------------------- clean_mesh
+
+
+def test_floater_is_removed_and_the_person_is_watertight(posed_body) -> None:
+    v, f = posed_body
+    floater = _sphere(2, 0.05, v.max(0) + 0.3)  # a blob beside the head
+    dv, df = _join((v, f), floater)
+    res = clean_mesh(dv, df)
+    # anny's body plus its 3 small parts (eyes etc.), and the floater: only the body stays
+    parts = trimesh.Trimesh(v, f, process=False).split(only_watertight=False)
+    person = max(parts, key=lambda p: len(p.faces))
+    assert res.watertight and _trimesh_watertight(res.vertices, res.faces)
+    assert res.components_removed == (len(parts) - 1) + 1  # the small parts and the floater
+    assert len(res.faces) == len(person.faces) and len(res.vertices) == len(person.vertices)
+    assert np.all(res.vertices.max(0) <= v.max(0) + 1e-9)  # nothing of the floater
+    np.testing.assert_allclose(np.sort(res.vertices, axis=0), np.sort(person.vertices, axis=0))
+    assert res.report["input"]["faces"] == len(df)
+    assert res.report["output"]["watertight"] is True
+    json.dumps(res.report)  # the report is JSON-ready
+    assert [s["step"] for s in res.report["steps"]] == ["repair", "components"]
+
+
+def test_min_component_fraction_keeps_big_pieces() -> None:
+    big, mid, small = _sphere(3, 0.5), _sphere(3, 0.2, (2, 0, 0)), _sphere(1, 0.05, (-2, 0, 0))
+    v, f = _join(big, mid, small)
+    frac = 0.05  # small has 80 of 2640 faces (3%), mid 1280 (48%)
+    res = clean_mesh(v, f, CleanSettings(keep_largest=False, min_component_fraction=frac))
+    assert res.components_removed == 1 and len(res.faces) == len(big[1]) + len(mid[1])
+    assert res.watertight
+    keep_all = clean_mesh(v, f, CleanSettings(keep_largest=False))
+    assert keep_all.components_removed == 0 and len(keep_all.faces) == len(f)
+
+
+def test_fill_holes_closes_a_small_hole_only() -> None:
+    v, f = _sphere(3)
+    fan = np.any(f == 7, axis=1)
+    hv, hf, _ = keep_faces(v, f, ~fan)
+    assert not clean_mesh(hv, hf).watertight  # no filling by default
+    res = clean_mesh(hv, hf, CleanSettings(fill_holes=30))
+    assert res.watertight and _trimesh_watertight(res.vertices, res.faces)
+    assert res.report["steps"][-1]["holes"] == [1, 0]
+    # a cap of ~50 boundary edges stays open when only holes up to 10 edges are filled
+    cap = np.all(v[f][:, :, 2] > 0.35, axis=1)
+    cv, cf, _ = keep_faces(v, f, ~cap)
+    assert mesh_topology(cf).boundary_edges > 10
+    assert not clean_mesh(cv, cf, CleanSettings(fill_holes=10)).watertight
+    assert clean_mesh(cv, cf, CleanSettings(fill_holes=1000)).watertight
+
+
+def test_repair_merges_duplicated_vertices() -> None:
+    v, f = _sphere(2)
+    # a "triangle soup": every face with its own three vertices
+    soup_v, soup_f = v[f].reshape(-1, 3), np.arange(3 * len(f)).reshape(-1, 3)
+    assert not mesh_topology(soup_f).watertight
+    res = clean_mesh(soup_v, soup_f)
+    assert res.watertight and len(res.vertices) == len(v) and res.components_removed == 0
+
+
+def test_taubin_smoothing_denoises_without_shrinking() -> None:
+    v, f = _sphere(4, 0.5)
+    rng = np.random.default_rng(0)
+    noisy = v + rng.normal(scale=0.005, size=v.shape)
+    res = clean_mesh(noisy, f, CleanSettings(smooth_iterations=10, smoother="taubin"))
+    r_before = np.linalg.norm(noisy, axis=1)
+    r_after = np.linalg.norm(res.vertices, axis=1)
+    assert res.watertight
+    assert r_after.std() < 0.5 * r_before.std()
+    assert abs(r_after.mean() - 0.5) < 0.005
+    lap = clean_mesh(noisy, f, CleanSettings(smooth_iterations=10, smoother="laplacian"))
+    assert np.linalg.norm(lap.vertices, axis=1).mean() < r_after.mean()  # Laplacian shrinks
+
+
+def test_remesh_reaches_the_target_edge_length() -> None:
+    v, f = _sphere(3, 0.5)
+    target = 0.05
+    res = clean_mesh(v, f, CleanSettings(remesh_edge_m=target, remesh_iterations=5))
+    edges = trimesh.Trimesh(res.vertices, res.faces, process=False).edges_unique_length
+    assert res.watertight
+    assert 0.7 * target < np.median(edges) < 1.3 * target
+
+
+def test_bad_settings_and_inputs_are_rejected() -> None:
+    with pytest.raises(ValueError, match="smoother"):
+        CleanSettings(smoother="bilateral")
+    with pytest.raises(ValueError, match="fill_holes"):
+        CleanSettings(fill_holes=-1)
+    with pytest.raises(ValueError, match="min_component_fraction"):
+        CleanSettings(min_component_fraction=1.5)
+    v, f = _sphere(1)
+    with pytest.raises(ValueError, match="do not exist"):
+        clean_mesh(v, f + len(v))
+    with pytest.raises(ValueError, match=r"\(V, 3\)"):
+        clean_mesh(v[:, :2], f)
+
+
+# ---------------------------------------------------------------- colours
+
+
+def _two_colour_image(size: int = 256) -> np.ndarray:
+    """Left half RED, right half BLUE."""
+    img = np.empty((size, size, 3), dtype=np.uint8)
+    img[:, : size // 2] = RED
+    img[:, size // 2:] = BLUE
+    return img
+
+
+def _front_camera(v, size: int = 256) -> OrthoCamera:
+    return OrthoCamera.fit(v, image_size=size, center=np.zeros(3), extent=1.5)
+
+
+def test_visibility_matches_the_analytic_answer_and_occlusion() -> None:
+    v, f = _sphere(4, 0.5)
+    cam = _front_camera(v)
+    seen = visible_vertices(v, f, cam)
+    toward = cam.rotate_normals(v / 0.5)[:, 2]  # camera-frame normal z of the sphere
+    assert seen[toward > 0.05].all() and not seen[toward < -0.05].any()
+    # a small sphere hidden right behind the big one (the body faces -Y: behind is +Y)
+    hidden = _sphere(2, 0.1, (0.0, 0.8, 0.0))
+    jv, jf = _join((v, f), hidden)
+    seen2 = visible_vertices(jv, jf, cam)
+    assert not seen2[len(v):].any()
+    clear = np.abs(toward) > 0.05  # away from the silhouette, where grazing rays decide
+    np.testing.assert_array_equal(seen2[: len(v)][clear], seen[clear])
+
+
+def test_two_colour_image_lands_on_the_right_vertices() -> None:
+    v, f = _sphere(4, 0.5)
+    cam = _front_camera(v)
+    colours, seen = vertex_colours(v, f, _two_colour_image(), cam)
+    u = cam.to_pixels(v)[:, 0]
+    left, right = seen & (u < 126), seen & (u > 130)
+    assert left.sum() > 500 and right.sum() > 500
+    np.testing.assert_array_equal(colours[left], np.broadcast_to(RED, (left.sum(), 3)))
+    np.testing.assert_array_equal(colours[right], np.broadcast_to(BLUE, (right.sum(), 3)))
+    # the subject's left (+X) is on the image's right
+    assert np.all(v[right, 0] > 0) and np.all(v[left, 0] < 0)
+
+
+def test_unseen_vertices_take_the_front_pixel_on_their_ray() -> None:
+    v, f = _sphere(4, 0.5)
+    cam = _front_camera(v)
+    colours, seen = vertex_colours(v, f, _two_colour_image(), cam, unseen="ray")
+    u = cam.to_pixels(v)[:, 0]
+    back = ~seen
+    assert back.sum() > 1000
+    assert (back & (u < 126)).sum() > 300 and (back & (u > 130)).sum() > 300
+    assert np.all(colours[back & (u < 126)] == RED)
+    assert np.all(colours[back & (u > 130)] == BLUE)
+
+
+def test_unseen_vertices_diffuse_from_the_seen_ones() -> None:
+    v, f = _sphere(4, 0.5)
+    cam = _front_camera(v)
+    colours, seen = vertex_colours(v, f, _two_colour_image(), cam, unseen="diffuse")
+    back = ~seen
+    c = colours[back].astype(float)
+    # every back colour is a blend of the two: no green beyond the two colours' own, and
+    # the far left of the back is red-dominated, the far right blue-dominated
+    assert np.all(c[:, 1] <= max(RED[1], BLUE[1]) + 1)
+    far_left, far_right = back & (v[:, 0] < -0.4), back & (v[:, 0] > 0.4)
+    assert np.all(colours[far_left, 0] > colours[far_left, 2])
+    assert np.all(colours[far_right, 2] > colours[far_right, 0])
+
+
+def test_mask_limits_the_seen_vertices_and_a_lost_piece_gets_the_fallback() -> None:
+    v, f = _sphere(4, 0.5)
+    far = _sphere(1, 0.1, (5.0, 0.0, 0.0))  # off the image
+    jv, jf = _join((v, f), far)
+    cam = _front_camera(v)
+    mask = np.zeros((256, 256), dtype=bool)
+    mask[:, :128] = True  # only the left half is the person
+    colours, seen = vertex_colours(jv, jf, _two_colour_image(), cam, mask=mask)
+    u = cam.to_pixels(jv)[:, 0]
+    assert not seen[u > 129].any() and seen[: len(v)][u[: len(v)] < 120].any()
+    # the right half of the sphere, off the mask, is filled from the red left half
+    right = (np.arange(len(jv)) < len(v)) & (u > 140)
+    assert np.all(colours[right, 0] > colours[right, 2])
+    np.testing.assert_array_equal(colours[len(v):], np.broadcast_to(FALLBACK_COLOUR,
+                                                                    (len(far[0]), 3)))
+
+
+def test_diffuse_colours_keeps_known_values() -> None:
+    v, f = _sphere(2)
+    known = v[:, 0] < 0
+    values = np.where(known[:, None], 100.0, -1.0) * np.ones((len(v), 3))
+    out = diffuse_colours(values, known, f)
+    np.testing.assert_array_equal(out[known], 100.0)
+    np.testing.assert_allclose(out[~known], 100.0)
+
+
+def test_colour_inputs_are_checked() -> None:
+    v, f = _sphere(1)
+    cam = _front_camera(v)
+    with pytest.raises(ValueError, match="uint8"):
+        vertex_colours(v, f, np.zeros((256, 256, 3)), cam)
+    with pytest.raises(ValueError, match="square"):
+        vertex_colours(v, f, np.zeros((256, 200, 3), np.uint8), cam)
+    with pytest.raises(ValueError, match="unseen"):
+        vertex_colours(v, f, _two_colour_image(), cam, unseen="mirror")
+
+
+# ---------------------------------------------------------------- exports
+
+
+def _srgb_to_linear_u8(c: np.ndarray) -> np.ndarray:
+    """Reference: the IEC 61966-2-1 decoding, written out per value."""
+    out = []
+    for s in (c.reshape(-1) / 255.0).tolist():
+        lin = s / 12.92 if s <= 0.04045 else ((s + 0.055) / 1.055) ** 2.4
+        out.append(round(lin * 255.0))
+    return np.array(out, dtype=np.uint8).reshape(c.shape)
+
+
+@pytest.mark.parametrize("writer, ext", [(write_obj, "obj"), (write_ply, "ply"),
+                                         (write_glb, "glb")])
+def test_exports_round_trip(tmp_path, writer, ext) -> None:
+    v, f = _sphere(3)
+    v = v + np.array([0.1, -0.2, 0.9])  # no symmetry to hide an axis swap
+    rng = np.random.default_rng(0)
+    colours = rng.integers(0, 256, size=(len(v), 3), dtype=np.uint8)
+    kwargs = {"colour_space": "srgb"} if ext == "glb" else {}
+    path = writer(tmp_path / f"mesh.{ext}", v, f, colours, **kwargs)
+    assert path.is_file() and sorted(p.name for p in tmp_path.iterdir()) == [f"mesh.{ext}"]
+    m = trimesh.load(path, force="mesh", process=False)
+    assert len(m.vertices) == len(v)
+    np.testing.assert_array_equal(m.faces, f)
+    back = np.asarray(m.vertices) @ GLTF_FROM_BODY if ext == "glb" else np.asarray(m.vertices)
+    np.testing.assert_allclose(back, v, atol=1e-6)
+    np.testing.assert_array_equal(m.visual.vertex_colors[:, :3], colours)
+
+
+def test_glb_colours_are_linear_by_default(tmp_path) -> None:
+    v, f = _sphere(2)
+    colours = np.random.default_rng(1).integers(0, 256, size=(len(v), 4), dtype=np.uint8)
+    write_glb(tmp_path / "lin.glb", v, f, colours)
+    m = trimesh.load(tmp_path / "lin.glb", force="mesh", process=False)
+    stored = m.visual.vertex_colors
+    np.testing.assert_array_equal(stored[:, :3], _srgb_to_linear_u8(colours[:, :3]))
+    np.testing.assert_array_equal(stored[:, 3], colours[:, 3])  # alpha is not converted
+    assert stored[:, :3].astype(int).sum() < colours[:, :3].astype(int).sum()  # darker
+    with pytest.raises(ValueError, match="colour_space"):
+        write_glb(tmp_path / "x.glb", v, f, colours, colour_space="rec709")
+
+
+def test_glb_is_upright_in_gltf_axes_and_float_colours_convert(tmp_path) -> None:
+    v = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.0, 1.0]])  # 1 m up (+Z)
+    f = np.array([[0, 1, 2]])
+    write_glb(tmp_path / "up.glb", v, f, np.array([[1.0, 0.0, 0.0]] * 3))  # 0 and 1: linear too
+    m = trimesh.load(tmp_path / "up.glb", force="mesh", process=False)
+    np.testing.assert_allclose(m.vertices[2], [0.0, 1.0, 0.0], atol=1e-7)  # glTF +Y up
+    assert np.all(m.visual.vertex_colors[:, :3] == [255, 0, 0])
+    write_ply(tmp_path / "rgba.ply", v, f, np.full((3, 4), 7, dtype=np.uint8))
+    p = trimesh.load(tmp_path / "rgba.ply", process=False)
+    np.testing.assert_array_equal(p.visual.vertex_colors, 7)
+
+
+def test_a_failed_export_leaves_the_old_file(tmp_path) -> None:
+    v, f = _sphere(1)
+    path = write_ply(tmp_path / "m.ply", v, f)
+    before = path.read_bytes()
+    with pytest.raises(ValueError, match="colours"):
+        write_ply(path, v, f, np.zeros((3, 3), dtype=np.uint8))
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        write_obj(tmp_path / "m.obj", v, f, np.full((len(v), 3), 2.0))
+    assert path.read_bytes() == before and [p.name for p in tmp_path.iterdir()] == ["m.ply"]
+
+
+# ---------------------------------------------------------------- pictures
+
+
+def test_overlay_blends_only_over_the_mesh(tmp_path) -> None:
+    v, f = _sphere(3, 0.5)
+    cam = _front_camera(v, size=128)
+    frame = _two_colour_image(200)  # any size: the camera is resolution-independent
+    out = overlay_image(frame, v, f, cam)
+    assert out.shape == frame.shape and out.dtype == np.uint8
+    uv = np.mgrid[:200, :200][::-1].transpose(1, 2, 0) + 0.5  # pixel centres (u, v)
+    r = np.linalg.norm(uv / 100.0 - 1.0, axis=-1) / cam.scale  # metres from the centre
+    np.testing.assert_array_equal(out[r > 0.52], frame[r > 0.52])
+    assert np.all(np.any(out[r < 0.45] != frame[r < 0.45], axis=-1))
+    path = overlay_png(frame, v, f, cam, tmp_path / "overlay.png")
+    np.testing.assert_array_equal(read_image(path), out)
+
+
+def test_turntable_views_share_a_scale_and_mirror(tmp_path, posed_body) -> None:
+    v, f = posed_body
+    colours = np.where((v[:, 2] > 0.3)[:, None], RED, BLUE).astype(np.uint8)
+    path = turntable_png(v, f, colours, tmp_path / "turntable.png", views=4, size=160)
+    img = read_image(path)
+    assert img.shape == (160, 4 * 160, 3)
+    tiles = [img[:, k * 160:(k + 1) * 160] for k in range(4)]
+    bg = np.all(img == np.rint(np.array(TURNTABLE_BACKGROUND) * 255), axis=-1)
+    masks = [~bg[:, k * 160:(k + 1) * 160] for k in range(4)]
+    assert all(m.sum() > 500 for m in masks)
+    # orthographic: the back view's silhouette is the front view's mirrored, same for sides
+    for a, b in ((0, 2), (1, 3)):
+        mirrored = masks[b][:, ::-1]
+        iou = (masks[a] & mirrored).sum() / (masks[a] | mirrored).sum()
+        assert iou > 0.95
+    # upper body red, legs blue: the colours came through
+    top, bottom = tiles[0][:40][masks[0][:40]], tiles[0][-40:][masks[0][-40:]]
+    assert np.all(top[:, 0] >= top[:, 2]) and np.all(bottom[:, 2] >= bottom[:, 0])
+    cams = turntable_cameras(v, 4, 160)
+    assert len({round(c.scale, 12) for c in cams}) == 1
+    for c in cams:  # every view holds the whole mesh
+        uv = c.to_pixels(v)
+        assert uv.min() >= 0 and uv.max() <= 160
+
+
+def test_contact_sheet_grid(tmp_path) -> None:
+    a = np.zeros((64, 96, 3), dtype=np.uint8)
+    b = np.full((32, 48), 200, dtype=np.uint8)
+    path_c = tmp_path / "c.png"
+    from icon.io import write_image
+
+    write_image(path_c, np.full((128, 192, 3), (10, 200, 30), dtype=np.uint8))
+    out = contact_sheet([a, b, path_c], tmp_path / "sheet.png", columns=2,
+                        labels=["a", "b", "c"])
+    sheet = read_image(out)
+    assert sheet.shape == (2 * 64, 2 * 96, 3)
+    np.testing.assert_array_equal(sheet[40:64, 60:96], 0)  # tile a, away from its label
+    np.testing.assert_array_equal(sheet[40:64, 150:], 200)  # tile b, resized up
+    assert np.all(sheet[100:, 60:96] == [10, 200, 30])  # tile c, resized down
+    np.testing.assert_array_equal(sheet[64:, 96:], 40)  # the empty cell
+    # a tall image in a wide cell keeps its shape: scaled to the cell's height, centred
+    tall = np.full((128, 32, 3), 255, dtype=np.uint8)
+    sheet2 = read_image(contact_sheet([a, tall], tmp_path / "sheet2.png"))
+    cell = sheet2[:, 96:]
+    assert cell.shape == (64, 96, 3)
+    assert np.all(cell[:, 40:56] == 255) and np.all(cell[:, :36] == 40)
+    with pytest.raises(ValueError, match="labels"):
+        contact_sheet([a], tmp_path / "x.png", labels=["a", "b"])
