@@ -53,7 +53,7 @@ $(DEMO_INPUT): icon/stages/demo.py icon/synth/garments.py | $(STAMP_CACHE)
 
 demo: $(STAMP_CACHE) $(DEMO_INPUT)
 	$(BIN)/snakemake --cores $(CORES)
-	@echo "demo done: see results/demo/ (segment_sheet.png, fit_sheet.png, fit/ with the fitted bodies)"
+	@echo "demo done: see results/demo/ (mesh_sheet.png, coloured/ with the clothed meshes, fit_sheet.png)"
 
 test: $(STAMP_CACHE)
 	$(BIN)/python -m pytest -q

@@ -51,8 +51,8 @@ class AvatarDataSettings:
         subject_split, subject_index: which synthetic subject (phenotype, skin, hair and
             outfit of :func:`~icon.synth.generate.make_subject`). The default, "train" 5,
             wears shorts, a long-sleeved top, shoes and long hair: no garment that bridges
-            the legs (skirts, dresses and coats are not offset layers and need more than
-            skinning; see the report of :mod:`icon.avatar.train`).
+            the legs (skirts, dresses and coats add a volume between the legs, which is
+            not attached to one body part and which skinning alone does not animate well).
         train_poses: poses of split "train" (indices 0 .. n - 1).
         heldout: (split, count) pairs of held-out poses (indices 0 .. count - 1 of each).
         resolution: marching-cubes grid of each mesh (20 times a power of two).

@@ -63,8 +63,12 @@ STAGE_SKINNING, STAGE_SHAPE, STAGE_DONE = "skinning", "shape", "done"
 
 @dataclasses.dataclass(frozen=True)
 class AvatarSettings:
-    """Everything that decides a trained avatar. Defaults train in about 10 minutes on two
-    CPU cores for 24 frames (see :mod:`icon.bench.avatar`)."""
+    """Everything that decides a trained avatar.
+
+    The defaults train in about 7 minutes on one CPU thread (measured: 0.16 s per
+    skinning step, 0.37 s per shape step, plus about 30 s of sample preparation for 12-24
+    frames; the step cost does not depend on the number of frames), see
+    :mod:`icon.bench.avatar`."""
 
     seed: int = 0
     device: str | None = None  # None: CUDA when present, else the CPU

@@ -1,5 +1,5 @@
-"""``python -m icon.bench NAME`` (render, synth, hps, implicit, normals, frame): the last
-line is JSON."""
+"""``python -m icon.bench NAME`` (render, synth, hps, implicit, normals, frame, avatar): the
+last line is JSON."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import sys
 
 BENCHES = {"render": "icon.bench.render", "synth": "icon.bench.synth", "hps": "icon.bench.hps",
            "implicit": "icon.bench.implicit", "normals": "icon.bench.normals",
-           "frame": "icon.bench.frame"}
+           "frame": "icon.bench.frame", "avatar": "icon.bench.avatar"}
 
 
 def main(argv: list[str] | None = None) -> int:

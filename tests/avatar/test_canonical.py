@@ -222,7 +222,7 @@ def test_cycle_loss_decreases_on_a_toy_problem():
         opt.zero_grad()
         loss.backward()
         opt.step()
-    last = float(cycle_losses(skinning, x_p, prior_p, a, pose).cycle)
+    last = cycle_losses(skinning, x_p, prior_p, a, pose).cycle.item()
     assert first > 1e-6  # the priors disagree: there is something to fix
     assert last < 0.3 * first
 
