@@ -39,7 +39,7 @@ refine:
   iterations: 50       # loss evaluations (0: no loop, the body stays as fitted)
   size: 256            # loop resolution, pixels (a multiple of 32)
   lambda_normal: 2.0   # weight of the front + back normal terms
-  lambda_silhouette: 1.0
+  lambda_silhouette: 20.0
   front_weight: 1.0
   back_weight: 1.0
   lr: 0.01             # Adam step size

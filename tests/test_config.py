@@ -27,7 +27,7 @@ EXPECTED_DEFAULTS = {
                       "val_every": 100, "val_samples": 24, "noprior": True,
                       "l1_control_steps": 0, "precision": "auto", "max_train_samples": None},
     "normals": {"checkpoint": None},
-    "refine": {"iterations": 50, "size": 256, "lambda_normal": 2.0, "lambda_silhouette": 1.0,
+    "refine": {"iterations": 50, "size": 256, "lambda_normal": 2.0, "lambda_silhouette": 20.0,
                "front_weight": 1.0, "back_weight": 1.0, "lr": 0.01, "repredict_every": 2,
                "patience": 10, "tolerance": 0.001,
                "optimize": ["shape", "global_orient", "body_pose", "transl"],

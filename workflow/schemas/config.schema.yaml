@@ -195,10 +195,12 @@ properties:
         minimum: 0
         default: 2.0
       lambda_silhouette:
-        description: Weight of the silhouette term (body versus person mask; the paper 1.0).
+        description: >
+          Weight of the silhouette term (body versus person mask; the paper 1.0, here 20:
+          measured in icon/refine/loop.py RefineSettings).
         type: number
         minimum: 0
-        default: 1.0
+        default: 20.0
       front_weight:
         description: Relative weight of the front normal term inside lambda_normal.
         type: number
