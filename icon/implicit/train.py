@@ -118,12 +118,9 @@ def predicted_view(normals, rgb: np.ndarray, mask: np.ndarray, body_vertices: np
     """A :class:`View` whose clothed normal maps the normal networks predict from the image
     (H, W, 3) uint8, the person mask (H, W) bool and the body's own normal maps (rendered
     with ``camera``)."""
-    from icon.normals.predict import predict_normals
-    from icon.render.raycast import RayCaster
+    from icon.normals.predict import predict_from_body
 
-    front, back = RayCaster(body_vertices, faces, size=camera.image_size).render_pair(camera)
-    n_front, n_back = predict_normals(normals, rgb, mask, front.normal, back.normal)
-    return View(camera, n_front, n_back)
+    return View(camera, *predict_from_body(normals, rgb, mask, body_vertices, faces, camera))
 
 
 def _metrics(model, feats: torch.Tensor, labels: torch.Tensor) -> dict[str, float]:

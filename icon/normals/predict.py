@@ -82,4 +82,17 @@ def predict_normals(net: NormalPair, rgb: np.ndarray, mask: np.ndarray,
     return (np.moveaxis(front[0].cpu().numpy(), 0, -1), np.moveaxis(back[0].cpu().numpy(), 0, -1))
 
 
-__all__ = ["NormalNet", "NormalPair", "load_normals", "predict_normals", "predict_normals_torch"]
+def predict_from_body(net: NormalPair, rgb: np.ndarray, mask: np.ndarray,
+                      body_vertices: np.ndarray, faces: np.ndarray, camera,
+                      precision: str = "fp32") -> tuple[np.ndarray, np.ndarray]:
+    """:func:`predict_normals` with the body's normal maps ray-cast here: ``body_vertices``
+    (V, 3) body frame, metres, seen through ``camera`` (an
+    :class:`~icon.render.camera.OrthoCamera`) at the image's resolution."""
+    from icon.render.raycast import RayCaster
+
+    front, back = RayCaster(body_vertices, faces, size=mask.shape[0]).render_pair(camera)
+    return predict_normals(net, rgb, mask, front.normal, back.normal, precision=precision)
+
+
+__all__ = ["NormalNet", "NormalPair", "load_normals", "predict_from_body", "predict_normals",
+           "predict_normals_torch"]

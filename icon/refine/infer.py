@@ -68,10 +68,8 @@ def refine_with_networks(body, params, camera, rgb: np.ndarray, mask: np.ndarray
     ``mask`` (S, S) bool; ``camera`` maps the body to the image (see the module docstring).
     ``settings.iterations`` counts loop steps; with ``optimize=()`` nothing moves (the
     no-loop variant: the normals are predicted once, from the given body)."""
-    from icon.normals.predict import predict_normals_torch
-    from icon.render.raycast import RayCaster
+    from icon.normals.predict import predict_from_body, predict_normals_torch
 
-    size = rgb.shape[0]
     t0 = time.perf_counter()
     loop_rgb, loop_mask = network_inputs(rgb, mask, int(settings.size))
 
@@ -84,12 +82,7 @@ def refine_with_networks(body, params, camera, rgb: np.ndarray, mask: np.ndarray
     with torch.no_grad():
         vertices = body(result.params).vertices[0].cpu().numpy().astype(np.float64)
     t1 = time.perf_counter()
-    faces = body.faces.cpu().numpy()
-    body_front, body_back = RayCaster(vertices, faces, size=size).render_pair(camera)
-    full_rgb, full_mask = network_inputs(rgb, mask, size)
-    as_chw = [torch.from_numpy(np.ascontiguousarray(np.moveaxis(m.normal, -1, 0)))[None]
-              for m in (body_front, body_back)]
-    front, back = predict_normals_torch(net, full_rgb, full_mask, *as_chw)
-    cloth_front, cloth_back = (np.moveaxis(c[0].cpu().numpy(), 0, -1) for c in (front, back))
+    cloth_front, cloth_back = predict_from_body(net, rgb, mask, vertices,
+                                                body.faces.cpu().numpy(), camera)
     return FrameRefinement(result, vertices, cloth_front, cloth_back,
                            {"loop": t1 - t0, "final_normals": time.perf_counter() - t1})
