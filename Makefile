@@ -53,7 +53,7 @@ $(DEMO_INPUT): icon/stages/demo.py icon/synth/garments.py | $(STAMP_CACHE)
 
 demo: $(STAMP_CACHE) $(DEMO_INPUT)
 	$(BIN)/snakemake --cores $(CORES)
-	@echo "demo done: see results/demo/ (mesh_sheet.png, coloured/ with the clothed meshes, fit_sheet.png)"
+	@echo "demo done: see results/demo/ (mesh_sheet.png, coloured/ with the clothed meshes, avatar/ with avatar.glb and motion.gif)"
 
 test: $(STAMP_CACHE)
 	$(BIN)/python -m pytest -q

@@ -1,5 +1,5 @@
 # ICON as a Snakemake workflow: video -> frames -> person crops -> fitted bodies ->
-# refined bodies and clothed normals -> clothed meshes (see README.md).
+# refined bodies and clothed normals -> clothed meshes -> an animatable avatar (see README.md).
 # Run with `icon run` or `snakemake --cores 2` (the default profile in profiles/default
 # is picked up automatically); parameters in config/config.yaml.
 from snakemake.utils import min_version
@@ -17,8 +17,10 @@ include: "workflow/rules/landmarks.smk"
 include: "workflow/rules/fit_body.smk"
 include: "workflow/rules/refine.smk"
 include: "workflow/rules/reconstruct.smk"
+include: "workflow/rules/avatar.smk"
 include: "workflow/rules/synth.smk"
 include: "workflow/rules/train.smk"
+include: "workflow/rules/evaluate.smk"
 
 
 rule all:

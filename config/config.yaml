@@ -39,7 +39,7 @@ refine:
   iterations: 50       # loss evaluations (0: no loop, the body stays as fitted)
   size: 256            # loop resolution, pixels (a multiple of 32)
   lambda_normal: 2.0   # weight of the front + back normal terms
-  lambda_silhouette: 20.0
+  lambda_silhouette: 160.0  # chosen on the val split: icon.bench.refine_tune
   front_weight: 1.0
   back_weight: 1.0
   lr: 0.01             # Adam step size
@@ -67,6 +67,16 @@ clean:
   smooth_iterations: 0
   smoother: taubin     # or laplacian
 
+# The animatable avatar of each video subject (stage avatar; icon.stages.avatar).
+avatar:
+  subjects: videos   # or all, none, or a list of subject names
+  min_frames: 2
+  max_frames: 48     # train on at most this many frames, evenly spaced
+  resolution: 160    # marching-cubes grid of the avatar meshes
+  influences: 4      # joints per vertex in avatar.glb
+  motion: {family: dance, keys: 4, frames_per_key: 6, seed: 0}
+  train: {}          # overrides of icon.avatar.train.AvatarSettings
+
 # Synthetic training/test data (`snakemake synth`); not part of the default target.
 synth:
   seed: 0
@@ -83,6 +93,15 @@ train_implicit:
   lr: 0.001
   seed: 0
   use_body_normal: true
+
+# The paper's comparison table (`snakemake evaluate` -> results/eval/benchmark.md, .csv).
+evaluate:
+  subjects: 5          # held-out people per test split (test-fp, test-nfp), one view each
+  seed: 0
+  resolution: 256      # reconstruction grid
+  samples: 20000       # surface points per mesh (Chamfer / P2S)
+  normal_size: 512     # normal-metric images (4 views)
+  rows: null           # all rows (icon.eval.evaluate.ROWS), or a list of row keys
 
 # Training the normal networks (`snakemake train_normals`) on synth train/val.
 train_normals:

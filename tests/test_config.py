@@ -21,13 +21,13 @@ EXPECTED_DEFAULTS = {
     "synth": {"seed": 0, "shards": {"train": 2, "val": 1, "test-fp": 1, "test-nfp": 1},
               "subjects_per_shard": 4, "views": 12, "size": 512, "resolution": 256},
     "train_implicit": {"steps": 3000, "batch_size": 8192, "lr": 0.001, "seed": 0,
-                       "use_body_normal": True, "robust_fraction": 0.0},
+                       "use_body_normal": True, "robust_fraction": 0.0, "view_stride": 1},
     "train_normals": {"steps": 1500, "batch_size": 8, "crop": 256, "lr": 0.001,
                       "lr_final": 5e-05, "detail_weight": 2.0, "perturb_prob": 0.75, "seed": 0,
                       "val_every": 100, "val_samples": 24, "noprior": True,
                       "l1_control_steps": 0, "precision": "auto", "max_train_samples": None},
     "normals": {"checkpoint": None},
-    "refine": {"iterations": 50, "size": 256, "lambda_normal": 2.0, "lambda_silhouette": 20.0,
+    "refine": {"iterations": 50, "size": 256, "lambda_normal": 2.0, "lambda_silhouette": 160.0,
                "front_weight": 1.0, "back_weight": 1.0, "lr": 0.01, "repredict_every": 2,
                "patience": 10, "tolerance": 0.001,
                "optimize": ["shape", "global_orient", "body_pose", "transl"],
@@ -37,6 +37,17 @@ EXPECTED_DEFAULTS = {
     "clean": {"repair": True, "keep_largest": True, "min_component_fraction": 0.0,
               "fill_holes": 100, "remesh_edge_m": None, "remesh_iterations": 10,
               "smooth_iterations": 0, "smoother": "taubin"},
+    "avatar": {"subjects": "videos", "min_frames": 2, "max_frames": 48, "resolution": 160,
+               "influences": 4, "motion": {"family": "dance", "keys": 4, "frames_per_key": 6,
+                                           "seed": 0},
+               "train": {"seed": 0, "device": None, "points_per_frame": 12288,
+                         "skin_steps": 200, "shape_steps": 1000, "pose_dim": 32,
+                         "unseen_weight": 0.1, "max_offset_m": 0.15,
+                         "consensus_fraction": 0.25, "consensus_radius_m": 0.02,
+                         "log_every": 25, "checkpoint_every": 200}},
+    "evaluate": {"subjects": 5, "seed": 0, "resolution": 256, "samples": 20000,
+                 "normal_size": 512, "rows": None, "implicit": None,
+                 "implicit_nobodynormal": None, "global_model": None},
 }
 
 
@@ -84,7 +95,16 @@ def test_unknown_top_level_key() -> None:
     assert error_of({"threads": 4}).startswith(
         "config key 'threads' is not allowed "
         "(allowed keys: input_dir, frames, segment, hps, normals, refine, reconstruct, clean, "
-        "synth, train_implicit, train_normals)")
+        "avatar, synth, train_implicit, train_normals, evaluate)")
+
+
+def test_avatar_train_defaults_are_the_library_defaults() -> None:
+    """The schema's avatar.train defaults are AvatarSettings' (one source of truth)."""
+    from icon.avatar.train import AvatarSettings
+
+    library = AvatarSettings().as_dict()
+    for key, value in EXPECTED_DEFAULTS["avatar"]["train"].items():
+        assert library[key] == value, key
 
 
 @pytest.mark.parametrize("cfg, message", [

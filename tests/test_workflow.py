@@ -21,6 +21,12 @@ N_VIDEO_FRAMES = 4
 MAX_FRAMES = 3
 
 
+#: an avatar that trains in seconds (the stage's code path, not a useful avatar)
+TINY_AVATAR = {"resolution": 48, "motion": {"keys": 2, "frames_per_key": 2},
+               "train": {"points_per_frame": 256, "skin_steps": 4, "shape_steps": 4,
+                         "pose_dim": 4, "log_every": 2, "checkpoint_every": 2}}
+
+
 def snakemake(*args: str | Path) -> subprocess.CompletedProcess[str]:
     """Run the repository's workflow with its default profile (2 cores, keep-going)."""
     command = [sys.executable, "-m", "snakemake", "--snakefile", REPO / "Snakefile",
@@ -47,7 +53,7 @@ def workdir_with_config(tmp_path: Path, **overrides) -> tuple[Path, Path]:
     cfg = {"input_dir": str(tmp_path / "input"), "frames": {"max_frames": MAX_FRAMES},
            "segment": {"size": 64}, "hps": {"iterations": 10, "silhouette_size": 32},
            "refine": {"iterations": 4, "size": 64, "snapshot_every": 2},
-           "reconstruct": {"resolution": 64}, **overrides}
+           "reconstruct": {"resolution": 64}, "avatar": TINY_AVATAR, **overrides}
     config = tmp_path / "config.yaml"
     config.write_text(yaml.safe_dump(cfg))
     return workdir, config
@@ -75,11 +81,26 @@ def test_dry_run_lists_one_job_per_stage_and_subject(tmp_path: Path) -> None:
     assert result.returncode == 0, output
     assert job_counts(output) == {"frames": 3, "segment": 3, "segment_sheet": 3,
                                   "landmarks": 3, "fit_body": 3, "fit_sheet": 3,
-                                  "mesh_sheet": 3, "all": 1, "total": 22}
+                                  "mesh_sheet": 3, "avatar": 1, "all": 1, "total": 23}
     for subject in ("walk", "seq", "still"):
         assert f"results/{subject}/segment" in output
         assert f"results/{subject}/fit_sheet.png" in output
         assert f"results/{subject}/mesh_sheet.png" in output
+    # an avatar for the video only (avatar.subjects: videos), or for the named subjects
+    assert "results/walk/avatar/avatar.glb" in output
+    assert "results/seq/avatar" not in output and "results/still/avatar" not in output
+    cfg = yaml.safe_load(config.read_text())
+    cfg["avatar"]["subjects"] = ["seq"]
+    config.write_text(yaml.safe_dump(cfg))
+    result = snakemake("-n", "--directory", workdir, "--configfile", config)
+    output = result.stdout + result.stderr
+    assert result.returncode == 0, output
+    assert "results/seq/avatar/avatar.glb" in output and "results/walk/avatar" not in output
+    cfg["avatar"]["subjects"] = ["nobody"]
+    config.write_text(yaml.safe_dump(cfg))
+    result = snakemake("-n", "--directory", workdir, "--configfile", config)
+    assert result.returncode != 0
+    assert "'avatar.subjects' names unknown subjects ['nobody']" in result.stdout + result.stderr
 
 
 def test_config_errors_stop_the_run_naming_the_key(tmp_path: Path) -> None:
@@ -203,6 +224,19 @@ def test_tiny_demo_run_end_to_end(tmp_path: Path) -> None:
         assert clean["watertight"], clean
         assert (workdir / f"results/demo/coloured/{frame}/turntable.png").is_file()
     assert (workdir / "results/demo/mesh_sheet.png").is_file()
+    # the avatar of the video: every output, a GLB that reads back, the frames it used
+    from icon.stages.avatar import AVATAR_FILES
+
+    for name in AVATAR_FILES:
+        assert (workdir / f"results/demo/avatar/{name}").is_file(), name
+    record = read_json(workdir / "results/demo/avatar/avatar.json")
+    assert record["frames"] == fit["fitted"] and record["motion"]["frames"] == 4
+    from icon.avatar.export import read_rigged_glb, validate_glb
+
+    validate_glb(workdir / "results/demo/avatar/avatar.glb")
+    glb = read_rigged_glb(workdir / "results/demo/avatar/avatar.glb")
+    assert glb["colours"] is not None and len(glb["vertices"]) == record["canonical_vertices"]
+    assert (workdir / "results/demo/avatar_train/checkpoint.pt").is_file()
     # nothing to do on a second run
     again = snakemake("-n", "--directory", workdir, "--configfile", config)
     assert "Nothing to be done" in again.stdout + again.stderr

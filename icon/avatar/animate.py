@@ -200,27 +200,36 @@ def _camera_for(vertex_sets, yaw: float, size: int):
                            extent=float(max(hi[2] - lo[2], np.hypot(*(hi - lo)[:2]))))
 
 
-def render_mesh(vertices: np.ndarray, faces: np.ndarray, camera) -> np.ndarray:
-    """(H, W, 3) uint8 grey shaded image of a mesh (white background)."""
-    from icon.render.raycast import RayCaster, shade
+def render_mesh(vertices: np.ndarray, faces: np.ndarray, camera,
+                colours: np.ndarray | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 shaded image of a mesh (white background): grey, or with (V, 3)
+    uint8 sRGB vertex ``colours``."""
+    from icon.render.raycast import RayCaster, interpolate, shade
 
     caster = RayCaster(vertices, faces, size=camera.image_size)
     maps = caster.render("front", camera)
-    albedo = np.broadcast_to(np.asarray(ALBEDO, np.float32), maps.mask.shape + (3,))
+    if colours is None:
+        albedo = np.broadcast_to(np.asarray(ALBEDO, np.float32), maps.mask.shape + (3,))
+    else:
+        c = np.asarray(colours)[:, :3]
+        albedo = interpolate(maps, faces, c.astype(np.float32) / (255.0 if c.dtype == np.uint8
+                                                                   else 1.0))
     return shade(maps, albedo, LIGHT, ambient=0.3, background=(1.0, 1.0, 1.0))
 
 
 def render_sequence(meshes, path: str | Path, size: int = 256, fps: float = 8.0,
                     yaw: float = 0.0) -> Path:
-    """Render (vertices, faces) meshes as a video: ``.gif`` (imageio) or ``.mp4`` (OpenCV,
-    mp4v), chosen by the extension. One camera frames every mesh."""
+    """Render meshes as a video: ``.gif`` (imageio) or ``.mp4`` (OpenCV, mp4v), chosen by
+    the extension. ``meshes``: ``(vertices, faces)`` or ``(vertices, faces, colours)``
+    tuples (colours (V, 3) uint8 sRGB; grey without). One camera frames every mesh."""
     from icon.io import atomic_path
 
-    meshes = [(np.asarray(v), np.asarray(f)) for v, f in meshes]
+    meshes = [(np.asarray(m[0]), np.asarray(m[1]), m[2] if len(m) > 2 else None)
+              for m in meshes]
     if not meshes:
         raise ValueError("no meshes to render")
-    camera = _camera_for([v for v, _ in meshes], yaw, size)
-    frames = [render_mesh(v, f, camera) for v, f in meshes]
+    camera = _camera_for([m[0] for m in meshes], yaw, size)
+    frames = [render_mesh(v, f, camera, c) for v, f, c in meshes]
     path = Path(path)
     suffix = path.suffix.lower()
     with atomic_path(path) as tmp:
@@ -244,26 +253,44 @@ def render_sequence(meshes, path: str | Path, size: int = 256, fps: float = 8.0,
 
 
 def turntable_png(vertices: np.ndarray, faces: np.ndarray, path: str | Path, views: int = 8,
-                  size: int = 256) -> Path:
-    """A row of ``views`` renders of one mesh, the camera orbiting it (yaw 0 = the front)."""
+                  size: int = 256, colours: np.ndarray | None = None) -> Path:
+    """A row of ``views`` renders of one mesh, the camera orbiting it (yaw 0 = the front);
+    grey, or with (V, 3) uint8 vertex ``colours``."""
     from icon.io import write_image
 
     yaws = [2.0 * math.pi * k / views for k in range(views)]
-    tiles = [render_mesh(vertices, faces, _camera_for([vertices], yaw, size)) for yaw in yaws]
+    tiles = [render_mesh(vertices, faces, _camera_for([vertices], yaw, size), colours)
+             for yaw in yaws]
     write_image(path, np.concatenate(tiles, axis=1))
     return Path(path)
 
 
+def transfer_colours(canonical_vertices: np.ndarray, source_vertices: np.ndarray,
+                     source_colours: np.ndarray) -> np.ndarray:
+    """(V, 3) colours of canonical points: those of the nearest source vertex (a posed
+    mesh's :attr:`PosedMesh.canonical_vertices` against the coloured canonical mesh)."""
+    from scipy.spatial import cKDTree
+
+    _, nearest = cKDTree(np.asarray(source_vertices)).query(np.asarray(canonical_vertices), k=1)
+    return np.asarray(source_colours)[nearest]
+
+
 def animate(avatar: Avatar, body: BodyModel, poses: BodyParams, out_dir: str | Path,
-            resolution: int = DEFAULT_RESOLUTION, fps: float = 8.0, size: int = 256
-            ) -> list[PosedMesh]:
-    """Pose the avatar in each of ``poses`` (B = T), write ``sequence.gif`` and
-    ``turntable.png`` (the first pose) under ``out_dir``, and return the meshes."""
+            resolution: int = DEFAULT_RESOLUTION, fps: float = 8.0, size: int = 256,
+            colours: tuple[np.ndarray, np.ndarray] | None = None,
+            name: str = "sequence.gif") -> list[PosedMesh]:
+    """Pose the avatar in each of ``poses`` (B = T), write the video ``name`` (``.gif`` or
+    ``.mp4``) and ``turntable.png`` (the first pose) under ``out_dir``, and return the
+    meshes. ``colours``: (canonical vertices (N, 3), their (N, 3) uint8 colours) to paint
+    the posed meshes with (:func:`transfer_colours`); grey without."""
     out_dir = Path(out_dir)
-    meshes = []
+    meshes, painted = [], []
     for t in range(poses.batch_size):
         p = BodyParams(*(x[t:t + 1] for x in dataclasses.astuple(poses)))
-        meshes.append(pose_avatar(avatar, body, p, resolution))
-    render_sequence([(m.vertices, m.faces) for m in meshes], out_dir / "sequence.gif", size, fps)
-    turntable_png(meshes[0].vertices, meshes[0].faces, out_dir / "turntable.png", size=size)
+        mesh = pose_avatar(avatar, body, p, resolution)
+        meshes.append(mesh)
+        c = None if colours is None else transfer_colours(mesh.canonical_vertices, *colours)
+        painted.append((mesh.vertices, mesh.faces, c))
+    render_sequence(painted, out_dir / name, size, fps)
+    turntable_png(*painted[0][:2], out_dir / "turntable.png", size=size, colours=painted[0][2])
     return meshes

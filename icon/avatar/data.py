@@ -17,6 +17,20 @@ centre of a ``image_size``^2 front render (:meth:`RayCaster.face_visibility`): w
 reconstruction from that one image would have seen; the rest of the surface it would
 have had to guess.
 
+Reconstructions (:func:`reconstructed_frames`). What the per-frame pipeline would have
+given for a frame, from that frame's one image: the clothed subject in the frame's pose is
+rendered from the frame camera at ``image_size``^2 by the synthetic dataset's renderer
+(:func:`~icon.synth.generate.render_views`, one view, vertex colours of the outfit's
+:class:`~icon.synth.garments.ClothedBody`, random backdrop and light drawn from the frame's
+camera stream, whose first draw is the camera's yaw), the packaged normal networks
+predict the clothed normal maps from the image and the body
+(:func:`~icon.normals.predict.predict_from_body`), the packaged implicit function meshes
+the surface (:func:`~icon.implicit.reconstruct.reconstruct`, the pipeline's 256 grid) and
+:func:`~icon.post.clean.clean_mesh` cleans it; its visibility is that of the cleaned mesh
+from the same camera (:func:`vertex_visibility`). The body given to the networks is the
+frame's ground-truth body, not a fit, so that what is measured downstream is what
+reconstruction (and visibility weighting of it) does, not the body fit's error.
+
 Everything is a function of the settings: the same settings give the same arrays.
 Frames: body frame, metres (:mod:`icon.body.model`).
 """
@@ -41,6 +55,8 @@ log = logging.getLogger(__name__)
 STREAM_CAMERA = 11
 #: NDC margin of the frame cameras: the synthetic views' crop margin of 10 % of the box
 CROP_MARGIN_NDC = 1.0 - 1.0 / 1.2
+#: grid of the reconstructions (the per-frame pipeline's ``reconstruct.resolution``)
+RECON_RESOLUTION = 256
 
 
 @dataclasses.dataclass(frozen=True)
@@ -181,9 +197,9 @@ class SubjectPoser:
         pose = sample_split_pose(self.body, split, index, seed=seed, shape=self.shape)
         return pose.to_params(self.body, self.shape), pose.family
 
-    def mesh(self, params: BodyParams, resolution: int = 160) -> tuple[np.ndarray, np.ndarray]:
-        """(V, 3) float32 vertices and (F, 3) int64 faces of the clothed subject in a pose."""
-        from icon.implicit.surface import extract_surface
+    def clothed(self, params: BodyParams):
+        """The subject in a pose: its :class:`~icon.synth.garments.ClothedBody` (field and
+        colours) and the (V, 3) float32 posed naked body, body frame, metres."""
         from icon.synth.garments import ClothedBody
 
         with torch.no_grad():
@@ -192,6 +208,13 @@ class SubjectPoser:
                               out.joints[0].numpy(), self._rest.joints[0].numpy(),
                               out.joint_transforms[0, 0, :3, :3].numpy(), self.outfit, self.hair,
                               np.asarray(self.subject.skin_rgb))
+        return clothed, out.vertices[0].numpy()
+
+    def mesh(self, params: BodyParams, resolution: int = 160) -> tuple[np.ndarray, np.ndarray]:
+        """(V, 3) float32 vertices and (F, 3) int64 faces of the clothed subject in a pose."""
+        from icon.implicit.surface import extract_surface
+
+        clothed, _ = self.clothed(params)
         lo, hi = clothed.bounds()
         centre, half = (lo + hi) / 2.0, (hi - lo).max() / 2.0  # a cube: isotropic voxels
         surface = extract_surface(clothed.field, centre - half, centre + half,
@@ -240,3 +263,171 @@ def make_avatar_dataset(body: BodyModel, settings: AvatarDataSettings | None = N
     meta = dict(poser.meta(), settings=settings.as_dict(),
                 subject=f"{settings.subject_split}/{settings.subject_index}")
     return AvatarDataset(shape=poser.shape, train=train, heldout=heldout, meta=meta)
+
+
+# ---------------------------------------------------------------- reconstructions
+@dataclasses.dataclass
+class ReconstructedFrame:
+    """What the per-frame pipeline reconstructs of one frame from its one image.
+
+    Attributes:
+        name: "split/index" of the frame's pose.
+        vertices: (V, 3) float32 cleaned reconstruction, body frame, metres.
+        faces: (F, 3) int64, counter-clockwise seen from outside.
+        visibility: (V,) bool, seen by the frame camera (:func:`vertex_visibility`).
+        rgb: (H, W, 3) uint8 the image it was reconstructed from (H = W = ``image_size``).
+        mask: (H, W) bool the person's mask of that image.
+        seconds: wall-clock of each step ("render", "normals", "reconstruct", "clean",
+            "visibility").
+    """
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    visibility: np.ndarray
+    rgb: np.ndarray
+    mask: np.ndarray
+    seconds: dict
+
+
+def _split_index(frame: AvatarFrame) -> tuple[str, int]:
+    split, index = frame.name.rsplit("/", 1)
+    return split, int(index)
+
+
+def render_frame(poser: SubjectPoser, frame: AvatarFrame,
+                 settings: AvatarDataSettings) -> tuple[np.ndarray, np.ndarray]:
+    """The image of a frame: ``(rgb (H, W, 3) uint8, mask (H, W) bool)``, H = W = the frame
+    camera's ``image_size``.
+
+    The frame's clothed mesh, coloured by its outfit, rendered by
+    :func:`~icon.synth.generate.render_views` (one view) with the frame's camera stream:
+    that stream's first draw is both the frame camera's yaw and the view's yaw, so the
+    render's camera is the frame camera (checked); backdrop, light and shadows follow from
+    the same stream.
+
+    Raises:
+        RuntimeError: the render's camera is not the frame camera.
+    """
+    from icon.synth.generate import Subject, SynthSettings, render_views
+
+    split, index = _split_index(frame)
+    clothed, body_vertices = poser.clothed(frame.params)
+    colours = np.clip(np.rint(clothed.colors(frame.vertices) * 255), 0, 255).astype(np.uint8)
+    subject = Subject(index=index, params=frame.params, body_vertices=body_vertices,
+                      mesh_vertices=frame.vertices, mesh_faces=frame.faces,
+                      mesh_colors=colours, meta={})
+    view = SynthSettings(size=frame.camera.image_size, views=1)
+    (images, meta), = render_views(subject, poser.body.faces.numpy(), view,
+                                   _camera_rng(settings, split, index))
+    camera = OrthoCamera.from_dict(meta["camera"])
+    if not (np.allclose(camera.rotation, frame.camera.rotation, atol=1e-9)
+            and np.isclose(camera.scale, frame.camera.scale)
+            and np.allclose(camera.translation, frame.camera.translation, atol=1e-9)):
+        raise RuntimeError(f"{frame.name}: the render's camera is not the frame camera")
+    return images["rgb"], images["mask"] > 127
+
+
+def reconstruct_from_image(rgb: np.ndarray, mask: np.ndarray, body_vertices: np.ndarray,
+                           body_faces: np.ndarray, camera: OrthoCamera, normals, implicit, *,
+                           resolution: int = RECON_RESOLUTION, clean=None,
+                           seconds: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The per-frame chain after the body: clothed normals, implicit surface, cleaning.
+
+    Args:
+        rgb: (H, W, 3) uint8 image; mask: (H, W) bool person mask (H = W, a multiple of 32).
+        body_vertices: (V, 3) posed body, body frame, metres; body_faces: (F, 3) int.
+        camera: body frame -> NDC of the image.
+        normals: a :class:`~icon.normals.model.NormalPair`
+            (:func:`~icon.normals.predict.load_normals`).
+        implicit: an :class:`~icon.implicit.model.ImplicitMLP`
+            (:func:`~icon.implicit.train.load_implicit`).
+        resolution: the implicit surface's grid.
+        clean: :class:`~icon.post.clean.CleanSettings` (None: the defaults).
+        seconds: if given, filled with the wall-clock of "normals", "reconstruct", "clean".
+
+    Returns:
+        (V', 3) float32 vertices (body frame, metres) and (F', 3) int64 faces of the cleaned
+        surface (empty if the implicit function found none).
+    """
+    from icon.implicit.features import View
+    from icon.implicit.reconstruct import reconstruct
+    from icon.normals.predict import predict_from_body
+    from icon.post.clean import clean_mesh
+
+    seconds = {} if seconds is None else seconds
+    t0 = time.perf_counter()
+    front, back = predict_from_body(normals, rgb, mask, body_vertices, body_faces, camera)
+    t1 = time.perf_counter()
+    raw = reconstruct(implicit, body_vertices, body_faces, View(camera, front, back),
+                      resolution=resolution)
+    t2 = time.perf_counter()
+    if len(raw.faces) == 0:
+        vertices, faces = np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int64)
+    else:
+        result = clean_mesh(raw.vertices, raw.faces, clean)
+        vertices = np.asarray(result.vertices, dtype=np.float32)
+        faces = np.asarray(result.faces, dtype=np.int64)
+    seconds.update(normals=t1 - t0, reconstruct=t2 - t1, clean=time.perf_counter() - t2)
+    return vertices, faces
+
+
+def reconstruct_frame_from_image(poser: SubjectPoser, frame: AvatarFrame,
+                                 settings: AvatarDataSettings, normals, implicit, *,
+                                 resolution: int = RECON_RESOLUTION,
+                                 clean=None) -> ReconstructedFrame:
+    """One frame as the per-frame pipeline sees it (see the module docstring): its image
+    (:func:`render_frame`), then :func:`reconstruct_from_image` from the frame's
+    ground-truth body, then the visibility of the result from the frame camera.
+
+    Raises:
+        ValueError: the implicit function found no surface.
+    """
+    t0 = time.perf_counter()
+    rgb, mask = render_frame(poser, frame, settings)
+    seconds = {"render": time.perf_counter() - t0}
+    with torch.no_grad():
+        body_vertices = poser.body(frame.params).vertices[0].numpy()
+    vertices, faces = reconstruct_from_image(rgb, mask, body_vertices,
+                                             poser.body.faces.numpy(), frame.camera, normals,
+                                             implicit, resolution=resolution, clean=clean,
+                                             seconds=seconds)
+    if len(faces) == 0:
+        raise ValueError(f"{frame.name}: the implicit function found no surface")
+    t1 = time.perf_counter()
+    visible = vertex_visibility(vertices, faces, frame.camera)
+    seconds["visibility"] = time.perf_counter() - t1
+    log.info("reconstructed %s: %d vertices, %.0f %% visible, %.1f s", frame.name,
+             len(vertices), 100.0 * visible.mean(), sum(seconds.values()))
+    return ReconstructedFrame(name=frame.name, vertices=vertices, faces=faces,
+                              visibility=visible, rgb=rgb, mask=mask,
+                              seconds={k: round(v, 3) for k, v in seconds.items()})
+
+
+def reconstructed_frames(body: BodyModel, dataset: AvatarDataset,
+                         frames: list[AvatarFrame] | None = None, *, normals=None,
+                         implicit=None, resolution: int = RECON_RESOLUTION,
+                         clean=None) -> list[ReconstructedFrame]:
+    """:func:`reconstruct_frame_from_image` of each of ``frames`` (default: the dataset's
+    training frames), one image each.
+
+    Args:
+        body: the anny body model the dataset was made with.
+        dataset: from :func:`make_avatar_dataset` (its ``meta["settings"]`` name the subject
+            and the camera streams).
+        normals, implicit: the networks (None: the packaged ones).
+        resolution, clean: as :func:`reconstruct_from_image`.
+    """
+    from icon.implicit.train import load_implicit
+    from icon.normals.predict import load_normals
+
+    raw = dict(dataset.meta["settings"])
+    raw["heldout"] = tuple(tuple(pair) for pair in raw["heldout"])
+    settings = AvatarDataSettings(**raw)
+    poser = SubjectPoser(body, settings.subject_split, settings.subject_index, settings.seed)
+    normals = normals if normals is not None else load_normals()
+    implicit = implicit if implicit is not None else load_implicit()
+    frames = dataset.train if frames is None else frames
+    return [reconstruct_frame_from_image(poser, frame, settings, normals, implicit,
+                                         resolution=resolution, clean=clean)
+            for frame in frames]

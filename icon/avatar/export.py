@@ -15,10 +15,14 @@ baked into the vertices and joint positions, so the file needs no correcting roo
 A rotation ``R_body`` becomes ``GLTF_FROM_BODY @ R_body @ GLTF_FROM_BODY.T``, i.e. the same
 angle about the rotated axis (:func:`gltf_rotation_from_body_rotvec`).
 
-Skeleton. Joint node ``c`` has translation ``p_c - p_parent`` (``p`` the rest joint
-positions; the root's own position), rotation identity and scale 1 at rest, so every joint
-frame is aligned with the model axes at rest and its inverse bind matrix is a pure
-translation by ``-p_c``.
+Skeleton. Joint node ``c`` has translation ``p_c - p_parent`` (``p`` the zero-pose joint
+positions; the root's own position) and scale 1. By default its rotation is identity, so
+every joint frame is aligned with the model axes at rest and its inverse bind matrix is a
+pure translation by ``-p_c``. A mesh bound in another pose (the avatar's canonical
+"Da-pose", :func:`rigged_avatar_glb`) stores that pose's node rotations instead, and the
+inverse bind matrices are the inverses of the joints' world matrices in that pose; node
+rotations still mean what ``body_pose`` means, so :func:`gltf_pose_from_body_params`
+poses both kinds of file.
 
 How :class:`~icon.body.model.BodyParams` map onto node rotations. In anny's pose
 parameterisation ("local-ref", ``anny.utils.kinematics.forward_kinematic``) a bone's posed
@@ -250,7 +254,8 @@ def write_rigged_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.nd
                      skin_weights: np.ndarray, joint_names: Sequence[str],
                      joint_parents: Sequence[int], joint_rest_positions: np.ndarray,
                      colours: np.ndarray | None = None, *, name: str = "avatar",
-                     influences: int = DEFAULT_INFLUENCES) -> Path:
+                     influences: int = DEFAULT_INFLUENCES,
+                     joint_rest_rotations: np.ndarray | None = None) -> Path:
     """Write a skinned mesh and its skeleton as a glTF 2.0 binary file, atomically.
 
     Args:
@@ -268,6 +273,10 @@ def write_rigged_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.nd
         name: the mesh and its node's name.
         influences: joints kept per vertex, a multiple of 4 (one ``JOINTS_n`` /
             ``WEIGHTS_n`` set per 4); default :data:`DEFAULT_INFLUENCES`.
+        joint_rest_rotations: optional (J, 3) axis-angles (radians, body frame): each
+            joint node's local rotation in the pose ``vertices`` are bound in, with the
+            meaning of ``body_pose`` (see the module docstring). None: identity (the
+            joint positions' own pose).
 
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
@@ -299,6 +308,15 @@ def write_rigged_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.nd
         raise ValueError(f"influences must be a positive multiple of 4, got {influences}")
     if not (np.isfinite(vertices).all() and np.isfinite(rest).all()):
         raise ValueError("vertices and joint positions must be finite")
+    if joint_rest_rotations is None:
+        quats = np.tile([0.0, 0.0, 0.0, 1.0], (n_joint, 1))
+    else:
+        rot = np.asarray(joint_rest_rotations, dtype=np.float64)
+        if rot.shape != (n_joint, 3) or not np.isfinite(rot).all():
+            raise ValueError(f"joint_rest_rotations must be finite (J, 3) = ({n_joint}, 3), "
+                             f"got {rot.shape}")
+        quats = gltf_rotation_from_body_rotvec(rot)
+        quats[np.linalg.norm(rot, axis=1) == 0.0] = (0.0, 0.0, 0.0, 1.0)
     parents = [int(p) for p in joint_parents]
     order = skeleton_order(parents)
     root = order[0]
@@ -330,17 +348,18 @@ def write_rigged_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.nd
     index_component = _UNSIGNED_SHORT if n_vert < 65535 else _UNSIGNED_INT
     indices = buf.add(faces.reshape(-1), index_component, "SCALAR", _ELEMENT_ARRAY_BUFFER)
 
-    # joint nodes 0..J-1 (node index == joint index), all at identity rotation at rest
+    # joint nodes 0..J-1 (node index == joint index), at their bind rotations
     nodes: list[dict[str, Any]] = []
     for j in range(n_joint):
         node: dict[str, Any] = {"name": names[j], "translation": translations[j].tolist()}
+        if not np.array_equal(quats[j], (0.0, 0.0, 0.0, 1.0)):
+            node["rotation"] = quats[j].tolist()
         kids = [c for c in range(n_joint) if parents[c] == j]
         if kids:
             node["children"] = kids
         nodes.append(node)
     rest_globals = np.zeros((n_joint, 4, 4))
-    local = _trs_matrix(translations, np.tile([0.0, 0.0, 0.0, 1.0], (n_joint, 1)),
-                        np.ones((n_joint, 3)))
+    local = _trs_matrix(translations, quats, np.ones((n_joint, 3)))
     for j in order:
         rest_globals[j] = local[j] if parents[j] < 0 else rest_globals[parents[j]] @ local[j]
     inverse_bind = np.linalg.inv(rest_globals)
@@ -428,6 +447,57 @@ def rigged_body_glb(body, params_shape, path: str | os.PathLike,
                             as_numpy(body.skinning_weights), body.all_joint_names,
                             body_joint_parents(body), as_numpy(out.joints[0]), colours,
                             name=getattr(body, "name", "body"), influences=influences)
+
+
+def body_node_rotations(body, body_pose, global_orient=None) -> np.ndarray:
+    """(J_all, 3) node-local axis-angles (body frame) of every joint of
+    ``body.all_joint_names`` for one pose: ``body_pose`` (J, 3) on the posable joints,
+    ``global_orient`` (3,) (default zero) on the root, zero elsewhere; what
+    :func:`gltf_pose_from_body_params` sets, as an array."""
+    names = list(body.all_joint_names)
+    out = np.zeros((len(names), 3))
+    pose = np.asarray(body_pose, dtype=np.float64).reshape(len(body.joint_names), 3)
+    for i, joint in enumerate(body.joint_names):
+        out[names.index(joint)] = pose[i]
+    out[body_joint_parents(body).index(-1)] = (0.0, 0.0, 0.0) if global_orient is None \
+        else np.asarray(global_orient, dtype=np.float64).reshape(3)
+    return out
+
+
+def rigged_avatar_glb(avatar, body, vertices: np.ndarray, faces: np.ndarray,
+                      path: str | os.PathLike, colours: np.ndarray | None = None, *,
+                      influences: int = DEFAULT_INFLUENCES) -> Path:
+    """Write a trained avatar's canonical mesh as a rigged ``.glb``, bound in its canonical pose.
+
+    The mesh (:func:`icon.avatar.animate.canonical_mesh`) is bound where it was learned,
+    in the body's canonical "Da-pose": joint nodes carry the canonical pose's rotations
+    (:func:`body_node_rotations`) and the inverse bind matrices undo them, so the file
+    opens in the Da-pose and the glTF skin of a pose ``theta`` is
+    ``sum_j w_j G_j(theta) G_j(canonical)^-1 x`` — the avatar's own forward skinning
+    (``A_j = T_j(theta) T_j(canonical)^-1``, :mod:`icon.avatar.canonical`) with the
+    learned forward weights ``w_fwd`` at each vertex (the ``influences`` largest kept).
+    Pose it with :func:`gltf_pose_from_body_params` (the avatar's shape).
+
+    Args:
+        avatar: a trained :class:`~icon.avatar.animate.Avatar`.
+        body: the body model it was trained with.
+        vertices: (V, 3) canonical vertices, metres; faces: (F, 3).
+        path: output ``.glb``; colours: optional (V, 3) sRGB (see :func:`write_rigged_glb`).
+    """
+    import torch
+
+    x = torch.as_tensor(np.asarray(vertices), dtype=torch.float32, device=avatar.device)
+    weights = []
+    with torch.no_grad():
+        for start in range(0, len(x), 65536):
+            weights.append(avatar.skinning.forward_weights(x[None, start:start + 65536])[0][0])
+    w = torch.cat(weights).double().cpu().numpy()
+    zero = _zero_pose(body, avatar.body_shape[0])
+    rest = body_node_rotations(body, avatar.canonical_pose.detach().cpu().numpy())
+    return write_rigged_glb(path, vertices, faces, w, body.all_joint_names,
+                            body_joint_parents(body),
+                            zero.joints[0].detach().cpu().double().numpy(), colours,
+                            name="avatar", influences=influences, joint_rest_rotations=rest)
 
 
 def gltf_pose_from_body_params(body, params, index: int = 0

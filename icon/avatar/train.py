@@ -8,7 +8,13 @@ each frame, and per-vertex visibility (what the frame's camera saw). Two stages:
    ``w_fwd(x_c)`` and the inverse field ``w_inv(x_p, theta)`` starting from the body's
    closest-point weights. Every sample is then canonicalised with ``w_inv``; samples whose
    cycle residual exceeds ``max_cycle_m`` or that land farther than ``max_offset_m`` from
-   the canonical body (contacts, where inverse skinning has no good answer) are dropped.
+   the canonical body (contacts, where inverse skinning has no good answer) are dropped,
+   and so are samples that no other frames agree with: a sample is kept only if at least
+   ``consensus_fraction`` of the other frames have a canonical sample within
+   ``consensus_radius_m`` of it (:func:`consensus_support`). A real surface is there in
+   every frame (seen or guessed); a reconstruction's artefacts (fins at the silhouettes,
+   flaps beside the hands) are where that one frame put them, and without this filter the
+   shape learns the union of all frames' artefacts.
 2. **Shape** (:mod:`icon.avatar.shape`): ``shape_steps`` steps of IGR on the canonical
    samples, each with its frame's pose codes and its visibility weight.
 
@@ -86,6 +92,10 @@ class AvatarSettings:
     weight_grid_voxel_m: float = WEIGHT_GRID_VOXEL_M
     max_cycle_m: float = 0.02
     max_offset_m: float = 0.15
+    # cross-frame consensus: a canonical sample needs a neighbour within consensus_radius_m
+    # in at least consensus_fraction of the other frames (0: off; needs >= 3 frames)
+    consensus_radius_m: float = 0.02
+    consensus_fraction: float = 0.25
     # stage 2: shape
     shape_steps: int = 1000
     shape_frames_per_step: int = 4
@@ -252,31 +262,64 @@ class CanonicalSamples:
     kept: list[float]  # fraction of samples kept, per frame
 
 
+def consensus_support(points: list[np.ndarray], valid: list[np.ndarray],
+                      radius_m: float) -> list[np.ndarray]:
+    """For each frame's (N_k, 3) canonical points, the fraction of the OTHER frames that
+    have a valid point within ``radius_m`` of it: F arrays (N_k,) in [0, 1]. ``valid``:
+    F (N_k,) bool masks of the points that count as neighbours."""
+    from scipy.spatial import cKDTree
+
+    frames = len(points)
+    if frames < 2:
+        return [np.ones(len(p)) for p in points]
+    trees = [cKDTree(p[v]) if v.any() else None for p, v in zip(points, valid, strict=True)]
+    out = []
+    for k, p in enumerate(points):
+        count = np.zeros(len(p))
+        for j, tree in enumerate(trees):
+            if j == k or tree is None:
+                continue
+            dist, _ = tree.query(p, k=1, distance_upper_bound=radius_m)
+            count += np.isfinite(dist)
+        out.append(count / (frames - 1))
+    return out
+
+
 def canonicalise_samples(avatar, data: FrameSamples, transforms, poses,
                          settings: AvatarSettings, refined: bool = True) -> CanonicalSamples:
-    """Canonicalise every sample with the inverse field and drop the unreliable ones."""
+    """Canonicalise every sample with the inverse field and drop the unreliable ones
+    (cycle residual, distance from the body, cross-frame consensus: see the module)."""
     sk = avatar.skinning
-    pts, nrm, wts, kept = [], [], [], []
+    frames = data.points.shape[0]
+    canon, normals, ok = [], [], []
     with torch.no_grad():
-        for k in range(data.points.shape[0]):
+        for k in range(frames):
             x_p = data.points[k:k + 1]
             a = transforms[k:k + 1]
             x_c, w = sk.canonicalise(x_p, data.prior[k:k + 1], a, poses[k:k + 1], refined)
             w_fwd, _ = sk.forward_weights(x_c, refined)
             residual = (forward_lbs(x_c, w_fwd, a) - x_p).norm(dim=-1)[0]
-            n_c = unskin_normals(data.normals[k:k + 1], w, a)[0]
+            normals.append(unskin_normals(data.normals[k:k + 1], w, a)[0])
             d, _ = avatar.shape.base(x_c[0])
-            ok = (residual <= settings.max_cycle_m) & (d.abs() <= settings.max_offset_m)
-            idx = torch.nonzero(ok).squeeze(1)
-            if len(idx) == 0:
-                raise RuntimeError(f"frame {k}: no sample survived canonicalisation")
-            # pad to the full count by repeating kept samples (keeps (F, N) tensors)
-            idx = idx[torch.arange(x_p.shape[1], device=idx.device) % len(idx)]
-            pts.append(x_c[0, idx])
-            nrm.append(n_c[idx])
-            wts.append(visibility_weights(data.visible[k, idx], settings.unseen_weight)
-                       .to(x_c.device))
-            kept.append(float(ok.float().mean()))
+            canon.append(x_c[0])
+            ok.append((residual <= settings.max_cycle_m) & (d.abs() <= settings.max_offset_m))
+    if settings.consensus_fraction > 0 and frames >= 3:
+        support = consensus_support([c.cpu().numpy() for c in canon],
+                                    [o.cpu().numpy() for o in ok], settings.consensus_radius_m)
+        ok = [o & torch.as_tensor(s >= settings.consensus_fraction, device=o.device)
+              for o, s in zip(ok, support, strict=True)]
+    pts, nrm, wts, kept = [], [], [], []
+    for k in range(frames):
+        idx = torch.nonzero(ok[k]).squeeze(1)
+        if len(idx) == 0:
+            raise RuntimeError(f"frame {k}: no sample survived canonicalisation")
+        # pad to the full count by repeating kept samples (keeps (F, N) tensors)
+        idx = idx[torch.arange(data.points.shape[1], device=idx.device) % len(idx)]
+        pts.append(canon[k][idx])
+        nrm.append(normals[k][idx])
+        wts.append(visibility_weights(data.visible[k, idx], settings.unseen_weight)
+                   .to(canon[k].device))
+        kept.append(float(ok[k].float().mean()))
     return CanonicalSamples(torch.stack(pts), torch.stack(nrm), torch.stack(wts), kept)
 
 
@@ -364,7 +407,7 @@ def prepare_samples(body: BodyModel, meshes, params: BodyParams, visibility,
 
 def train_avatar(meshes, params, visibility, out_dir: str | Path,
                  settings: AvatarSettings | None = None, *, body: BodyModel | None = None,
-                 stop_after: int | None = None):
+                 stop_after: int | None = None, restart_on_mismatch: bool = False):
     """Train an avatar from F frames of one subject.
 
     Args:
@@ -377,6 +420,9 @@ def train_avatar(meshes, params, visibility, out_dir: str | Path,
         body: the body model (default: anny).
         stop_after: stop (with a checkpoint) after this many steps of this call, as an
             interrupted run would (for tests of resumption).
+        restart_on_mismatch: a checkpoint in ``out_dir`` written for other settings or
+            data is discarded (logged) and training starts afresh; by default it is an
+            error (the workflow restarts, since a changed input makes the old run stale).
 
     Returns:
         The trained :class:`~icon.avatar.animate.Avatar` (None if stopped early).
@@ -402,10 +448,14 @@ def train_avatar(meshes, params, visibility, out_dir: str | Path,
     if ckpt.exists():
         payload = torch.load(ckpt, map_location=device, weights_only=False)
         if payload["settings"] != settings.as_dict() or payload["fingerprint"] != fingerprint:
-            raise ValueError(f"{ckpt} was written for other settings or data; delete it or "
-                             "train into another folder")
-        run.load(payload)
-        log.info("resumed %s at stage %s step %d", ckpt, run.stage, run.step)
+            if not restart_on_mismatch:
+                raise ValueError(f"{ckpt} was written for other settings or data; delete it "
+                                 "or train into another folder")
+            log.info("%s was written for other settings or data: training afresh", ckpt)
+            payload = None
+        if payload is not None:
+            run.load(payload)
+            log.info("resumed %s at stage %s step %d", ckpt, run.stage, run.step)
     data, transforms, poses = prepare_samples(body, meshes, params, visibility, settings, device)
     log.info("avatar: %d frames x %d samples prepared in %.1f s on %s", len(meshes),
              settings.points_per_frame, time.perf_counter() - t0, device)

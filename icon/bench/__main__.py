@@ -1,5 +1,5 @@
-"""``python -m icon.bench NAME`` (render, synth, hps, implicit, normals, frame, avatar): the
-last line is JSON."""
+"""``python -m icon.bench NAME`` (render, synth, hps, implicit, normals, frame, refine_tune,
+avatar, eval): the last line is JSON."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ import sys
 
 BENCHES = {"render": "icon.bench.render", "synth": "icon.bench.synth", "hps": "icon.bench.hps",
            "implicit": "icon.bench.implicit", "normals": "icon.bench.normals",
-           "frame": "icon.bench.frame", "avatar": "icon.bench.avatar"}
+           "frame": "icon.bench.frame", "refine_tune": "icon.bench.refine_tune",
+           "avatar": "icon.bench.avatar", "eval": "icon.bench.eval"}
 
 
 def main(argv: list[str] | None = None) -> int:

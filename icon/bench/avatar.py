@@ -1,24 +1,46 @@
-"""``python -m icon.bench avatar``: an animatable avatar of one synthetic subject, on unseen poses.
+"""``python -m icon.bench avatar``: an animatable avatar of one synthetic subject, on unseen poses,
+trained on ground-truth meshes and on the per-frame pipeline's reconstructions.
 
 The subject of :class:`~icon.avatar.data.AvatarDataSettings` (default: 24 training poses,
-8 held-out poses, 4 from test-fp and 4 from test-nfp, meshed at 160) is turned into an
-avatar by :func:`~icon.avatar.train.train_avatar` at default :class:`AvatarSettings`,
-trained on the ground-truth meshes with their frame cameras' visibility, then posed in
-each held-out pose (:func:`~icon.avatar.animate.pose_avatar`, meshed at 160) and
-compared with that pose's ground-truth mesh (Chamfer, cm, :mod:`icon.metrics.surface`).
+8 held-out poses, 4 from test-fp and 4 from test-nfp, meshed at 160, one frame camera per
+pose at a random yaw, 512^2) is turned into an avatar by
+:func:`~icon.avatar.train.train_avatar` at default :class:`AvatarSettings`, then posed in
+each held-out pose (:func:`~icon.avatar.animate.pose_avatar`, meshed at 160) and compared
+with that pose's ground-truth mesh (Chamfer, cm, :mod:`icon.metrics.surface`). Three
+avatars are trained, each in its own folder (``train``, ``recon_vis``, ``recon_novis``):
 
-- ``chamfer_cm_heldout_gt``: the mean over the held-out poses (``_fp`` / ``_nfp``: per split).
+- gt: on the 24 ground-truth meshes, with their frame cameras' visibility;
+- recon_vis: on the pipeline's reconstructions of the same 24 frames
+  (:func:`~icon.avatar.data.reconstructed_frames`: each frame rendered from its camera at
+  512^2 by the synthetic dataset's renderer, clothed normals predicted by the packaged
+  normal networks from the image and the frame's ground-truth body, surface by the
+  packaged implicit function at the pipeline's 256 grid, cleaned with default
+  :class:`~icon.post.clean.CleanSettings`), each vertex weighted by whether the frame's
+  camera saw it (weight 1 if seen, ``UNSEEN_WEIGHT`` = 0.1 if not, :mod:`icon.avatar.shape`);
+- recon_novis: on the same reconstructions with every vertex counted as seen (weight 1).
+
+The body the reconstructions start from is the ground-truth one, not a fit: the recon
+figures isolate what reconstruction and visibility weighting do, not body-fit error. The
+held-out evaluation is the same for all three (ground-truth held-out meshes).
+
+- ``chamfer_cm_heldout_gt`` / ``_recon_vis`` / ``_recon_novis``: the mean over the
+  held-out poses (``..._fp`` / ``..._nfp``: per split); ``p2s_cm_heldout_*`` likewise.
+- ``chamfer_cm_recon_frames``: the reconstructions' mean Chamfer against their own frames'
+  ground-truth meshes (how good the training input was); ``recon_visible_fraction`` /
+  ``gt_visible_fraction``: mean fraction of vertices seen by the frame camera.
 - ``chamfer_cm_heldout_body_lbs``: reference without any learned shape: the ground-truth
   mesh of the first training pose, unskinned to canonical space with the body's weights
   at the closest posed-body point and skinned to each held-out pose with the same weights.
 - ``chamfer_cm_heldout_body_only``: the naked posed body as the answer.
-- ``chamfer_cm_train_gt``: the avatar in two of its training poses (fit, not generalisation).
-- ``chamfer_cm_heldout_recon_vis`` / ``_novis``: the same trained on the pipeline's
-  reconstructions with / without visibility weighting: null until those exist.
-- ``train_minutes``: wall-clock of ``train_avatar`` (sample preparation included, the
-  dataset's meshing not); ``train_cpu_minutes`` the CPU time of the process meanwhile
-  (on a busy machine, what the wall-clock would be on a free one, times the threads
-  used); ``data_minutes`` and ``eval_minutes`` the rest.
+- ``chamfer_cm_train_gt``: the gt avatar in two of its training poses (fit, not
+  generalisation).
+- ``train_minutes`` (gt), ``train_minutes_recon_vis``, ``train_minutes_recon_novis``:
+  wall-clock of each ``train_avatar`` (sample preparation included); ``train_cpu_minutes``
+  the CPU time of the process during the gt training (on a busy machine, what the
+  wall-clock would be on a free one, times the threads used); ``recon_minutes`` the
+  24 reconstructions; ``data_minutes`` the dataset's meshing; ``eval_minutes`` the rest.
+
+``recon=False`` runs the gt avatar only (the recon figures are null).
 """
 
 from __future__ import annotations
@@ -62,14 +84,53 @@ def body_lbs_reference(body, source, targets) -> list[float]:
     return out
 
 
+def evaluate(avatar, body, frames, resolution: int) -> tuple[list, list]:
+    """The avatar in each of ``frames``' poses against their meshes: ``[(split, chamfer_cm,
+    p2s_cm)]`` and the posed ``(vertices, faces)``."""
+    from icon.avatar.animate import pose_avatar
+    from icon.metrics.surface import surface_metrics
+
+    rows, posed = [], []
+    for frame in frames:
+        mesh = pose_avatar(avatar, body, frame.params, resolution)
+        posed.append((mesh.vertices, mesh.faces))
+        m = surface_metrics((frame.vertices, frame.faces), (mesh.vertices, mesh.faces))
+        rows.append((frame.name.split("/")[0], m.chamfer_cm, m.p2s_cm))
+    return rows, posed
+
+
+def _mean(values) -> float | None:
+    return round(float(np.mean(values)), 3) if len(values) else None
+
+
+def _figures(tag: str, rows, heldout) -> dict:
+    """``chamfer_cm_heldout_<tag>`` (+ per split) and ``p2s_cm_heldout_<tag>``; null
+    without rows."""
+    out = {f"chamfer_cm_heldout_{tag}": _mean([c for _, c, _ in rows]),
+           f"p2s_cm_heldout_{tag}": _mean([p for _, _, p in rows])}
+    for split, _ in heldout:
+        out[f"chamfer_cm_heldout_{tag}_{split.replace('test-', '')}"] = _mean(
+            [c for s, c, _ in rows if s == split])
+    return out
+
+
 def run(train_poses: int = 24, heldout: tuple[tuple[str, int], ...] = (("test-fp", 4),
                                                                          ("test-nfp", 4)),
         resolution: int = 160, settings=None, out_dir: str | Path | None = None,
-        train_fit_poses: int = 2) -> dict:
+        train_fit_poses: int = 2, recon: bool = True, recon_resolution: int | None = None
+        ) -> dict:
     """Build the dataset, train, evaluate (see the module docstring). ``out_dir`` keeps the
-    training folder and pictures (default: a temporary folder)."""
+    training folders, the reconstructions (``recon_frames/``) and pictures (default: a
+    temporary folder); ``recon=False`` skips the reconstruction-trained avatars;
+    ``recon_resolution``: their grid (default: the pipeline's,
+    :data:`~icon.avatar.data.RECON_RESOLUTION`)."""
     from icon.avatar.animate import pose_avatar, render_sequence, turntable_png
-    from icon.avatar.data import AvatarDataSettings, make_avatar_dataset
+    from icon.avatar.data import (
+        RECON_RESOLUTION,
+        AvatarDataSettings,
+        make_avatar_dataset,
+        reconstructed_frames,
+    )
     from icon.avatar.train import AvatarSettings, train_avatar
     from icon.body import load_body_model
     from icon.metrics.surface import surface_metrics
@@ -82,6 +143,8 @@ def run(train_poses: int = 24, heldout: tuple[tuple[str, int], ...] = (("test-fp
                                                         resolution=resolution))
     t1 = time.perf_counter()
     cpu1 = time.process_time()
+    minutes: dict[str, float] = {}
+    results: dict[str, dict] = {}
     with tempfile.TemporaryDirectory(prefix="avatar-bench-") as tmp:
         folder = Path(out_dir) if out_dir is not None else Path(tmp)
         avatar = train_avatar([(f.vertices, f.faces) for f in data.train],
@@ -89,13 +152,7 @@ def run(train_poses: int = 24, heldout: tuple[tuple[str, int], ...] = (("test-fp
                               folder / "train", settings, body=body)
         t2 = time.perf_counter()
         cpu2 = time.process_time()
-        rows = []
-        posed = []
-        for frame in data.heldout:
-            mesh = pose_avatar(avatar, body, frame.params, resolution)
-            posed.append((mesh.vertices, mesh.faces))
-            m = surface_metrics((frame.vertices, frame.faces), (mesh.vertices, mesh.faces))
-            rows.append((frame.name.split("/")[0], m.chamfer_cm, m.p2s_cm))
+        rows, posed = evaluate(avatar, body, data.heldout, resolution)
         fit = []
         for frame in data.train[:train_fit_poses]:
             mesh = pose_avatar(avatar, body, frame.params, resolution)
@@ -111,28 +168,65 @@ def run(train_poses: int = 24, heldout: tuple[tuple[str, int], ...] = (("test-fp
         if out_dir is not None:
             render_sequence(posed, folder / "heldout.gif", fps=2.0)
             turntable_png(*posed[0], folder / "turntable.png")
-        t3 = time.perf_counter()
+        t_eval = time.perf_counter() - t2
 
-    def mean(values) -> float | None:
-        return round(float(np.mean(values)), 3) if len(values) else None
+        recs = []
+        if recon:
+            t3 = time.perf_counter()
+            recs = reconstructed_frames(body, data, resolution=recon_resolution or RECON_RESOLUTION)
+            minutes["recon"] = (time.perf_counter() - t3) / 60.0
+            if out_dir is not None:
+                from icon.io import write_image
+                from icon.post.export import write_ply
 
-    per_split = {split: mean([c for s, c, _ in rows if s == split]) for split, _ in heldout}
+                for r in recs:
+                    stem = folder / "recon_frames" / r.name.replace("/", "_")
+                    stem.parent.mkdir(parents=True, exist_ok=True)
+                    write_ply(stem.with_suffix(".ply"), r.vertices, r.faces)
+                    write_image(stem.with_suffix(".png"), r.rgb)
+            for tag, visibility in (("recon_vis", [r.visibility for r in recs]),
+                                    ("recon_novis", [np.ones(len(r.vertices), dtype=bool)
+                                                     for r in recs])):
+                t4 = time.perf_counter()
+                trained = train_avatar([(r.vertices, r.faces) for r in recs],
+                                       [f.params for f in data.train], visibility,
+                                       folder / tag, settings, body=body)
+                t5 = time.perf_counter()
+                minutes[tag] = (t5 - t4) / 60.0
+                rows_t, posed_t = evaluate(trained, body, data.heldout, resolution)
+                results[tag] = {"rows": rows_t, "kept": trained.meta.get("kept", [])}
+                if out_dir is not None:
+                    render_sequence(posed_t, folder / tag / "heldout.gif", fps=2.0)
+                    turntable_png(*posed_t[0], folder / tag / "turntable.png")
+                t_eval += time.perf_counter() - t5
+        recon_frames = [surface_metrics((f.vertices, f.faces), (r.vertices, r.faces)).chamfer_cm
+                        for f, r in zip(data.train, recs, strict=False)]
+
+    def rounded(key: str) -> float | None:
+        return round(minutes[key], 2) if key in minutes else None
+
     return {
         "bench": "avatar", "train_poses": train_poses,
         "heldout_poses": [f.name for f in data.heldout],
-        "chamfer_cm_heldout_gt": mean([c for _, c, _ in rows]),
-        "p2s_cm_heldout_gt": mean([p for _, _, p in rows]),
-        **{f"chamfer_cm_heldout_gt_{s.replace('test-', '')}": v for s, v in per_split.items()},
-        "chamfer_cm_heldout_recon_vis": None,
-        "chamfer_cm_heldout_recon_novis": None,
-        "chamfer_cm_heldout_body_lbs": mean(reference),
-        "chamfer_cm_heldout_body_only": mean(naked),
-        "chamfer_cm_train_gt": mean(fit),
-        "canonical_kept": mean(avatar.meta.get("kept", [])),
+        **_figures("gt", rows, heldout),
+        **_figures("recon_vis", results.get("recon_vis", {}).get("rows", []), heldout),
+        **_figures("recon_novis", results.get("recon_novis", {}).get("rows", []), heldout),
+        "chamfer_cm_recon_frames": _mean(recon_frames),
+        "recon_visible_fraction": _mean([r.visibility.mean() for r in recs]),
+        "gt_visible_fraction": _mean([f.visibility.mean() for f in data.train]),
+        "chamfer_cm_heldout_body_lbs": _mean(reference),
+        "chamfer_cm_heldout_body_only": _mean(naked),
+        "chamfer_cm_train_gt": _mean(fit),
+        "canonical_kept": _mean(avatar.meta.get("kept", [])),
+        **{f"canonical_kept_{tag}": _mean(r["kept"]) for tag, r in results.items()},
         "train_minutes": round((t2 - t1) / 60.0, 2),
         "train_cpu_minutes": round((cpu2 - cpu1) / 60.0, 2),
+        "train_minutes_recon_vis": rounded("recon_vis"),
+        "train_minutes_recon_novis": rounded("recon_novis"),
+        "recon_minutes": rounded("recon"),
         "data_minutes": round((t1 - t0) / 60.0, 2),
-        "eval_minutes": round((t3 - t2) / 60.0, 2),
+        "eval_minutes": round(t_eval / 60.0, 2),
         "threads": torch.get_num_threads(),
-        "targets": {"chamfer_cm_heldout_gt": 1.0, "train_minutes": 15},
+        "targets": {"chamfer_cm_heldout_gt": 1.0, "train_minutes": 15,
+                    "chamfer_cm_heldout_recon_vis": "< chamfer_cm_heldout_recon_novis"},
     }

@@ -36,7 +36,7 @@ import torch
 def run(subjects: int = 3, seed: int = 0) -> dict:
     import mediapipe as mp
 
-    from icon.body import BodyParams, load_body_model
+    from icon.body import load_body_model
     from icon.body.perturb import perturb_params
     from icon.hps.fit import fit_frames
     from icon.hps.landmarks import detect_landmarks, observation_from
@@ -50,19 +50,11 @@ def run(subjects: int = 3, seed: int = 0) -> dict:
     from icon.post.colour import vertex_colours
     from icon.refine.infer import refine_with_networks
     from icon.refine.loop import RefineSettings
-    from icon.render.camera import OrthoCamera
-    from icon.synth.generate import (
-        STREAM_VIEWS,
-        SynthSettings,
-        make_subject,
-        render_views,
-        split_rng,
-    )
+    from icon.synth.generate import subject_views
 
     body = load_body_model("anny")
     faces = body.faces.numpy()
     net, implicit = load_normals(), load_implicit()
-    settings = SynthSettings(views=1)
     loop_settings = RefineSettings()
     noloop_settings = RefineSettings(iterations=1, optimize=(), patience=None)
     rng = np.random.default_rng(seed)
@@ -77,13 +69,9 @@ def run(subjects: int = 3, seed: int = 0) -> dict:
 
     for split in ("test-fp", "test-nfp"):
         for index in range(subjects):
-            subject = make_subject(body, split, index, seed, settings)
-            (images, meta), = render_views(subject, faces, settings,
-                                           split_rng(split, index, seed, STREAM_VIEWS))
-            camera = OrthoCamera.from_dict(meta["camera"])
-            rgb, mask = images["rgb"], images["mask"] > 127
-            gt = BodyParams.from_numpy({k: np.asarray(v) for k, v in
-                                        subject.meta["body_params"].items()})
+            view, = subject_views(body, split, index, seed)
+            subject, camera, rgb, mask = view.subject, view.camera, view.rgb, view.mask
+            gt = subject.params
             noisy = perturb_params(body, gt, rng, scale=1.0)
             with torch.no_grad():
                 gt_v = body(gt).vertices[0].numpy()

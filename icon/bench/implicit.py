@@ -17,19 +17,12 @@ import torch
 
 
 def run(subjects: int = 3, seed: int = 0) -> dict:
-    from icon.body import BodyParams, load_body_model
+    from icon.body import load_body_model
     from icon.implicit.features import View
     from icon.implicit.reconstruct import reconstruct
     from icon.implicit.train import load_implicit
     from icon.metrics.surface import surface_metrics
-    from icon.render.camera import OrthoCamera
-    from icon.synth.generate import (
-        STREAM_VIEWS,
-        SynthSettings,
-        make_subject,
-        render_views,
-        split_rng,
-    )
+    from icon.synth.generate import subject_views
 
     body = load_body_model("anny")
     faces = body.faces.numpy()
@@ -38,22 +31,18 @@ def run(subjects: int = 3, seed: int = 0) -> dict:
 
     model = load_implicit()
     normals = load_normals()
-    settings = SynthSettings(views=1)
     rows = {"chamfer": [], "p2s": [], "body_chamfer": [], "seconds": [], "queries": [],
             "pred_chamfer": []}
     per_split = {}
     for split in ("test-fp", "test-nfp"):
         split_rows = []
         for index in range(subjects):
-            subject = make_subject(body, split, index, seed, settings)
-            (images, meta), = render_views(subject, faces, settings,
-                                           split_rng(split, index, seed, STREAM_VIEWS))
-            params = BodyParams.from_numpy({k: np.asarray(v) for k, v in
-                                            subject.meta["body_params"].items()})
+            synthetic, = subject_views(body, split, index, seed)
+            subject, images = synthetic.subject, synthetic.images
             with torch.no_grad():
-                verts = body(params).vertices[0].numpy()
-            view = View.from_encoded(OrthoCamera.from_dict(meta["camera"]),
-                                     images["normal_front"], images["normal_back"])
+                verts = body(subject.params).vertices[0].numpy()
+            view = View.from_encoded(synthetic.camera, images["normal_front"],
+                                     images["normal_back"])
             rec = reconstruct(model, verts, faces, view)
             gt = (subject.mesh_vertices, subject.mesh_faces)
             m = surface_metrics(gt, (rec.vertices, rec.faces))

@@ -28,6 +28,8 @@ log = logging.getLogger(__name__)
 
 #: the checkpoint shipped with the package (see icon/implicit/weights/README.md)
 PACKAGED_CHECKPOINT = Path(__file__).with_name("weights") / "implicit.pt"
+#: the paper's "w/o F_n^b" ablation, same recipe (config/implicit_nobodynormal_v1.yaml)
+PACKAGED_NOBODYNORMAL = Path(__file__).with_name("weights") / "implicit_nobodynormal.pt"
 CHECKPOINT_FORMAT = 1
 
 
@@ -41,6 +43,7 @@ class TrainSettings:
     val_every: int = 250
     use_body_normal: bool = True  # False: the paper's "w/o F_n^b" ablation
     robust_fraction: float = 0.0  # views with perturbed bodies + predicted normals
+    view_stride: int = 1  # use every view_stride-th view of each subject (8 views, 2 -> 4)
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -48,7 +51,8 @@ class TrainSettings:
 
 def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
                    max_views: int | None = None, robust_fraction: float = 0.0,
-                   normals=None, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+                   normals=None, seed: int = 0,
+                   view_stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(M, 7) float32 features and (M,) float32 labels of every sample in the shards.
 
     A view's features come from the ground-truth body and the ground-truth clothed normal
@@ -57,6 +61,8 @@ def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
     the clothed normals that ``normals`` (a :class:`icon.normals.model.NormalPair`,
     default: the packaged one) predicts from the image and that body: what the function
     meets at inference. Labels always come from the ground-truth clothed mesh.
+    ``view_stride`` keeps every k-th view of a subject (views are evenly spaced yaws from a
+    per-subject offset, so views 0, 2, 4, 6 of an 8-view shard are the 4-view shard's yaws).
     """
     from icon.body import BodyParams, load_body_model
     from icon.body.perturb import perturb_params
@@ -86,7 +92,7 @@ def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
             extractor = BodyFeatures(verts, faces)
             cp = extractor.query.closest(sub["occ_points"], sign=True)
             robust = None
-            for i in samples[:max_views]:
+            for i in samples[::view_stride][:max_views]:
                 sample = shard.sample(i)
                 camera = OrthoCamera.from_dict(sample["meta"]["camera"])
                 if rng.random() < robust_fraction:
@@ -126,6 +132,11 @@ def predicted_view(normals, rgb: np.ndarray, mask: np.ndarray, body_vertices: np
 def _metrics(model, feats: torch.Tensor, labels: torch.Tensor) -> dict[str, float]:
     with torch.no_grad():
         pred = torch.cat([model(f) for f in feats.split(65536)])
+    return occupancy_metrics(pred, labels)
+
+
+def occupancy_metrics(pred: torch.Tensor, labels: torch.Tensor) -> dict[str, float]:
+    """MSE, accuracy and IoU (at 0.5) of (N,) predicted occupancies against (N,) labels."""
     inside, truth = pred > 0.5, labels > 0.5
     iou = (inside & truth).sum().item() / max((inside | truth).sum().item(), 1)
     return {"mse": float(((pred - labels) ** 2).mean()), "accuracy":
@@ -143,9 +154,11 @@ def train_implicit(train_shards, val_shards, out_dir: str | Path,
     rng = np.random.default_rng(s.seed)
     t0 = time.perf_counter()
     x, y = shard_features(train_shards, use_body_normal=s.use_body_normal,
-                          robust_fraction=s.robust_fraction, seed=s.seed)
+                          robust_fraction=s.robust_fraction, seed=s.seed,
+                          view_stride=s.view_stride)
     xv, yv = shard_features(val_shards, use_body_normal=s.use_body_normal,
-                            robust_fraction=s.robust_fraction, seed=s.seed + 1)
+                            robust_fraction=s.robust_fraction, seed=s.seed + 1,
+                            view_stride=s.view_stride)
     log.info("features: %d train rows, %d val rows (%.1f s)", len(x), len(xv),
              time.perf_counter() - t0)
     x, y = torch.from_numpy(x).to(device), torch.from_numpy(y).to(device)

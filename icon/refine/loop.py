@@ -63,15 +63,18 @@ class RefineSettings:
     Attributes:
         iterations: at most this many loss evaluations (the paper: 50).
         lambda_normal: weight of the normal terms (the paper: 2.0).
-        lambda_silhouette: weight of the silhouette term (the paper: 1.0; here 20). Our
+        lambda_silhouette: weight of the silhouette term (the paper: 1.0; here 160). Our
             silhouette term is a mean over the whole image, mostly exact zeros, so at 1.0
             the normal terms dominate and, with normals predicted from a badly perturbed
             body (the networks lean on the body they are given), the body drifts with its
-            own prediction. Measured on the frame benchmark's 6 synthetic frames (bodies
-            perturbed at the paper's scale; NB: the same frames the benchmark reports):
-            mean vertex error 14.1 cm before, after 50 iterations 13.6 / 11.4 / 10.6 /
-            9.9 cm for weights 1 / 5 / 10 / 20 (meshes at 128), and with 20 on the full
-            benchmark the reconstruction's Chamfer 4.58 -> 2.68 cm vs 3.27 cm at 1.
+            own prediction. Chosen on the VALIDATION split (``python -m icon.bench
+            refine_tune``: 8 val frames, bodies perturbed at the paper's scale, 10.57 cm
+            mean vertex error before): after the loop 12.38 / 11.07 / 11.28 / 10.44 /
+            9.81 / 9.50 / 9.09 / 9.07 cm for weights 1 / 5 / 10 / 20 / 40 / 80 / 160 /
+            320 (a plateau from 160); with 160
+            and no normal terms at all (lambda_normal 0) 9.06 cm, i.e. on the body the
+            normal terms add nothing measurable at this weight: the silhouette does the
+            fitting. The test-split figures are the ``frame`` benchmark's.
         front_weight, back_weight: relative weights of the two normal terms inside
             ``lambda_normal`` (both 1: the paper's loss).
         lr: Adam step size (one for all entries). Adam moves an entry by about ``lr`` per
@@ -110,7 +113,7 @@ class RefineSettings:
 
     iterations: int = 50
     lambda_normal: float = 2.0
-    lambda_silhouette: float = 20.0
+    lambda_silhouette: float = 160.0
     front_weight: float = 1.0
     back_weight: float = 1.0
     lr: float = 0.01

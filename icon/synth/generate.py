@@ -196,6 +196,45 @@ def render_views(subject: Subject, body_faces: np.ndarray, settings: SynthSettin
     return out
 
 
+@dataclasses.dataclass
+class SyntheticView:
+    """One rendered view of a synthetic subject, as the benchmarks and evaluation use it.
+
+    Attributes:
+        subject: the :class:`Subject` (ground-truth body ``params``, clothed mesh).
+        images: :func:`render_views`'s images (``rgb`` (S, S, 3) uint8, ``mask`` uint8,
+            encoded normal maps).
+        meta: the view's metadata (yaw, camera, light).
+        camera: the view's :class:`~icon.render.camera.OrthoCamera`.
+    """
+
+    subject: Subject
+    images: dict
+    meta: dict
+    camera: OrthoCamera
+
+    @property
+    def rgb(self) -> np.ndarray:
+        """(S, S, 3) uint8 image."""
+        return self.images["rgb"]
+
+    @property
+    def mask(self) -> np.ndarray:
+        """(S, S) bool person mask."""
+        return self.images["mask"] > 127
+
+
+def subject_views(body, split: str, index: int, seed: int = 0,
+                  settings: SynthSettings | None = None) -> list[SyntheticView]:
+    """Subject ``index`` of ``split`` meshed and rendered in every view of ``settings``
+    (default: one 512^2 view), from the same streams as the dataset's shards."""
+    settings = settings or SynthSettings(views=1)
+    subject = make_subject(body, split, index, seed, settings)
+    return [SyntheticView(subject, images, meta, OrthoCamera.from_dict(meta["camera"]))
+            for images, meta in render_views(subject, body.faces.numpy(), settings,
+                                             split_rng(split, index, seed, STREAM_VIEWS))]
+
+
 def occupancy_samples(subject: Subject, settings: SynthSettings,
                       rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) float32 points and (N,) bool inside labels for one subject.

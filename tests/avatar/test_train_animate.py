@@ -152,3 +152,20 @@ def test_avatar_dataset_tiny(body):
     assert 0.15 < frame.visibility.mean() < 0.7
     assert np.allclose(frame.params.shape[0].numpy(), data.shape)
     assert data.meta["garments"] == ["shorts", "long_sleeve", "shoes"]
+
+
+def test_consensus_support_counts_the_other_frames():
+    from icon.avatar.train import consensus_support
+
+    plane = np.stack(np.meshgrid(np.linspace(0, 0.2, 11), np.linspace(0, 0.2, 11)),
+                     -1).reshape(-1, 2)
+    surface = np.concatenate([plane, np.zeros((len(plane), 1))], 1)
+    flap = np.array([[0.1, 0.1, 0.08]])  # an artefact only frame 0 has
+    frames = [np.concatenate([surface, flap]), surface + 0.003, surface - 0.003]
+    valid = [np.ones(len(f), bool) for f in frames]
+    support = consensus_support(frames, valid, radius_m=0.02)
+    assert np.allclose(support[0][:-1], 1.0) and support[0][-1] == 0.0
+    assert np.allclose(support[1], 1.0) and np.allclose(support[2], 1.0)
+    # points that are not valid are no one's neighbours
+    valid[1][:] = False
+    assert np.allclose(consensus_support(frames, valid, 0.02)[0][:-1], 0.5)

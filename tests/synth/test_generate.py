@@ -114,3 +114,18 @@ def test_corrupt_shard_is_a_clear_error(tmp_path):
     bad.write_bytes(b"nope")
     with pytest.raises(ValueError, match="not a readable dataset shard"):
         Shard(bad)
+
+
+def test_subject_views_are_the_shard_samples(body, shard_path):
+    """subject_views renders what the shard holds for the same subject and streams."""
+    from icon.synth.generate import subject_views
+
+    views = subject_views(body, "train", 0, seed=5, settings=TINY)
+    assert len(views) == TINY.views
+    shard = Shard(shard_path)
+    for view, k in zip(views, range(len(shard)), strict=True):
+        sample = shard.sample(k)
+        assert np.array_equal(view.rgb, sample["rgb"])
+        assert view.mask.dtype == bool and np.array_equal(view.mask, sample["mask"])
+        assert view.camera.as_dict() == OrthoCamera.from_dict(sample["meta"]["camera"]).as_dict()
+    assert views[0].subject.params.shape.shape == (1, body.num_shape)

@@ -128,6 +128,24 @@ def reconstruct_settings():
     return {k: v for k, v in config["reconstruct"].items() if k != "checkpoint"}
 
 
+def avatar_subjects():
+    """Names of the subjects whose avatar is part of the default target
+    (``avatar.subjects``: videos, all, none or a list of names)."""
+    choice = config["avatar"]["subjects"]
+    found = subjects()
+    if choice == "none":
+        return []
+    if choice == "all":
+        return list(found)
+    if choice == "videos":
+        return [name for name, s in found.items() if s.kind == "video"]
+    unknown = [name for name in choice if name not in found]
+    if unknown:
+        raise ValueError(f"config key 'avatar.subjects' names unknown subjects {unknown} "
+                         f"(subjects in {config['input_dir']}: {', '.join(found)})")
+    return list(choice)
+
+
 def all_targets(wildcards):
     """Final products of every subject (extended as later stages are added)."""
     return expand(
@@ -138,7 +156,7 @@ def all_targets(wildcards):
             "results/{subject}/mesh_sheet.png",
         ],
         subject=subjects(),
-    )
+    ) + expand("results/{subject}/avatar/avatar.glb", subject=avatar_subjects())
 
 
 def _synth_shard_ids(split):

@@ -196,11 +196,11 @@ properties:
         default: 2.0
       lambda_silhouette:
         description: >
-          Weight of the silhouette term (body versus person mask; the paper 1.0, here 20:
-          measured in icon/refine/loop.py RefineSettings).
+          Weight of the silhouette term (body versus person mask; the paper 1.0, here 160:
+          chosen on the validation split, see icon/refine/loop.py RefineSettings).
         type: number
         minimum: 0
-        default: 20.0
+        default: 160.0
       front_weight:
         description: Relative weight of the front normal term inside lambda_normal.
         type: number
@@ -337,6 +337,127 @@ properties:
         enum: [taubin, laplacian]
         default: taubin
 
+  avatar:
+    description: >
+      The animatable avatar of a subject (stage `avatar`; icon.stages.avatar): trained on
+      the subject's cleaned, coloured per-frame meshes with visibility-weighted losses,
+      coloured from the frames, exported as a rigged GLB and animated to a built-in motion.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      subjects:
+        description: >
+          Which subjects get an avatar in the default target: `videos` (subjects that are
+          video files), `all`, `none`, or a list of subject names. An avatar needs several
+          poses; one image makes a poor one.
+        anyOf:
+          - type: string
+            enum: [videos, all, none]
+          - type: array
+            items: {type: string}
+        default: videos
+      min_frames:
+        description: Fewer reconstructed frames than this stops the stage with an error.
+        type: integer
+        minimum: 1
+        default: 2
+      max_frames:
+        description: Train on at most this many frames, evenly spaced (null = all).
+        type: [integer, "null"]
+        minimum: 1
+        default: 48
+      resolution:
+        description: Marching-cubes grid of the canonical and posed avatar meshes.
+        type: integer
+        minimum: 16
+        default: 160
+      influences:
+        description: Joints per vertex in the GLB (a multiple of 4; 4 is what every viewer reads).
+        type: integer
+        minimum: 4
+        multipleOf: 4
+        default: 4
+      motion:
+        description: >
+          The built-in motion of the animation (icon.avatar.motion.builtin_motion): key
+          poses of a pose family, interpolated.
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          family:
+            description: Pose family of the key poses (icon.synth.poses; `dance` is held out of training).
+            type: string
+            default: dance
+          keys: {description: Key poses, type: integer, minimum: 2, default: 4}
+          frames_per_key: {description: Frames from one key to the next, type: integer, minimum: 1, default: 6}
+          seed: {description: Seed of the key poses, type: integer, minimum: 0, default: 0}
+      train:
+        description: >
+          Training settings (fields of icon.avatar.train.AvatarSettings, which documents
+          them; the rest keep that class's defaults). The defaults train in about 5 minutes
+          on 2 cores.
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          seed: {description: Seed of the samples and batches, type: integer, minimum: 0, default: 0}
+          device:
+            description: Torch device (null = CUDA when present, else the CPU).
+            type: [string, "null"]
+            default: null
+          points_per_frame:
+            description: Surface samples drawn from each frame's mesh.
+            type: integer
+            minimum: 64
+            default: 12288
+          skin_steps:
+            description: Steps of the skinning stage (cycle consistency).
+            type: integer
+            minimum: 0
+            default: 200
+          shape_steps:
+            description: Steps of the shape stage (IGR).
+            type: integer
+            minimum: 1
+            default: 1000
+          pose_dim:
+            description: Size of the local pose code of the shape network (0 = no pose conditioning).
+            type: integer
+            minimum: 0
+            default: 32
+          unseen_weight:
+            description: Loss weight of points the frame's camera did not see (seen points weigh 1).
+            type: number
+            minimum: 0
+            maximum: 1
+            default: 0.1
+          max_offset_m:
+            description: Drop canonical samples farther than this from the canonical body, metres.
+            type: number
+            exclusiveMinimum: 0
+            default: 0.15
+          consensus_fraction:
+            description: >
+              Keep a canonical sample only if at least this fraction of the other frames
+              has a sample within consensus_radius_m (0 = off; drops one frame's artefacts).
+            type: number
+            minimum: 0
+            maximum: 1
+            default: 0.25
+          consensus_radius_m:
+            description: Radius of the cross-frame consensus, metres.
+            type: number
+            exclusiveMinimum: 0
+            default: 0.02
+          log_every: {description: Log every this many steps, type: integer, minimum: 1, default: 25}
+          checkpoint_every:
+            description: Checkpoint every this many steps (resumable training).
+            type: integer
+            minimum: 1
+            default: 200
+
   synth:
     description: >
       Synthetic clothed humans (target `synth`): the project's own training and test data.
@@ -418,6 +539,13 @@ properties:
           Fraction of training views whose features come from a perturbed body and the
           normals the packaged normal networks predict from it (robustness), instead of the
           ground-truth body and normals.
+      view_stride:
+        type: integer
+        minimum: 1
+        default: 1
+        description: >
+          Use every k-th view of each subject (2 on 8-view shards gives the 4-view shards'
+          yaws, cameras and normal maps).
 
   train_normals:
     description: >
@@ -441,3 +569,25 @@ properties:
       l1_control_steps: {type: integer, minimum: 0, default: 0, description: Also train an L1-only front network for this many steps (the control for the gradient loss).}
       precision: {type: string, enum: [auto, fp32, bf16], default: auto, description: bf16 autocast where the hardware has it (auto), or forced.}
       max_train_samples: {type: [integer, "null"], minimum: 1, default: null, description: Use at most this many training samples.}
+
+  evaluate:
+    description: >
+      The paper's comparison table (target `evaluate`, icon/eval/evaluate.py, which
+      documents the protocol): every row on the same held-out synthetic frames.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      subjects: {type: integer, minimum: 1, default: 5, description: Held-out people per test split (test-fp and test-nfp), one 512^2 view each.}
+      seed: {type: integer, minimum: 0, default: 0, description: Synth seed of the test people and seed of the body perturbations.}
+      resolution: {type: integer, minimum: 64, default: 256, description: Grid of the coarse-to-fine surface extraction (a multiple of 8 times a power of two).}
+      samples: {type: integer, minimum: 10000, default: 20000, description: Points sampled on each surface for Chamfer and P2S.}
+      normal_size: {type: integer, minimum: 64, default: 512, description: Pixels of the 4 normal-metric views.}
+      rows:
+        type: [array, "null"]
+        items: {type: string, enum: [body_gt, body_perturbed, body_fit, body_gt_icp, ours_gt_body, ours_no_fnb, ours_noprior, ours_perturbed, ours_br, global]}
+        default: null
+        description: The table rows to produce (null = all, in the table's order).
+      implicit: {type: [string, "null"], default: null, description: Implicit-function checkpoint (null = the packaged one).}
+      implicit_nobodynormal: {type: [string, "null"], default: null, description: Checkpoint of the "w/o F_n^b" ablation (null = the packaged one).}
+      global_model: {type: [string, "null"], default: null, description: Checkpoint of the global-encoder baseline (null = the packaged one).}

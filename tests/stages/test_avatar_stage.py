@@ -1,0 +1,141 @@
+"""Stage avatar: coloured per-frame meshes + refined bodies -> a rigged, coloured, animated
+avatar (icon.stages.avatar), on tiny settings."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from icon.io import read_image, read_json, write_json
+from icon.post.export import write_ply
+from icon.stages import avatar as stage
+
+TINY = {"resolution": 40, "motion": {"keys": 2, "frames_per_key": 2},
+        "train": {"points_per_frame": 256, "skin_steps": 2, "skin_points_per_step": 64,
+                  "skin_width": 16, "skin_depth": 1, "shape_steps": 2,
+                  "shape_points_per_step": 64, "sdf_width": 16, "sdf_depth": 2, "pose_dim": 4,
+                  "weight_grid_voxel_m": 0.08, "log_every": 1, "checkpoint_every": 1}}
+
+
+@pytest.fixture(scope="module")
+def frames(body, tmp_path_factory):
+    """Two frames as the colour and refine stages leave them: the naked body in two poses
+    (two slightly different refined shapes), red, with a front camera each."""
+    from icon.body.anny_body import example_params
+    from icon.render.camera import OrthoCamera
+
+    root = tmp_path_factory.mktemp("avatar_in")
+    meshes, bodies = [], []
+    for k, params in enumerate((body.default_params(1), example_params(body))):
+        params.shape = params.shape + 0.02 * k
+        with torch.no_grad():
+            v = body(params).vertices[0].double().numpy()
+        camera = OrthoCamera.fit(v, image_size=512, margin=0.1)
+        frame = f"{k:06d}"
+        (root / "coloured" / frame).mkdir(parents=True)
+        (root / "refine" / frame).mkdir(parents=True)
+        colours = np.tile(np.array([[210, 40, 30]], np.uint8), (len(v), 1))
+        write_ply(root / "coloured" / frame / "mesh.ply", v, body.faces.numpy(), colours)
+        record = {key: value[0].tolist() for key, value in params.as_numpy().items()}
+        record.update(camera_rotation=camera.rotation.tolist(), camera_scale=camera.scale,
+                      camera_translation=camera.translation.tolist(), image_size=512)
+        write_json(root / "refine" / frame / "refined_body.json", record)
+        meshes.append(root / "coloured" / frame / "mesh.ply")
+        bodies.append(root / "refine" / frame / "refined_body.json")
+    return meshes, bodies
+
+
+@pytest.fixture(scope="module")
+def built(frames, tmp_path_factory):
+    out = tmp_path_factory.mktemp("avatar_out")
+    record = stage.build_avatar(*frames, out / "avatar", out / "train", TINY)
+    return out, record
+
+
+def test_writes_every_output_and_a_record(built, frames):
+    out, record = built
+    for name in stage.AVATAR_FILES:
+        assert (out / "avatar" / name).is_file(), name
+    written = read_json(out / "avatar" / stage.AVATAR_RECORD)
+    assert {k: written[k] for k in ("frames", "seconds", "motion")} == \
+        {k: record[k] for k in ("frames", "seconds", "motion")}
+    assert record["frames"] == ["000000", "000001"]
+    assert record["motion"]["frames"] == 4 and record["motion"]["family"] == "dance"
+    # one shape for the avatar: the mean of the frames' refined shapes
+    shapes = [np.asarray(read_json(p)["shape"]) for p in frames[1]]
+    assert np.allclose(record["shape"], np.mean(shapes, axis=0), atol=1e-6)
+    # each front camera saw its front: under half of the vertices (a vertex counts as
+    # seen when a pixel ray hits one of its faces; the small faces of hands and face are
+    # often missed at 512^2)
+    assert all(0.2 < v < 0.6 for v in record["visible_fraction"]), record["visible_fraction"]
+    assert (out / "train" / "checkpoint.pt").is_file()
+
+
+def test_glb_reads_back_coloured_and_poses(built, body):
+    from icon.avatar.animate import load_avatar
+    from icon.avatar.export import (
+        gltf_pose_from_body_params,
+        pose_glb_skin,
+        read_rigged_glb,
+        validate_glb,
+    )
+    from icon.body.anny_body import example_params
+
+    out, record = built
+    path = out / "avatar" / stage.AVATAR_GLB
+    validate_glb(path)
+    data = read_rigged_glb(path)
+    assert len(data["vertices"]) == record["canonical_vertices"]
+    assert np.abs(data["colours"][:, :3] * 255 - (210, 40, 30)).max() < 2  # the frames' red
+    avatar = load_avatar(out / "avatar" / stage.AVATAR_PT)
+    params = example_params(body)
+    params.shape = avatar.body_shape.to(body.dtype)
+    posed = pose_glb_skin(data, *gltf_pose_from_body_params(body, params))
+    with torch.no_grad():
+        naked = body(params).vertices[0].numpy()
+    from icon.avatar.export import GLTF_FROM_BODY
+    from icon.metrics.surface import surface_metrics
+
+    m = surface_metrics((naked, body.faces.numpy()), (posed @ GLTF_FROM_BODY, data["faces"]),
+                        n=4000)
+    assert m.chamfer_cm < 3.0  # the posed file is the posed body (40^3 grid: ~5 cm voxels)
+    gif = read_image(out / "avatar" / stage.MOTION_GIF)
+    assert gif.ndim == 3
+
+
+def test_bad_inputs_are_clear_errors(frames, tmp_path):
+    meshes, bodies = frames
+    with pytest.raises(stage.AvatarInputError, match="at least 2"):
+        stage.build_avatar(meshes[:1], bodies[:1], tmp_path / "a", tmp_path / "t", TINY)
+    with pytest.raises(stage.AvatarInputError, match="one of each per frame"):
+        stage.build_avatar(meshes, bodies[:1], tmp_path / "a", tmp_path / "t", TINY)
+    plain = tmp_path / "plain.ply"
+    import trimesh
+
+    trimesh.Trimesh(np.eye(3), [[0, 1, 2]], process=False).export(plain)
+    with pytest.raises(stage.AvatarInputError, match="no vertex colours"):
+        stage.build_avatar([plain, meshes[1]], bodies, tmp_path / "a", tmp_path / "t", TINY)
+    with pytest.raises(ValueError, match="unknown avatar.train settings"):
+        stage.build_avatar(meshes, bodies, tmp_path / "a", tmp_path / "t",
+                           {**TINY, "train": {"steps": 3}})
+    assert not (tmp_path / "a").exists()  # nothing half-written
+
+
+def test_changed_settings_retrain_afresh(built, frames, tmp_path):
+    """A stale checkpoint (other settings) in the training folder is not an error for the
+    stage: it trains anew."""
+    out, _ = built
+    import shutil
+
+    train = tmp_path / "train"
+    shutil.copytree(out / "train", train)
+    changed = {**TINY, "train": {**TINY["train"], "shape_steps": 3}}
+    record = stage.build_avatar(*frames, tmp_path / "avatar", train, changed)
+    assert record["train_settings"]["shape_steps"] == 3
+
+
+def test_even_subset():
+    assert stage.even_subset(5, None) == [0, 1, 2, 3, 4]
+    assert stage.even_subset(10, 3) == [0, 4, 9] or stage.even_subset(10, 3) == [0, 5, 9]
+    assert stage.even_subset(2, 5) == [0, 1]

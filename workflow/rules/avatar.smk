@@ -1,0 +1,32 @@
+rule avatar:
+    """One subject's animatable avatar from its coloured per-frame meshes and refined
+    bodies: visibility-weighted training (resumable in results/{subject}/avatar_train),
+    colours, a rigged GLB, and the avatar animated to a motion it was not trained on."""
+    input:
+        meshes=fitted_frame_files("results/{subject}/coloured/{frame}/mesh.ply"),
+        bodies=fitted_frame_files("results/{subject}/refine/{frame}/refined_body.json"),
+    output:
+        glb="results/{subject}/avatar/avatar.glb",
+        ply="results/{subject}/avatar/canonical.ply",
+        model="results/{subject}/avatar/avatar.pt",
+        motion=report("results/{subject}/avatar/motion.gif", category="avatar",
+                      labels={"subject": "{subject}", "figure": "motion"}),
+        motion_turntable="results/{subject}/avatar/motion_turntable.png",
+        turntable=report("results/{subject}/avatar/canonical_turntable.png",
+                         category="avatar",
+                         labels={"subject": "{subject}", "figure": "canonical"}),
+        loss="results/{subject}/avatar/loss_curve.png",
+        record="results/{subject}/avatar/avatar.json",
+    params:
+        settings=config["avatar"],
+        train_dir="results/{subject}/avatar_train",
+    log:
+        "logs/avatar/{subject}.log",
+    benchmark:
+        "benchmarks/avatar/{subject}.tsv"
+    resources:
+        mem_mb=6000,
+    conda:
+        "../envs/icon.yaml"
+    script:
+        "../scripts/avatar.py"

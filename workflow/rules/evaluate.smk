@@ -1,0 +1,26 @@
+from icon.eval.evaluate import model_checkpoints
+
+
+rule evaluate:
+    """The paper's comparison table on the synthetic test splits (icon/eval/): Chamfer,
+    P2S and normal error per row, for test-fp, test-nfp and both."""
+    input:
+        checkpoints=model_checkpoints(config["evaluate"]),
+    output:
+        table=report("results/eval/benchmark.md", category="evaluation"),
+        csv="results/eval/benchmark.csv",
+        picture=report("results/eval/test_nfp_frame.png", category="evaluation"),
+    params:
+        settings=config["evaluate"],
+    log:
+        "logs/evaluate/evaluate.log",
+    benchmark:
+        "benchmarks/evaluate/evaluate.tsv"
+    threads: 2
+    resources:
+        mem_mb=8000,
+        runtime=60,
+    conda:
+        "../envs/icon.yaml"
+    script:
+        "../scripts/evaluate.py"
