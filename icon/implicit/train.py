@@ -185,7 +185,7 @@ def train_implicit(train_shards, val_shards, out_dir: str | Path,
         sched.step()
         if (step + 1) % s.val_every == 0 or step + 1 == s.steps:
             val = _metrics(model, xv, yv)
-            history.append({"step": step + 1, "train_mse": float(loss), **{f"val_{k}": v
+            history.append({"step": step + 1, "train_mse": float(loss.detach()), **{f"val_{k}": v
                             for k, v in val.items()}, "seconds": time.perf_counter() - t0})
             log.info("step %d/%d train mse %.4f val mse %.4f acc %.4f iou %.4f", step + 1,
                      s.steps, float(loss), val["mse"], val["accuracy"], val["iou"])
