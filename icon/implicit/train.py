@@ -188,7 +188,7 @@ def train_implicit(train_shards, val_shards, out_dir: str | Path,
             history.append({"step": step + 1, "train_mse": float(loss.detach()), **{f"val_{k}": v
                             for k, v in val.items()}, "seconds": time.perf_counter() - t0})
             log.info("step %d/%d train mse %.4f val mse %.4f acc %.4f iou %.4f", step + 1,
-                     s.steps, float(loss), val["mse"], val["accuracy"], val["iou"])
+                     s.steps, float(loss.detach()), val["mse"], val["accuracy"], val["iou"])
             _save(ckpt_path, model, opt, sched, step + 1, history, s, len(x))
     curve_png(history, {"train": "train_mse", "val": "val_mse"}, out_dir / "loss.png",
               title="MSE")
