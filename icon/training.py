@@ -49,6 +49,28 @@ def save_checkpoint(path: str | Path, payload: dict) -> None:
         torch.save(payload, tmp)
 
 
+def adam_exponential(model, lr: float, lr_final: float, steps: int):
+    """Adam at ``lr`` with an exponential decay reaching ``lr_final`` after ``steps`` steps:
+    (optimizer, scheduler)."""
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    gamma = (lr_final / lr) ** (1.0 / max(steps, 1))
+    return opt, torch.optim.lr_scheduler.ExponentialLR(opt, gamma)
+
+
+def resume_checkpoint(path: str | Path, model, opt, sched, device: str
+                      ) -> tuple[int, list[dict]] | None:
+    """Load a checkpoint with ``model``, ``optimizer``, ``scheduler``, ``step`` and
+    ``history`` keys into the given objects if ``path`` exists: (step, history), or None."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    ckpt = torch.load(path, map_location=device, weights_only=False)
+    model.load_state_dict(ckpt["model"])
+    opt.load_state_dict(ckpt["optimizer"])
+    sched.load_state_dict(ckpt["scheduler"])
+    return ckpt["step"], ckpt["history"]
+
+
 def curve_png(history: list[dict], series: dict[str, str], path: str | Path, *,
               title: str, log_scale: bool = True, size=(300, 500)) -> None:
     """Plot ``history[i][key]`` against ``history[i]["step"]`` for each ``label: key`` of

@@ -41,14 +41,17 @@ class CanonicalColours:
 
 
 def canonicalise_vertices(avatar, body: BodyModel, vertices: np.ndarray,
-                          params: BodyParams) -> np.ndarray:
+                          params: BodyParams, canonical=None) -> np.ndarray:
     """(V, 3) posed vertices of one frame (body frame, metres) -> (V, 3) float32 canonical
-    positions, with the avatar's refined inverse skinning."""
+    positions, with the avatar's refined inverse skinning. ``canonical``: the avatar's
+    canonical body (:func:`~icon.avatar.canonical.canonical_body`; computed if None)."""
     from icon.avatar.canonical import body_weights_at, canonical_body, canonical_to_posed
 
     shape = avatar.body_shape.to(body.device, body.dtype)
     p = dataclasses.replace(params.to(dtype=body.dtype, device=body.device), shape=shape)
-    transforms, out = canonical_to_posed(body, p, canonical_body(body, shape))
+    if canonical is None:
+        canonical = canonical_body(body, shape)
+    transforms, out = canonical_to_posed(body, p, canonical)
     prior = body_weights_at(np.asarray(vertices, np.float64), out.vertices[0].cpu().numpy(),
                             body.faces.cpu().numpy(), body.skinning_weights.cpu().float().numpy())
     x = torch.as_tensor(np.asarray(vertices), dtype=torch.float32, device=avatar.device)[None]
@@ -72,15 +75,17 @@ def canonical_colours(avatar, body: BodyModel, canonical_vertices: np.ndarray, f
     """
     from scipy.spatial import cKDTree
 
+    from icon.avatar.canonical import canonical_body
     from icon.avatar.export import linear_to_srgb, srgb_to_linear
 
+    canonical = canonical_body(body, avatar.body_shape.to(body.device, body.dtype))
     points, colours, seen = [], [], []
     for i, (v, c, vis, params) in enumerate(frames):
         c = np.asarray(c)
         if c.shape != (len(v), 3) or np.asarray(vis).shape != (len(v),):
             raise ValueError(f"frame {i}: colours must be (N, 3) and visibility (N,) for "
                              f"N = {len(v)} vertices, got {c.shape} and {np.shape(vis)}")
-        points.append(canonicalise_vertices(avatar, body, v, params))
+        points.append(canonicalise_vertices(avatar, body, v, params, canonical))
         colours.append(srgb_to_linear(c[:, :3] / 255.0 if c.dtype == np.uint8 else c[:, :3]))
         seen.append(np.asarray(vis, dtype=bool))
     if not points:

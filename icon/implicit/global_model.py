@@ -42,7 +42,13 @@ from torch import nn
 
 from icon.implicit.model import WIDTHS, ImplicitMLP
 from icon.io import write_json
-from icon.training import curve_png, pick_device, save_checkpoint
+from icon.training import (
+    adam_exponential,
+    curve_png,
+    pick_device,
+    resume_checkpoint,
+    save_checkpoint,
+)
 
 log = logging.getLogger(__name__)
 
@@ -208,16 +214,11 @@ def train_global(train_shards, val_shards, out_dir: str | Path,
     log.info("data: %d train views, %d val views, %d points each (%.1f s)", len(images),
              len(v_images), points.shape[1], time.perf_counter() - t0)
     model = GlobalImplicit().to(device)
-    opt = torch.optim.Adam(model.parameters(), lr=s.lr)
-    gamma = (s.lr_final / s.lr) ** (1.0 / max(s.steps, 1))
-    sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma)
+    opt, sched = adam_exponential(model, s.lr, s.lr_final, s.steps)
     ckpt_path, start, history = out_dir / "global.pt", 0, []
-    if ckpt_path.exists():
-        ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
-        model.load_state_dict(ckpt["model"])
-        opt.load_state_dict(ckpt["optimizer"])
-        sched.load_state_dict(ckpt["scheduler"])
-        start, history = ckpt["step"], ckpt["history"]
+    resumed = resume_checkpoint(ckpt_path, model, opt, sched, device)
+    if resumed is not None:
+        start, history = resumed
         rng = np.random.default_rng([s.seed, start])
         log.info("resumed at step %d", start)
     per_view = s.batch_size // s.views_per_batch

@@ -22,7 +22,13 @@ import torch
 from icon.implicit.features import NUM_FEATURES, BodyFeatures, View
 from icon.implicit.model import WIDTHS, ImplicitMLP
 from icon.io import write_json
-from icon.training import curve_png, pick_device, save_checkpoint
+from icon.training import (
+    adam_exponential,
+    curve_png,
+    pick_device,
+    resume_checkpoint,
+    save_checkpoint,
+)
 
 log = logging.getLogger(__name__)
 
@@ -164,16 +170,11 @@ def train_implicit(train_shards, val_shards, out_dir: str | Path,
     x, y = torch.from_numpy(x).to(device), torch.from_numpy(y).to(device)
     xv, yv = torch.from_numpy(xv).to(device), torch.from_numpy(yv).to(device)
     model = ImplicitMLP().to(device)
-    opt = torch.optim.Adam(model.parameters(), lr=s.lr)
-    gamma = (s.lr_final / s.lr) ** (1.0 / max(s.steps, 1))
-    sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma)
+    opt, sched = adam_exponential(model, s.lr, s.lr_final, s.steps)
     ckpt_path, start, history = out_dir / "implicit.pt", 0, []
-    if ckpt_path.exists():
-        ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
-        model.load_state_dict(ckpt["model"])
-        opt.load_state_dict(ckpt["optimizer"])
-        sched.load_state_dict(ckpt["scheduler"])
-        start, history = ckpt["step"], ckpt["history"]
+    resumed = resume_checkpoint(ckpt_path, model, opt, sched, device)
+    if resumed is not None:
+        start, history = resumed
         rng = np.random.default_rng([s.seed, start])
         log.info("resumed at step %d", start)
     for step in range(start, s.steps):

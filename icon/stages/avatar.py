@@ -221,13 +221,9 @@ def build_avatar(mesh_paths: Sequence[str | os.PathLike],
         shutil.copyfile(train_dir / "loss_curve.png", tmp / LOSS_CURVE)
         turntable_png(verts_c, faces_c, tmp / CANONICAL_TURNTABLE, views=4,
                       colours=painted.colours)
-        motion_dir = tmp / "motion"
-        motion_dir.mkdir()
-        posed = animate(avatar, body, poses, motion_dir, resolution=s.resolution,
+        posed = animate(avatar, body, poses, tmp, resolution=s.resolution,
                         colours=(verts_c, painted.colours), name=MOTION_GIF)
-        (motion_dir / MOTION_GIF).rename(tmp / MOTION_GIF)
-        (motion_dir / "turntable.png").rename(tmp / MOTION_TURNTABLE)
-        motion_dir.rmdir()
+        (tmp / "turntable.png").rename(tmp / MOTION_TURNTABLE)
         record = {
             "frames": [str(Path(mesh_paths[i]).parent.name) for i in chosen],
             "frames_available": len(mesh_paths),
