@@ -204,16 +204,10 @@ def render_mesh(vertices: np.ndarray, faces: np.ndarray, camera,
                 colours: np.ndarray | None = None) -> np.ndarray:
     """(H, W, 3) uint8 shaded image of a mesh (white background): grey, or with (V, 3)
     uint8 sRGB vertex ``colours``."""
-    from icon.render.raycast import RayCaster, interpolate, shade
+    from icon.render.raycast import RayCaster, albedo_from_vertex_colors, shade
 
-    caster = RayCaster(vertices, faces, size=camera.image_size)
-    maps = caster.render("front", camera)
-    if colours is None:
-        albedo = np.broadcast_to(np.asarray(ALBEDO, np.float32), maps.mask.shape + (3,))
-    else:
-        c = np.asarray(colours)[:, :3]
-        albedo = interpolate(maps, faces, c.astype(np.float32) / (255.0 if c.dtype == np.uint8
-                                                                   else 1.0))
+    maps = RayCaster(vertices, faces, size=camera.image_size).render("front", camera)
+    albedo = albedo_from_vertex_colors(maps, faces, colours, ALBEDO)
     return shade(maps, albedo, LIGHT, ambient=0.3, background=(1.0, 1.0, 1.0))
 
 

@@ -42,13 +42,7 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512) -> di
     from icon.hps.landmarks import detect_landmarks, observation_from
     from icon.render.camera import OrthoCamera
     from icon.render.raycast import RayCaster
-    from icon.synth.generate import (
-        STREAM_VIEWS,
-        SynthSettings,
-        make_subject,
-        render_views,
-        split_rng,
-    )
+    from icon.synth.generate import SynthSettings, subject_views
 
     body = load_body_model("anny")
     faces = body.faces.numpy()
@@ -60,9 +54,8 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512) -> di
     for split, key in (("test-fp", "fp"), ("test-nfp", "nfp")):
         obs, truth = [], []
         for index in range(subjects):
-            subject = make_subject(body, split, index, seed, settings)
-            for images, meta in render_views(subject, faces, settings,
-                                             split_rng(split, index, seed, STREAM_VIEWS)):
+            for view in subject_views(body, split, index, seed, settings):
+                subject, images, meta = view.subject, view.images, view.meta
                 frames += 1
                 t0 = time.perf_counter()
                 lm = detect_landmarks(images["rgb"], pose=pose)

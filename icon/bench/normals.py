@@ -31,15 +31,8 @@ def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15) -> 
     from icon.normals.losses import angular_error_deg
     from icon.normals.predict import load_normals, predict_normals_torch
     from icon.normals.train import copy_body
-    from icon.render.camera import OrthoCamera
     from icon.render.raycast import RayCaster
-    from icon.synth.generate import (
-        STREAM_VIEWS,
-        SynthSettings,
-        make_subject,
-        render_views,
-        split_rng,
-    )
+    from icon.synth.generate import SynthSettings, subject_views
     from icon.training import bf16_supported
 
     body = load_body_model("anny")
@@ -57,15 +50,14 @@ def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15) -> 
 
     for split in ("test-fp", "test-nfp"):
         for index in range(subjects):
-            subject = make_subject(body, split, index, seed, settings)
+            views = subject_views(body, split, index, seed, settings)
             params = BodyParams.from_numpy({k: np.asarray(v) for k, v in
-                                            subject.meta["body_params"].items()})
+                                            views[0].subject.meta["body_params"].items()})
             noisy = perturb_params(body, params, rng, scale=1.0)
             with torch.no_grad():
                 noisy_verts = body(noisy).vertices[0].numpy()
-            for images, meta in render_views(subject, faces, settings,
-                                             split_rng(split, index, seed, STREAM_VIEWS)):
-                camera = OrthoCamera.from_dict(meta["camera"])
+            for view in views:
+                images, camera = view.images, view.camera
                 nf, nb = RayCaster(noisy_verts, faces, size=camera.image_size).render_pair(camera)
                 t = torch.from_numpy
                 rgb = t(np.moveaxis(images["rgb"].astype(np.float32) / 255.0, -1, 0))[None]

@@ -26,7 +26,8 @@ DEFAULT_MARGIN_M = 0.15
 
 def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: View, *,
                 resolution: int = 256, margin_m: float = DEFAULT_MARGIN_M,
-                use_body_normal: bool = True, batch_size: int = 2**18) -> SurfaceResult:
+                use_body_normal: bool = True, batch_size: int = 2**18,
+                level: float = 0.5) -> SurfaceResult:
     """Mesh the clothed person of one view.
 
     Args:
@@ -34,6 +35,7 @@ def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: 
         body_vertices: (V, 3) posed body, body frame, metres; body_faces: (F, 3).
         view: camera and clothed normal maps.
         resolution: final grid resolution over the cube (a multiple of 8 times 2^k).
+        level: the occupancy at the surface (the paper's 0.5).
     """
     features = BodyFeatures(body_vertices, body_faces)
     device = next(model.parameters()).device
@@ -52,7 +54,7 @@ def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: 
     hi = np.asarray(body_vertices).max(0) + margin_m
     centre, half = (lo + hi) / 2, (hi - lo).max() / 2
     result = extract_surface(field, centre - half, centre + half, resolution=resolution,
-                             coarse_resolution=resolution // 8, level=0.5, inside="above",
+                             coarse_resolution=resolution // 8, level=level, inside="above",
                              batch_size=batch_size)
     return largest_component(result)
 

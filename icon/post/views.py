@@ -49,17 +49,6 @@ def _check_mesh(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
     return v, f
 
 
-def _albedo(maps, faces: np.ndarray, colours: np.ndarray | None) -> np.ndarray:
-    from icon.render.raycast import interpolate
-
-    if colours is None:
-        return np.broadcast_to(np.asarray(MESH_GREY, dtype=np.float32),
-                               maps.mask.shape + (3,))
-    c = np.asarray(colours)
-    c = c[:, :3].astype(np.float32) / (255.0 if c.dtype == np.uint8 else 1.0)
-    return interpolate(maps, faces, c)
-
-
 def overlay_image(image_rgb: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
                   camera: OrthoCamera, *, alpha: float = OVERLAY_ALPHA) -> np.ndarray:
     """The mesh, grey and shaded, blended over the frame (weight ``alpha``).
@@ -72,7 +61,7 @@ def overlay_image(image_rgb: np.ndarray, vertices: np.ndarray, faces: np.ndarray
     Returns:
         (S, S, 3) uint8 RGB.
     """
-    from icon.render.raycast import RayCaster, shade
+    from icon.render.raycast import RayCaster, albedo_from_vertex_colors, shade
 
     v, f = _check_mesh(vertices, faces)
     img = np.asarray(image_rgb)
@@ -81,7 +70,8 @@ def overlay_image(image_rgb: np.ndarray, vertices: np.ndarray, faces: np.ndarray
     size = img.shape[0]
     cam = dataclasses.replace(camera, image_size=size)
     maps = RayCaster(v, f, size=size).render("front", cam)
-    mesh = shade(maps, _albedo(maps, f, None), light_dir=LIGHT_DIR).astype(np.float32)
+    mesh = shade(maps, albedo_from_vertex_colors(maps, f, None, MESH_GREY),
+                 light_dir=LIGHT_DIR).astype(np.float32)
     out = img[..., :3].astype(np.float32)
     out = np.where(maps.mask[..., None], alpha * mesh + (1.0 - alpha) * out, out)
     return np.clip(np.rint(out), 0, 255).astype(np.uint8)
@@ -130,7 +120,7 @@ def turntable_image(vertices: np.ndarray, faces: np.ndarray,
     Returns:
         (size, views * size, 3) uint8 RGB on a white background.
     """
-    from icon.render.raycast import RayCaster, shade
+    from icon.render.raycast import RayCaster, albedo_from_vertex_colors, shade
 
     v, f = _check_mesh(vertices, faces)
     if colours is not None and len(colours) != len(v):
@@ -139,7 +129,8 @@ def turntable_image(vertices: np.ndarray, faces: np.ndarray,
     tiles = []
     for cam in turntable_cameras(v, views, size):
         maps = caster.render("front", cam)
-        tiles.append(shade(maps, _albedo(maps, f, colours), light_dir=LIGHT_DIR,
+        albedo = albedo_from_vertex_colors(maps, f, colours, MESH_GREY)
+        tiles.append(shade(maps, albedo, light_dir=LIGHT_DIR,
                            background=TURNTABLE_BACKGROUND))
     return np.concatenate(tiles, axis=1)
 

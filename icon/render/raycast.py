@@ -234,6 +234,18 @@ def interpolate(maps: RenderMaps, faces: np.ndarray, attribute: np.ndarray) -> n
     return out
 
 
+def albedo_from_vertex_colors(maps: RenderMaps, faces: np.ndarray, colors: np.ndarray | None,
+                              grey=(0.8, 0.8, 0.8)) -> np.ndarray:
+    """(H, W, 3) float32 albedo in [0, 1] from (V, 3|4) vertex ``colors`` (uint8, or float
+    in [0, 1]; an alpha column is ignored), barycentric over the hit pixels; a uniform
+    ``grey`` everywhere when ``colors`` is None."""
+    if colors is None:
+        return np.broadcast_to(np.asarray(grey, dtype=np.float32), maps.mask.shape + (3,))
+    c = np.asarray(colors)
+    return interpolate(maps, faces, c[:, :3].astype(np.float32)
+                       / (255.0 if c.dtype == np.uint8 else 1.0))
+
+
 def sample_texture(maps: RenderMaps, face_uvs: np.ndarray, texture: np.ndarray) -> np.ndarray:
     """Albedo from a texture image.
 

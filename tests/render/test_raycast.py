@@ -7,7 +7,13 @@ import pytest
 import trimesh
 
 from icon.render.camera import OrthoCamera, pixel_centers_ndc
-from icon.render.raycast import RayCaster, interpolate, sample_texture, shade
+from icon.render.raycast import (
+    RayCaster,
+    albedo_from_vertex_colors,
+    interpolate,
+    sample_texture,
+    shade,
+)
 
 R = 0.6
 
@@ -122,3 +128,20 @@ def test_bad_inputs():
         RayCaster(np.zeros((3, 3)), np.array([[0, 1, 5]]))
     with pytest.raises(ValueError, match="side"):
         RayCaster(np.eye(3), np.array([[0, 1, 2]])).render("top")
+
+
+def test_albedo_from_vertex_colors(sphere):
+    v, f = sphere
+    maps = RayCaster(v, f, size=32).render("front")
+    # red on the right half, blue on the left: uint8 + alpha and float agree
+    rgb8 = np.where(v[:, :1] > 0, [[255, 0, 0]], [[0, 0, 255]]).astype(np.uint8)
+    rgba8 = np.concatenate([rgb8, np.full((len(v), 1), 7, np.uint8)], axis=1)
+    a = albedo_from_vertex_colors(maps, f, rgba8)
+    b = albedo_from_vertex_colors(maps, f, rgb8.astype(np.float32) / 255.0)
+    np.testing.assert_allclose(a, b, atol=1e-6)
+    xy = pixel_centers_ndc(32)
+    right = maps.mask & (xy[..., 0] > 0.3)
+    assert np.allclose(a[right], [1.0, 0.0, 0.0], atol=1e-5)
+    assert np.all(a[~maps.mask] == 0)
+    grey = albedo_from_vertex_colors(maps, f, None, grey=(0.1, 0.2, 0.3))
+    assert grey.shape == (32, 32, 3) and np.allclose(grey, [0.1, 0.2, 0.3])

@@ -24,6 +24,7 @@ rule avatar:
         "logs/avatar/{subject}.log",
     benchmark:
         "benchmarks/avatar/{subject}.tsv"
+    threads: 2  # the training's torch threads (Snakemake sets OMP_NUM_THREADS)
     resources:
         mem_mb=6000,
     conda:
