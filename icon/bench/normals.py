@@ -50,13 +50,13 @@ def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15) -> 
 
     for split in ("test-fp", "test-nfp"):
         for index in range(subjects):
-            views = subject_views(body, split, index, seed, settings)
+            rendered = subject_views(body, split, index, seed, settings)
             params = BodyParams.from_numpy({k: np.asarray(v) for k, v in
-                                            views[0].subject.meta["body_params"].items()})
+                                            rendered[0].subject.meta["body_params"].items()})
             noisy = perturb_params(body, params, rng, scale=1.0)
             with torch.no_grad():
                 noisy_verts = body(noisy).vertices[0].numpy()
-            for view in views:
+            for view in rendered:
                 images, camera = view.images, view.camera
                 nf, nb = RayCaster(noisy_verts, faces, size=camera.image_size).render_pair(camera)
                 t = torch.from_numpy
