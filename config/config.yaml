@@ -93,6 +93,7 @@ train_implicit:
   lr: 0.001
   seed: 0
   use_body_normal: true
+  silhouette: true     # + the two silhouette channels (false: ICON's 7-d feature alone)
 
 # The paper's comparison table (`snakemake evaluate` -> results/eval/benchmark.md, .csv).
 evaluate:

@@ -1,4 +1,6 @@
-# The data and training settings that produced icon/implicit/weights/implicit.pt:
+# The data and training settings that produced icon/implicit/weights/implicit_7d.pt (ICON's
+# function on the paper's 7-d feature alone; the packaged default until the silhouette
+# channels, config/implicit_v3.yaml):
 #   snakemake synth train_implicit --configfile config/config.yaml config/implicit_v1.yaml
 synth:
   seed: 0
@@ -13,3 +15,4 @@ train_implicit:
   lr: 0.001
   seed: 0
   use_body_normal: true
+  silhouette: false

@@ -16,4 +16,5 @@ train_implicit:
   lr: 0.001
   seed: 0
   use_body_normal: true
+  silhouette: false
   robust_fraction: 0.5

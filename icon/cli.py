@@ -125,7 +125,8 @@ def _cmd_train_implicit(args: argparse.Namespace) -> int:
     train_settings = _import("icon.implicit.train", "TrainSettings")
     train = _import("icon.implicit.train", "train_implicit")
     settings = train_settings(steps=args.steps, batch_size=args.batch_size, lr=args.lr,
-                              seed=args.seed, use_body_normal=not args.no_body_normal)
+                              seed=args.seed, use_body_normal=not args.no_body_normal,
+                              silhouette=not args.no_silhouette, view_stride=args.view_stride)
     path = train(args.train, args.val, args.out_dir, settings)
     print(path)
     return 0
@@ -204,6 +205,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-body-normal", action="store_true",
                    help='the paper\'s "w/o F_n^b" ablation')
+    p.add_argument("--no-silhouette", action="store_true",
+                   help="ICON's 7-d feature alone, without the two silhouette channels")
+    p.add_argument("--view-stride", type=int, default=1,
+                   help="use every k-th view of each subject")
 
     p = add("train-normals", _cmd_train_normals,
             "train (or resume) G_front / G_back and their no-body-prior ablation")

@@ -57,14 +57,30 @@ def adam_exponential(model, lr: float, lr_final: float, steps: int):
     return opt, torch.optim.lr_scheduler.ExponentialLR(opt, gamma)
 
 
-def resume_checkpoint(path: str | Path, model, opt, sched, device: str
-                      ) -> tuple[int, list[dict]] | None:
+#: settings a run may change when it resumes
+RESUMABLE_CHANGES = ("steps", "val_every")
+
+
+def resume_checkpoint(path: str | Path, model, opt, sched, device: str,
+                      settings: dict | None = None) -> tuple[int, list[dict]] | None:
     """Load a checkpoint with ``model``, ``optimizer``, ``scheduler``, ``step`` and
-    ``history`` keys into the given objects if ``path`` exists: (step, history), or None."""
+    ``history`` keys into the given objects if ``path`` exists: (step, history), or None.
+
+    With ``settings`` (the run's), a checkpoint written with other settings (any but
+    :data:`RESUMABLE_CHANGES`) is refused with a ValueError that names the file, rather
+    than resumed into a mixture of two trainings.
+    """
     path = Path(path)
     if not path.exists():
         return None
     ckpt = torch.load(path, map_location=device, weights_only=False)
+    if settings is not None:
+        def key(d: dict) -> dict:
+            return {k: v for k, v in d.items() if k not in RESUMABLE_CHANGES}
+
+        if key(ckpt.get("settings", {})) != key(settings):
+            raise ValueError(f"{path}: written with other settings ({ckpt.get('settings')})"
+                             f" than this run's ({settings}); delete it to start afresh")
     model.load_state_dict(ckpt["model"])
     opt.load_state_dict(ckpt["optimizer"])
     sched.load_state_dict(ckpt["scheduler"])

@@ -21,7 +21,8 @@ EXPECTED_DEFAULTS = {
     "synth": {"seed": 0, "shards": {"train": 2, "val": 1, "test-fp": 1, "test-nfp": 1},
               "subjects_per_shard": 4, "views": 12, "size": 512, "resolution": 256},
     "train_implicit": {"steps": 3000, "batch_size": 8192, "lr": 0.001, "seed": 0,
-                       "use_body_normal": True, "robust_fraction": 0.0, "view_stride": 1},
+                       "use_body_normal": True, "robust_fraction": 0.0, "view_stride": 1,
+                       "silhouette": True},
     "train_normals": {"steps": 1500, "batch_size": 8, "crop": 256, "lr": 0.001,
                       "lr_final": 5e-05, "detail_weight": 2.0, "perturb_prob": 0.75, "seed": 0,
                       "val_every": 100, "val_samples": 24, "noprior": True,
@@ -47,7 +48,8 @@ EXPECTED_DEFAULTS = {
                          "log_every": 25, "checkpoint_every": 200}},
     "evaluate": {"subjects": 5, "seed": 0, "resolution": 256, "samples": 20000,
                  "normal_size": 512, "rows": None, "implicit": None,
-                 "implicit_nobodynormal": None, "global_model": None},
+                 "implicit_nobodynormal": None, "implicit_7d": None,
+                 "global_model": None},
 }
 
 

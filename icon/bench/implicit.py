@@ -2,9 +2,10 @@
 
 ``subjects`` subjects (5) of each test split (test-fp and test-nfp), one view each at 512^2,
 reconstructed from the ground-truth body and the ground-truth clothed normal maps with the
-packaged implicit function, meshed at 256 coarse-to-fine, and compared with the
-ground-truth clothed mesh (:mod:`icon.metrics`: Chamfer and P2S in cm, 20,000 points per
-surface). ``chamfer_cm_body_only`` scores the naked body itself as the answer.
+packaged implicit function (ICON's feature plus the silhouette channels), meshed at 256
+coarse-to-fine, and compared with the ground-truth clothed mesh (:mod:`icon.metrics`:
+Chamfer and P2S in cm, 20,000 points per surface). ``chamfer_cm_body_only`` scores the
+naked body itself as the answer.
 ``chamfer_cm_prednormals``: the same with the clothed normals predicted by the packaged
 normal networks from the image and the ground-truth body.
 ``extract_s`` and ``queries`` are for one mesh at 256 (mean).

@@ -67,6 +67,7 @@ class EvalSettings:
     rows: tuple[str, ...] | None = None  # None: every row of ROWS
     implicit: str | None = None  # checkpoints; None: the packaged ones
     implicit_nobodynormal: str | None = None
+    implicit_7d: str | None = None
     global_model: str | None = None
     threads: int | None = None
 
@@ -166,6 +167,12 @@ class Models:
         from icon.implicit.train import PACKAGED_NOBODYNORMAL, load_implicit
 
         return load_implicit(self.settings.implicit_nobodynormal or PACKAGED_NOBODYNORMAL)
+
+    @functools.cached_property
+    def implicit_7d(self):
+        from icon.implicit.train import PACKAGED_7D, load_implicit
+
+        return load_implicit(self.settings.implicit_7d or PACKAGED_7D)
 
     @functools.cached_property
     def global_model(self):
@@ -276,6 +283,11 @@ def ours_no_body_normal(frame: TestFrame, models: Models):
                         _view(frame, models, "normals", "body_vertices"), use_body_normal=False)
 
 
+def ours_7d(frame: TestFrame, models: Models):
+    return _reconstruct(models, models.implicit_7d, frame.body_vertices,
+                        _view(frame, models, "normals", "body_vertices"))
+
+
 def ours_noprior_normals(frame: TestFrame, models: Models):
     return _reconstruct(models, models.implicit, frame.body_vertices,
                         _view(frame, models, "normals_noprior", "body_vertices"))
@@ -334,6 +346,10 @@ ROWS: tuple[RowSpec, ...] = (
             "as 'ours (ground-truth body)' with the implicit function trained without the "
             "body-normal feature (icon/implicit/weights/implicit_nobodynormal.pt)",
             ours_no_body_normal),
+    RowSpec("ours_7d", "Ours, ICON's 7-d feature alone",
+            "as 'ours (ground-truth body)' with the implicit function trained on the paper's "
+            "7-d feature without the two silhouette channels (icon/implicit/weights/"
+            "implicit_7d.pt)", ours_7d),
     RowSpec("ours_noprior", "Ours, ICON_N-dagger (normal nets w/o body prior)",
             "as 'ours (ground-truth body)' with the normals predicted by the networks "
             "trained without the body normal map as input (packaged 'noprior' variant)",
@@ -499,12 +515,12 @@ def model_checkpoints(settings: dict | EvalSettings | None = None) -> list[str]:
     """The checkpoint files the rows read that exist now (the workflow's inputs, so that a
     retrained network reruns the evaluation; a missing one makes its row say so)."""
     from icon.implicit.global_model import PACKAGED_GLOBAL
-    from icon.implicit.train import PACKAGED_CHECKPOINT, PACKAGED_NOBODYNORMAL
+    from icon.implicit.train import PACKAGED_7D, PACKAGED_CHECKPOINT, PACKAGED_NOBODYNORMAL
     from icon.normals.train import PACKAGED
 
     s = settings if isinstance(settings, EvalSettings) else EvalSettings(**(settings or {}))
     paths = [s.implicit or PACKAGED_CHECKPOINT, s.implicit_nobodynormal or PACKAGED_NOBODYNORMAL,
-             s.global_model or PACKAGED_GLOBAL, *PACKAGED.values()]
+             s.implicit_7d or PACKAGED_7D, s.global_model or PACKAGED_GLOBAL, *PACKAGED.values()]
     return [str(p) for p in paths if Path(p).is_file()]
 
 

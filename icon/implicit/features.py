@@ -17,6 +17,14 @@ the front-most body surface at its pixel): continuous in P and independent of th
 renderer's pixel-sized faces.
 
 The ablation "w/o F_n^b" of the paper zeroes the three body-normal channels.
+
+Optional silhouette channels (``silhouette=True``, 9 numbers; not in the paper): the
+signed image-plane distance from P's projection to the boundary of the clothed
+silhouette (the normal map's foreground) and to the boundary of the body's own
+silhouette (metres times :data:`SDF_SCALE`, positive inside, clipped at
+:data:`SILHOUETTE_CLIP_M`). Like the others they are local and pose-independent; they say
+how far the clothes reach beyond the body around P's pixel, which the 7-d feature cannot
+(a skirt seen from the side looks like trousers to it).
 """
 
 from __future__ import annotations
@@ -37,6 +45,29 @@ VISIBILITY_EPS_NDC = 0.01
 _NO_DEPTH = -10.0
 FEATURE_NAMES = ("sdf", "nb_x", "nb_y", "nb_z", "nc_x", "nc_y", "nc_z")
 NUM_FEATURES = len(FEATURE_NAMES)
+#: the optional silhouette channels (see the module docstring)
+SILHOUETTE_NAMES = ("mask_dist", "body_mask_dist")
+#: silhouette distances are clipped to +- this (metres)
+SILHOUETTE_CLIP_M = 0.3
+
+
+def feature_names(silhouette: bool = False) -> tuple[str, ...]:
+    """Names of the feature channels, in order."""
+    return FEATURE_NAMES + (SILHOUETTE_NAMES if silhouette else ())
+
+
+def signed_mask_distance(mask: np.ndarray) -> np.ndarray:
+    """(H, W) float32 signed distance (pixels) of every pixel centre to the boundary of the
+    (H, W) bool ``mask``: positive inside, negative outside (0 on neither side of an
+    empty or full mask)."""
+    from scipy import ndimage
+
+    mask = np.asarray(mask, dtype=bool)
+    if not mask.any() or mask.all():
+        return np.zeros(mask.shape, dtype=np.float32)
+    inside = ndimage.distance_transform_edt(mask)
+    outside = ndimage.distance_transform_edt(~mask)
+    return np.where(mask, inside - 0.5, 0.5 - outside).astype(np.float32)
 
 
 @dataclasses.dataclass
@@ -52,6 +83,17 @@ class View:
     camera: OrthoCamera
     normal_front: np.ndarray
     normal_back: np.ndarray
+    _mask_distance: np.ndarray | None = dataclasses.field(default=None, init=False, repr=False)
+
+    def foreground(self) -> np.ndarray:
+        """(H, W) bool: the person's pixels (where the front normal map is not background)."""
+        return np.abs(self.normal_front).sum(-1) > 0
+
+    def mask_distance(self) -> np.ndarray:
+        """(H, W) signed pixel distance to the clothed silhouette's boundary (cached)."""
+        if self._mask_distance is None:
+            self._mask_distance = signed_mask_distance(self.foreground())
+        return self._mask_distance
 
     @classmethod
     def from_encoded(cls, camera: OrthoCamera, front_rgb: np.ndarray,
@@ -88,6 +130,7 @@ class BodyFeatures:
         self.query = MeshQuery(self.vertices, self.faces)
         self.normals = vertex_normals_np(self.vertices, self.faces).astype(np.float32)
         self._depth: np.ndarray | None = None
+        self._mask_distance: np.ndarray | None = None
         self._depth_key: tuple | None = None
 
     def _front_depth(self, camera: OrthoCamera) -> np.ndarray:
@@ -100,18 +143,27 @@ class BodyFeatures:
             maps = RayCaster(self.vertices, self.faces, size=camera.image_size).render(
                 "front", camera)
             self._depth = np.where(maps.mask, maps.depth, _NO_DEPTH).astype(np.float32)
+            self._mask_distance = None
             self._depth_key = key
         return self._depth
 
+    def _body_mask_distance(self, camera: OrthoCamera) -> np.ndarray:
+        """(H, W) signed pixel distance to the body silhouette's boundary for ``camera``."""
+        depth = self._front_depth(camera)
+        if self._mask_distance is None:
+            self._mask_distance = signed_mask_distance(depth > _NO_DEPTH)
+        return self._mask_distance
+
     def __call__(self, points: np.ndarray, view: View, use_body_normal: bool = True,
-                 return_visibility: bool = False):
-        """(N, 7) float32 features of (N, 3) body-frame points in ``view``."""
+                 return_visibility: bool = False, silhouette: bool = False):
+        """(N, 7) float32 features of (N, 3) body-frame points in ``view`` ((N, 9) with
+        the silhouette channels)."""
         points = np.asarray(points, dtype=np.float32)
         return self.from_closest(points, self.query.closest(points, sign=True), view,
-                                 use_body_normal, return_visibility)
+                                 use_body_normal, return_visibility, silhouette)
 
     def from_closest(self, points: np.ndarray, cp, view: View, use_body_normal: bool = True,
-                     return_visibility: bool = False):
+                     return_visibility: bool = False, silhouette: bool = False):
         """Features from precomputed closest points (they do not depend on the view)."""
         sdf = cp.signed_distance * SDF_SCALE
         camera = view.camera
@@ -126,5 +178,11 @@ class BodyFeatures:
                       bilinear(view.normal_back, uv))
         if not use_body_normal:
             nb = np.zeros_like(nb)
-        feats = np.concatenate([sdf[:, None], nb, nc], axis=1).astype(np.float32)
+        columns = [sdf[:, None], nb, nc]
+        if silhouette:
+            to_scaled = 2.0 / (camera.image_size * camera.scale) * SDF_SCALE  # px -> F_s units
+            clip = SILHOUETTE_CLIP_M * SDF_SCALE
+            for dist in (view.mask_distance(), self._body_mask_distance(camera)):
+                columns.append(np.clip(bilinear(dist[..., None], uv) * to_scaled, -clip, clip))
+        feats = np.concatenate(columns, axis=1).astype(np.float32)
         return (feats, visible) if return_visibility else feats

@@ -216,7 +216,8 @@ def train_global(train_shards, val_shards, out_dir: str | Path,
     model = GlobalImplicit().to(device)
     opt, sched = adam_exponential(model, s.lr, s.lr_final, s.steps)
     ckpt_path, start, history = out_dir / "global.pt", 0, []
-    resumed = resume_checkpoint(ckpt_path, model, opt, sched, device)
+    resumed = resume_checkpoint(ckpt_path, model, opt, sched, device,
+                                settings=s.as_dict())
     if resumed is not None:
         start, history = resumed
         rng = np.random.default_rng([s.seed, start])

@@ -1,8 +1,10 @@
-"""The implicit function: an MLP from ICON's 7-d local feature to occupancy.
+"""The implicit function: an MLP from ICON's local feature to occupancy.
 
 As in the paper: 7 -> 512 -> 256 -> 128 -> 1, with the input feature concatenated again
 to the input of every inner layer, LeakyReLU activations and a sigmoid output
-(occupancy in [0, 1], the surface at 0.5). About 170 k multiply-adds per point.
+(occupancy in [0, 1], the surface at 0.5). About 170 k multiply-adds per point. With the
+two silhouette channels of :mod:`icon.implicit.features` the input is 9-d (the packaged
+function).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from icon.implicit.features import NUM_FEATURES
+from icon.implicit.features import NUM_FEATURES, feature_names
 
 WIDTHS = (512, 256, 128)
 
@@ -28,8 +30,13 @@ class ImplicitMLP(nn.Module):
         self.out = nn.Linear(widths[-1] + in_dim, 1)
         self.act = nn.LeakyReLU(0.1)
 
+    @property
+    def silhouette(self) -> bool:
+        """Whether the function reads the two silhouette channels (9-d input)."""
+        return self.in_dim == len(feature_names(silhouette=True))
+
     def forward(self, features: torch.Tensor) -> torch.Tensor:
-        """(N, 7) -> (N,) occupancy in [0, 1]."""
+        """(N, in_dim) -> (N,) occupancy in [0, 1]."""
         h = features
         for i, layer in enumerate(self.layers):
             h = self.act(layer(h if i == 0 else torch.cat([h, features], dim=-1)))

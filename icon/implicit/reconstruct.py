@@ -31,19 +31,22 @@ def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: 
     """Mesh the clothed person of one view.
 
     Args:
-        model: an :class:`~icon.implicit.model.ImplicitMLP`.
+        model: an :class:`~icon.implicit.model.ImplicitMLP` (fed the silhouette channels
+            too when its ``silhouette`` is true).
         body_vertices: (V, 3) posed body, body frame, metres; body_faces: (F, 3).
         view: camera and clothed normal maps.
         resolution: final grid resolution over the cube (a multiple of 8 times 2^k).
         level: the occupancy at the surface (the paper's 0.5).
     """
     features = BodyFeatures(body_vertices, body_faces)
+    silhouette = bool(getattr(model, "silhouette", False))
     device = next(model.parameters()).device
 
-    mask = (np.abs(view.normal_front).sum(-1) > 0).astype(np.float32)[..., None]
+    mask = view.foreground().astype(np.float32)[..., None]
 
     def field(points: np.ndarray) -> np.ndarray:
-        f = features(points, view, use_body_normal=use_body_normal)
+        f = features(points, view, use_body_normal=use_body_normal,
+                     silhouette=silhouette)
         with torch.no_grad():
             occ = model(torch.from_numpy(f).to(device)).cpu().numpy()
         in_hull = bilinear(mask, view.camera.to_pixels(points.astype(np.float64)))[:, 0] > 0.5

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from icon.implicit.features import NUM_FEATURES, BodyFeatures, View
+from icon.implicit.features import BodyFeatures, View, feature_names
 from icon.implicit.model import WIDTHS, ImplicitMLP
 from icon.io import write_json
 from icon.training import (
@@ -34,8 +34,10 @@ log = logging.getLogger(__name__)
 
 #: the checkpoint shipped with the package (see icon/implicit/weights/README.md)
 PACKAGED_CHECKPOINT = Path(__file__).with_name("weights") / "implicit.pt"
-#: the paper's "w/o F_n^b" ablation, same recipe (config/implicit_nobodynormal_v1.yaml)
+#: the paper's "w/o F_n^b" ablation, same recipe (config/implicit_nobodynormal_v3.yaml)
 PACKAGED_NOBODYNORMAL = Path(__file__).with_name("weights") / "implicit_nobodynormal.pt"
+#: ICON's function on the paper's 7-d feature alone (config/implicit_v1.yaml)
+PACKAGED_7D = Path(__file__).with_name("weights") / "implicit_7d.pt"
 CHECKPOINT_FORMAT = 1
 
 
@@ -50,6 +52,7 @@ class TrainSettings:
     use_body_normal: bool = True  # False: the paper's "w/o F_n^b" ablation
     robust_fraction: float = 0.0  # views with perturbed bodies + predicted normals
     view_stride: int = 1  # use every view_stride-th view of each subject (8 views, 2 -> 4)
+    silhouette: bool = True  # the two silhouette channels (False: ICON's 7-d feature alone)
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -57,9 +60,10 @@ class TrainSettings:
 
 def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
                    max_views: int | None = None, robust_fraction: float = 0.0,
-                   normals=None, seed: int = 0,
-                   view_stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """(M, 7) float32 features and (M,) float32 labels of every sample in the shards.
+                   normals=None, seed: int = 0, view_stride: int = 1,
+                   silhouette: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(M, 7) float32 features ((M, 9) with ``silhouette``) and (M,) float32 labels of
+    every sample in the shards.
 
     A view's features come from the ground-truth body and the ground-truth clothed normal
     maps, except, with probability ``robust_fraction``, from the subject's body perturbed
@@ -112,12 +116,14 @@ def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
                     view = predicted_view(normals, sample["rgb"], sample["mask"], ex.vertices,
                                           faces, camera)
                     feats.append(ex.from_closest(sub["occ_points"], ex_cp, view,
-                                                 use_body_normal=use_body_normal))
+                                                 use_body_normal=use_body_normal,
+                                                 silhouette=silhouette))
                 else:
                     view = View.from_encoded(camera, sample["normal_front"],
                                              sample["normal_back"])
                     feats.append(extractor.from_closest(sub["occ_points"], cp, view,
-                                                        use_body_normal=use_body_normal))
+                                                        use_body_normal=use_body_normal,
+                                                        silhouette=silhouette))
                 labels.append(sub["occ_inside"].astype(np.float32))
         shard.close()
     if not feats:
@@ -161,18 +167,19 @@ def train_implicit(train_shards, val_shards, out_dir: str | Path,
     t0 = time.perf_counter()
     x, y = shard_features(train_shards, use_body_normal=s.use_body_normal,
                           robust_fraction=s.robust_fraction, seed=s.seed,
-                          view_stride=s.view_stride)
+                          view_stride=s.view_stride, silhouette=s.silhouette)
     xv, yv = shard_features(val_shards, use_body_normal=s.use_body_normal,
                             robust_fraction=s.robust_fraction, seed=s.seed + 1,
-                            view_stride=s.view_stride)
+                            view_stride=s.view_stride, silhouette=s.silhouette)
     log.info("features: %d train rows, %d val rows (%.1f s)", len(x), len(xv),
              time.perf_counter() - t0)
     x, y = torch.from_numpy(x).to(device), torch.from_numpy(y).to(device)
     xv, yv = torch.from_numpy(xv).to(device), torch.from_numpy(yv).to(device)
-    model = ImplicitMLP().to(device)
+    model = ImplicitMLP(in_dim=x.shape[1]).to(device)
     opt, sched = adam_exponential(model, s.lr, s.lr_final, s.steps)
     ckpt_path, start, history = out_dir / "implicit.pt", 0, []
-    resumed = resume_checkpoint(ckpt_path, model, opt, sched, device)
+    resumed = resume_checkpoint(ckpt_path, model, opt, sched, device,
+                                settings=s.as_dict())
     if resumed is not None:
         start, history = resumed
         rng = np.random.default_rng([s.seed, start])
@@ -201,7 +208,8 @@ def _save(path, model, opt, sched, step, history, settings, rows) -> None:
     payload = {"format": CHECKPOINT_FORMAT, "model": model.state_dict(),
                "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "step": step,
                "history": history, "settings": settings.as_dict(), "train_rows": rows,
-               "in_dim": NUM_FEATURES, "widths": list(WIDTHS)}
+               "in_dim": model.in_dim, "features": list(feature_names(settings.silhouette)),
+               "widths": list(WIDTHS)}
     save_checkpoint(path, payload)
 
 
@@ -213,12 +221,13 @@ def load_implicit(path: str | Path | None = None, device: str = "cpu") -> Implic
             f"{path}: no implicit-function checkpoint; train one with "
             "`snakemake train_implicit` (see icon/implicit/weights/README.md)")
     ckpt = torch.load(path, map_location=device, weights_only=False)
-    if ckpt.get("format") != CHECKPOINT_FORMAT or ckpt.get("in_dim") != NUM_FEATURES or \
+    known = {len(feature_names(flag)) for flag in (False, True)}
+    if ckpt.get("format") != CHECKPOINT_FORMAT or ckpt.get("in_dim") not in known or \
             tuple(ckpt.get("widths", ())) != WIDTHS:
         raise ValueError(f"{path}: checkpoint does not match this version of the implicit "
                          f"function (format {ckpt.get('format')}, in_dim {ckpt.get('in_dim')},"
                          f" widths {ckpt.get('widths')}); retrain it")
-    model = ImplicitMLP().to(device)
+    model = ImplicitMLP(in_dim=ckpt["in_dim"]).to(device)
     model.load_state_dict(ckpt["model"])
     model.eval()
     return model

@@ -41,7 +41,7 @@ from icon.normals.losses import (
     masked_l1,
 )
 from icon.normals.model import WIDTHS, NormalNet, NormalPair
-from icon.training import autocast, curve_png, pick_device, save_checkpoint
+from icon.training import RESUMABLE_CHANGES, autocast, curve_png, pick_device, save_checkpoint
 
 log = logging.getLogger(__name__)
 
@@ -269,7 +269,7 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
 
 def _resume_key(settings: dict) -> dict:
     """Settings that must not change when a run resumes (steps and val_every may)."""
-    return {k: v for k, v in settings.items() if k not in ("steps", "val_every")}
+    return {k: v for k, v in settings.items() if k not in RESUMABLE_CHANGES}
 
 
 def export_weights(net: torch.nn.Module, path: Path, settings: TrainSettings, samples: int,

@@ -7,7 +7,15 @@ import pytest
 import trimesh
 
 from icon.geometry.mesh import vertex_normals_np
-from icon.implicit.features import SDF_SCALE, BodyFeatures, View, bilinear
+from icon.implicit.features import (
+    SDF_SCALE,
+    SILHOUETTE_CLIP_M,
+    BodyFeatures,
+    View,
+    bilinear,
+    feature_names,
+    signed_mask_distance,
+)
 from icon.render.camera import OrthoCamera
 
 SIZE = 64
@@ -85,3 +93,41 @@ def test_bilinear_on_a_ramp():
     img = np.arange(16, dtype=np.float32).reshape(4, 4, 1)  # value = 4 * row + column
     uv = np.array([[0.5, 0.5], [1.5, 0.5], [1.0, 0.5], [1.0, 1.0], [9.0, 9.0]])
     np.testing.assert_allclose(bilinear(img, uv)[:, 0], [0, 1, 0.5, 2.5, 15])
+
+
+def test_signed_mask_distance_against_brute_force():
+    rng = np.random.default_rng(1)
+    mask = np.zeros((24, 30), dtype=bool)
+    mask[5:17, 8:20] = True
+    mask[rng.integers(0, 24, 20), rng.integers(0, 30, 20)] = True
+    d = signed_mask_distance(mask)
+    yy, xx = np.mgrid[:24, :30]
+    for r, c in [(0, 0), (10, 12), (5, 8), (16, 25), (23, 29), (11, 19)]:
+        other = mask != mask[r, c]
+        nearest = np.sqrt((yy[other] - r) ** 2 + (xx[other] - c) ** 2).min()
+        want = nearest - 0.5 if mask[r, c] else 0.5 - nearest
+        assert d[r, c] == pytest.approx(want, abs=1e-5)
+    assert (d[mask] > 0).all() and (d[~mask] < 0).all()
+    np.testing.assert_array_equal(signed_mask_distance(np.zeros((4, 4), bool)), 0)
+
+
+def test_silhouette_channels(ball):
+    """A 0.4 m ball in a view whose clothed silhouette is a 0.6 m disc: on the axis the
+    point is 0.6 m inside the clothed silhouette (clipped) and 0.4 m inside the body's;
+    at x = 0.5 it is 0.1 m inside the clothes and 0.1 m outside the body."""
+    v, f = ball
+    yy, xx = (np.mgrid[:SIZE, :SIZE] + 0.5) * (2.0 / SIZE) - 1.0
+    disc = (xx ** 2 + yy ** 2 < 0.6 ** 2)[..., None]
+    view = View(_camera(), np.where(disc, [0, 0, 1], 0).astype(np.float32),
+                np.where(disc, [0, 0, -1], 0).astype(np.float32))
+    extractor = BodyFeatures(v, f)
+    pts = np.array([[0.0, 0.0, 0.5], [0.5, 0.0, 0.0], [0.0, -0.7, 0.0]])
+    plain = extractor(pts, view)
+    full = extractor(pts, view, silhouette=True)
+    assert full.shape == (3, len(feature_names(silhouette=True))) == (3, 9)
+    np.testing.assert_array_equal(full[:, :7], plain)
+    px = 2.0 / SIZE  # one pixel in metres (scale 1)
+    clip = SILHOUETTE_CLIP_M * SDF_SCALE
+    assert full[0, 7] == pytest.approx(clip) and full[0, 8] == pytest.approx(clip)
+    np.testing.assert_allclose(full[1, 7:] / SDF_SCALE, [0.1, -0.1], atol=1.5 * px)
+    np.testing.assert_allclose(full[2, 7:] / SDF_SCALE, [-0.1, -0.3], atol=1.5 * px)

@@ -37,6 +37,11 @@ def test_training_resumes_and_loads(body, tmp_path):
     # resuming from the last checkpoint continues to the new step count
     train_implicit([shard], [val], out, TrainSettings(steps=200, batch_size=1024, val_every=50))
     assert torch.load(ckpt, weights_only=False)["step"] == 200
+    # a checkpoint of other settings is refused, not resumed into a mixture
+    with pytest.raises(ValueError, match="other settings"):
+        train_implicit([shard], [val], out, TrainSettings(steps=250, batch_size=1024,
+                                                          val_every=50, silhouette=False))
+    assert torch.load(ckpt, weights_only=False)["step"] == 200
     model = load_implicit(ckpt)
     assert isinstance(model, ImplicitMLP) and not model.training
     bad = torch.load(ckpt, weights_only=False)
@@ -47,3 +52,12 @@ def test_training_resumes_and_loads(body, tmp_path):
     with pytest.raises(FileNotFoundError, match="train one"):
         load_implicit(tmp_path / "missing.pt")
     assert np.isfinite(history[-1]["val_mse"])
+    assert model.in_dim == 9 and model.silhouette  # the default: with the silhouette channels
+    assert torch.load(ckpt, weights_only=False)["features"][-2:] == ["mask_dist",
+                                                                    "body_mask_dist"]
+    # ICON's 7-d feature alone: a 7-d function that loads as one
+    plain = train_implicit([shard], [val], tmp_path / "plain",
+                           TrainSettings(steps=50, batch_size=1024, val_every=50,
+                                         silhouette=False))
+    model = load_implicit(plain)
+    assert model.in_dim == 7 and not model.silhouette

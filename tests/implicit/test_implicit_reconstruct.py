@@ -24,25 +24,47 @@ class SdfOnly(torch.nn.Module):
         return torch.sigmoid(-(f[:, 0] / SDF_SCALE - self.offset) * 400.0)
 
 
-def test_sdf_only_model_gives_back_the_body(body):
+def _grown_body_view(body, size: int = 128):
+    """The default body (V, 3), faces, and a view whose normal maps are the body grown by
+    1.5 cm, so the person's mask covers a 1 cm offset surface."""
+    from icon.geometry.mesh import vertex_normals_np
+    from icon.render.raycast import RayCaster
+
     with torch.no_grad():
         v = body(body.default_params(1)).vertices[0].numpy()
     f = body.faces.numpy()
-    from icon.render.raycast import RayCaster
+    cam = OrthoCamera.fit(v, image_size=size, margin=0.2)
+    front, back = RayCaster(v + 0.015 * vertex_normals_np(v, f), f, size=size).render_pair(cam)
+    return v, f, View(cam, front.normal, back.normal)
 
-    cam = OrthoCamera.fit(v, image_size=128, margin=0.2)
-    # normal maps of the body grown a little, so the person's mask covers the 1 cm offset
-    from icon.geometry.mesh import vertex_normals_np
 
-    grown = v + 0.015 * vertex_normals_np(v, f)
-    front, back = RayCaster(grown, f, size=128).render_pair(cam)
-    view = View(cam, front.normal, back.normal)
+def test_sdf_only_model_gives_back_the_body(body):
+    v, f, view = _grown_body_view(body)
     res = reconstruct(SdfOnly(0.01), v, f, view, resolution=128, margin_m=0.05)
     mesh = trimesh.Trimesh(res.vertices, res.faces, process=False)
     assert mesh.is_watertight
     m = surface_metrics((v, f), (res.vertices, res.faces), n=5000)
     assert 0.7 < m.p2s_cm < 1.4  # the body grown by 1 cm, at ~1.4 cm voxels
     assert res.queries < 0.25 * 129**3
+
+
+class SdfOnlyReadingSilhouettes(SdfOnly):
+    """The same answer, from a function that asks for the 9-d feature."""
+
+    silhouette = True
+
+    def forward(self, f):
+        assert f.shape[1] == 9
+        assert (f[:, 7] >= f[:, 8] - 0.2).float().mean() > 0.95  # clothes cover the body
+        return super().forward(f)
+
+
+def test_a_silhouette_model_gets_its_channels(body):
+    v, f, view = _grown_body_view(body)
+    plain = reconstruct(SdfOnly(0.01), v, f, view, resolution=64, margin_m=0.05)
+    res = reconstruct(SdfOnlyReadingSilhouettes(0.01), v, f, view, resolution=64,
+                      margin_m=0.05)
+    assert len(res.faces) == len(plain.faces) and (res.vertices == plain.vertices).all()
 
 
 def test_points_outside_the_mask_or_far_from_the_body_are_outside(body):

@@ -546,6 +546,15 @@ properties:
         description: >
           Use every k-th view of each subject (2 on 8-view shards gives the 4-view shards'
           yaws, cameras and normal maps).
+      silhouette:
+        type: boolean
+        default: true
+        description: >
+          Add the two silhouette channels to ICON's 7-d feature (signed image distances
+          from the point's pixel to the clothed and the body silhouettes' boundaries; see
+          icon/implicit/features.py), as the packaged function does; false trains on the
+          paper's 7-d feature alone. The reconstruction reads them when the checkpoint
+          was trained with them.
 
   train_normals:
     description: >
@@ -585,9 +594,10 @@ properties:
       normal_size: {type: integer, minimum: 64, default: 512, description: Pixels of the 4 normal-metric views.}
       rows:
         type: [array, "null"]
-        items: {type: string, enum: [body_gt, body_perturbed, body_fit, body_gt_icp, ours_gt_body, ours_no_fnb, ours_noprior, ours_perturbed, ours_br, global]}
+        items: {type: string, enum: [body_gt, body_perturbed, body_fit, body_gt_icp, ours_gt_body, ours_no_fnb, ours_7d, ours_noprior, ours_perturbed, ours_br, global]}
         default: null
         description: The table rows to produce (null = all, in the table's order).
       implicit: {type: [string, "null"], default: null, description: Implicit-function checkpoint (null = the packaged one).}
       implicit_nobodynormal: {type: [string, "null"], default: null, description: Checkpoint of the "w/o F_n^b" ablation (null = the packaged one).}
+      implicit_7d: {type: [string, "null"], default: null, description: Checkpoint of the function on ICON's 7-d feature alone (null = the packaged one).}
       global_model: {type: [string, "null"], default: null, description: Checkpoint of the global-encoder baseline (null = the packaged one).}
