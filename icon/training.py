@@ -61,6 +61,12 @@ def adam_exponential(model, lr: float, lr_final: float, steps: int):
 RESUMABLE_CHANGES = ("steps", "val_every")
 
 
+def resume_key(settings: dict) -> dict:
+    """The settings that must not change when a run resumes (all but
+    :data:`RESUMABLE_CHANGES`)."""
+    return {k: v for k, v in settings.items() if k not in RESUMABLE_CHANGES}
+
+
 def resume_checkpoint(path: str | Path, model, opt, sched, device: str,
                       settings: dict | None = None) -> tuple[int, list[dict]] | None:
     """Load a checkpoint with ``model``, ``optimizer``, ``scheduler``, ``step`` and
@@ -74,13 +80,9 @@ def resume_checkpoint(path: str | Path, model, opt, sched, device: str,
     if not path.exists():
         return None
     ckpt = torch.load(path, map_location=device, weights_only=False)
-    if settings is not None:
-        def key(d: dict) -> dict:
-            return {k: v for k, v in d.items() if k not in RESUMABLE_CHANGES}
-
-        if key(ckpt.get("settings", {})) != key(settings):
-            raise ValueError(f"{path}: written with other settings ({ckpt.get('settings')})"
-                             f" than this run's ({settings}); delete it to start afresh")
+    if settings is not None and resume_key(ckpt.get("settings", {})) != resume_key(settings):
+        raise ValueError(f"{path}: written with other settings ({ckpt.get('settings')})"
+                         f" than this run's ({settings}); delete it to start afresh")
     model.load_state_dict(ckpt["model"])
     opt.load_state_dict(ckpt["optimizer"])
     sched.load_state_dict(ckpt["scheduler"])

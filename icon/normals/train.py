@@ -41,7 +41,7 @@ from icon.normals.losses import (
     masked_l1,
 )
 from icon.normals.model import WIDTHS, NormalNet, NormalPair
-from icon.training import RESUMABLE_CHANGES, autocast, curve_png, pick_device, save_checkpoint
+from icon.training import autocast, curve_png, pick_device, resume_key, save_checkpoint
 
 log = logging.getLogger(__name__)
 
@@ -204,7 +204,7 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
     ckpt_path, start, history = out_dir / "checkpoint.pt", 0, []
     if ckpt_path.exists():
         ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
-        if _resume_key(ckpt.get("settings", {})) != _resume_key(s.as_dict()):
+        if resume_key(ckpt.get("settings", {})) != resume_key(s.as_dict()):
             raise ValueError(f"{ckpt_path}: written with other settings "
                              f"({ckpt.get('settings')}); delete it to start afresh")
         for k in nets:
@@ -265,11 +265,6 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
                        s, len(train), history)
     write_json(out_dir / "history.json", history)
     return history[-1] if history else {}
-
-
-def _resume_key(settings: dict) -> dict:
-    """Settings that must not change when a run resumes (steps and val_every may)."""
-    return {k: v for k, v in settings.items() if k not in RESUMABLE_CHANGES}
 
 
 def export_weights(net: torch.nn.Module, path: Path, settings: TrainSettings, samples: int,
