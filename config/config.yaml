@@ -94,6 +94,7 @@ train_implicit:
   seed: 0
   use_body_normal: true
   silhouette: true     # + the two silhouette channels (false: ICON's 7-d feature alone)
+  domain_samples: 4096 # + points per view where reconstruction queries (0: none)
 
 # The paper's comparison table (`snakemake evaluate` -> results/eval/benchmark.md, .csv).
 evaluate:

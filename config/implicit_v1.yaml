@@ -1,6 +1,6 @@
 # The data and training settings that produced icon/implicit/weights/implicit_7d.pt (ICON's
 # function on the paper's 7-d feature alone; the packaged default until the silhouette
-# channels, config/implicit_v3.yaml):
+# channels; the packaged recipe is config/implicit_v4.yaml):
 #   snakemake synth train_implicit --configfile config/config.yaml config/implicit_v1.yaml
 synth:
   seed: 0
@@ -16,3 +16,4 @@ train_implicit:
   seed: 0
   use_body_normal: true
   silhouette: false
+  domain_samples: 0

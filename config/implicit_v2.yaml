@@ -17,4 +17,5 @@ train_implicit:
   seed: 0
   use_body_normal: true
   silhouette: false
+  domain_samples: 0
   robust_fraction: 0.5

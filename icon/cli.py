@@ -126,7 +126,8 @@ def _cmd_train_implicit(args: argparse.Namespace) -> int:
     train = _import("icon.implicit.train", "train_implicit")
     settings = train_settings(steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                               seed=args.seed, use_body_normal=not args.no_body_normal,
-                              silhouette=not args.no_silhouette, view_stride=args.view_stride)
+                              silhouette=not args.no_silhouette, view_stride=args.view_stride,
+                              domain_samples=args.domain_samples)
     path = train(args.train, args.val, args.out_dir, settings)
     print(path)
     return 0
@@ -209,6 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ICON's 7-d feature alone, without the two silhouette channels")
     p.add_argument("--view-stride", type=int, default=1,
                    help="use every k-th view of each subject")
+    p.add_argument("--domain-samples", type=int, default=4096,
+                   help="extra points per view where reconstruction queries the function")
 
     p = add("train-normals", _cmd_train_normals,
             "train (or resume) G_front / G_back and their no-body-prior ablation")

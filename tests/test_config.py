@@ -22,7 +22,7 @@ EXPECTED_DEFAULTS = {
               "subjects_per_shard": 4, "views": 12, "size": 512, "resolution": 256},
     "train_implicit": {"steps": 3000, "batch_size": 8192, "lr": 0.001, "seed": 0,
                        "use_body_normal": True, "robust_fraction": 0.0, "view_stride": 1,
-                       "silhouette": True},
+                       "silhouette": True, "domain_samples": 4096},
     "train_normals": {"steps": 1500, "batch_size": 8, "crop": 256, "lr": 0.001,
                       "lr_final": 5e-05, "detail_weight": 2.0, "perturb_prob": 0.75, "seed": 0,
                       "val_every": 100, "val_samples": 24, "noprior": True,

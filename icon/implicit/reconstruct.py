@@ -8,8 +8,9 @@ local features of the body and one view's clothed normal maps, localised coarse-
 Two facts of the setting bound the field, and are applied before the network's answer:
 a point that projects outside the person's mask in the view is outside the person (the
 visual hull of one view; the mask is the clothed normal map's foreground), and a point
-further than ``margin_m`` from the body is outside (clothes do not reach further). Only
-the largest connected piece of the surface is kept.
+further than ``margin_m`` from the body is outside (clothes do not reach further):
+:func:`in_domain` (training samples this region too). Only the largest connected
+piece of the surface is kept.
 """
 
 from __future__ import annotations
@@ -42,24 +43,45 @@ def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: 
     silhouette = bool(getattr(model, "silhouette", False))
     device = next(model.parameters()).device
 
-    mask = view.foreground().astype(np.float32)[..., None]
-
     def field(points: np.ndarray) -> np.ndarray:
         f = features(points, view, use_body_normal=use_body_normal,
                      silhouette=silhouette)
         with torch.no_grad():
             occ = model(torch.from_numpy(f).to(device)).cpu().numpy()
-        in_hull = bilinear(mask, view.camera.to_pixels(points.astype(np.float64)))[:, 0] > 0.5
-        near = f[:, 0] / SDF_SCALE < margin_m
-        return np.where(in_hull & near, occ, 0.0).astype(np.float32)
+        keep = in_domain(points, view, f[:, 0] / SDF_SCALE, margin_m)
+        return np.where(keep, occ, 0.0).astype(np.float32)
 
-    lo = np.asarray(body_vertices).min(0) - margin_m
-    hi = np.asarray(body_vertices).max(0) + margin_m
-    centre, half = (lo + hi) / 2, (hi - lo).max() / 2
-    result = extract_surface(field, centre - half, centre + half, resolution=resolution,
+    lo, hi = extraction_box(body_vertices, margin_m)
+    result = extract_surface(field, lo, hi, resolution=resolution,
                              coarse_resolution=resolution // 8, level=level, inside="above",
                              batch_size=batch_size)
     return largest_component(result)
+
+
+def extraction_box(body_vertices: np.ndarray,
+                   margin_m: float = DEFAULT_MARGIN_M) -> tuple[np.ndarray, np.ndarray]:
+    """(3,), (3,) corners of the cube the surface is extracted in: the body's bounding box
+    grown by ``margin_m`` (metres), made a cube about its centre."""
+    lo = np.asarray(body_vertices).min(0) - margin_m
+    hi = np.asarray(body_vertices).max(0) + margin_m
+    centre, half = (lo + hi) / 2, (hi - lo).max() / 2
+    return centre - half, centre + half
+
+
+def in_silhouette(points: np.ndarray, view: View) -> np.ndarray:
+    """(N,) bool: (N, 3) body-frame points that project inside the view's silhouette (the
+    clothed normal map's foreground)."""
+    mask = view.foreground().astype(np.float32)[..., None]
+    return bilinear(mask, view.camera.to_pixels(np.asarray(points, np.float64)))[:, 0] > 0.5
+
+
+def in_domain(points: np.ndarray, view: View, body_distance_m: np.ndarray,
+              margin_m: float = DEFAULT_MARGIN_M) -> np.ndarray:
+    """(N,) bool: where the field is the network's answer, for (N, 3) body-frame points
+    whose signed distances to the body are ``body_distance_m`` (N,) metres: inside the
+    view's silhouette (the visual hull of one view) and less than ``margin_m`` from the
+    body. Everywhere else the person is absent."""
+    return in_silhouette(points, view) & (np.asarray(body_distance_m) < margin_m)
 
 
 def largest_component(result: SurfaceResult) -> SurfaceResult:

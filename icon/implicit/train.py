@@ -2,10 +2,12 @@
 
 Each training row is one occupancy sample of one subject seen in one view: its ICON
 feature (ground-truth body, ground-truth clothed normal maps of that view) and its
-inside/outside label. The loss is the paper's: mean squared error between the predicted
-occupancy and the label. Adam, fixed seeds, progress and validation in the log, a
-loss-curve PNG, resumable checkpoints (written atomically); CPU by default, CUDA when
-present.
+inside/outside label. The samples are the subject's own (near its surface, and uniform in
+its box), plus, with ``domain_samples``, points drawn per view where reconstruction will
+query the function (:func:`domain_points`). The loss is the paper's: mean squared error
+between the predicted occupancy and the label. Adam, fixed seeds, progress and
+validation in the log, a loss-curve PNG, resumable checkpoints (written atomically); CPU
+by default, CUDA when present.
 """
 
 from __future__ import annotations
@@ -19,8 +21,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from icon.geometry.query import MeshQuery
 from icon.implicit.features import BodyFeatures, View, feature_names
 from icon.implicit.model import WIDTHS, ImplicitMLP
+from icon.implicit.reconstruct import DEFAULT_MARGIN_M, extraction_box, in_silhouette
 from icon.io import write_json
 from icon.training import (
     adam_exponential,
@@ -34,7 +38,7 @@ log = logging.getLogger(__name__)
 
 #: the checkpoint shipped with the package (see icon/implicit/weights/README.md)
 PACKAGED_CHECKPOINT = Path(__file__).with_name("weights") / "implicit.pt"
-#: the paper's "w/o F_n^b" ablation, same recipe (config/implicit_nobodynormal_v3.yaml)
+#: the paper's "w/o F_n^b" ablation, same recipe (config/implicit_nobodynormal_v4.yaml)
 PACKAGED_NOBODYNORMAL = Path(__file__).with_name("weights") / "implicit_nobodynormal.pt"
 #: ICON's function on the paper's 7-d feature alone (config/implicit_v1.yaml)
 PACKAGED_7D = Path(__file__).with_name("weights") / "implicit_7d.pt"
@@ -53,6 +57,7 @@ class TrainSettings:
     robust_fraction: float = 0.0  # views with perturbed bodies + predicted normals
     view_stride: int = 1  # use every view_stride-th view of each subject (8 views, 2 -> 4)
     silhouette: bool = True  # the two silhouette channels (False: ICON's 7-d feature alone)
+    domain_samples: int = 4096  # extra points per view where reconstruction queries (0: none)
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -61,7 +66,8 @@ class TrainSettings:
 def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
                    max_views: int | None = None, robust_fraction: float = 0.0,
                    normals=None, seed: int = 0, view_stride: int = 1,
-                   silhouette: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                   silhouette: bool = False,
+                   domain_samples: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """(M, 7) float32 features ((M, 9) with ``silhouette``) and (M,) float32 labels of
     every sample in the shards.
 
@@ -73,6 +79,13 @@ def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
     meets at inference. Labels always come from the ground-truth clothed mesh.
     ``view_stride`` keeps every k-th view of a subject (views are evenly spaced yaws from a
     per-subject offset, so views 0, 2, 4, 6 of an 8-view shard are the 4-view shard's yaws).
+
+    ``domain_samples`` adds that many points per view drawn uniformly from the region where
+    :func:`icon.implicit.reconstruct.reconstruct` asks the function (the view's silhouette
+    and the margin around the body, :func:`domain_points`), labelled by the ground-truth
+    clothed mesh: the subject's own samples crowd its surface, while extraction queries the
+    whole band along every ray of the silhouette, where unseen feature combinations (rows
+    at a hem, a hand's edge) otherwise leave thin false sheets.
     """
     from icon.body import BodyParams, load_body_model
     from icon.body.perturb import perturb_params
@@ -101,6 +114,8 @@ def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
             sub = shard.subject(s)
             extractor = BodyFeatures(verts, faces)
             cp = extractor.query.closest(sub["occ_points"], sign=True)
+            gt = MeshQuery(sub["mesh_vertices"].astype(np.float64), sub["mesh_faces"]) \
+                if domain_samples else None
             robust = None
             for i in samples[::view_stride][:max_views]:
                 sample = shard.sample(i)
@@ -115,20 +130,47 @@ def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
                     ex, ex_cp = robust
                     view = predicted_view(normals, sample["rgb"], sample["mask"], ex.vertices,
                                           faces, camera)
-                    feats.append(ex.from_closest(sub["occ_points"], ex_cp, view,
-                                                 use_body_normal=use_body_normal,
-                                                 silhouette=silhouette))
                 else:
+                    ex, ex_cp = extractor, cp
                     view = View.from_encoded(camera, sample["normal_front"],
                                              sample["normal_back"])
-                    feats.append(extractor.from_closest(sub["occ_points"], cp, view,
-                                                        use_body_normal=use_body_normal,
-                                                        silhouette=silhouette))
+                feats.append(ex.from_closest(sub["occ_points"], ex_cp, view,
+                                             use_body_normal=use_body_normal,
+                                             silhouette=silhouette))
                 labels.append(sub["occ_inside"].astype(np.float32))
+                if domain_samples:
+                    points, dom_cp = domain_points(ex, view, domain_samples, rng)
+                    feats.append(ex.from_closest(points, dom_cp, view,
+                                                 use_body_normal=use_body_normal,
+                                                 silhouette=silhouette))
+                    labels.append(gt.occupancy(points).astype(np.float32))
         shard.close()
     if not feats:
         raise ValueError(f"no samples in {list(map(str, shard_paths))}")
     return np.concatenate(feats), np.concatenate(labels)
+
+
+def domain_points(features: BodyFeatures, view: View, n: int, rng: np.random.Generator, *,
+                  margin_m: float = DEFAULT_MARGIN_M, max_rounds: int = 20):
+    """(n, 3) float32 points uniform in the region where reconstruction evaluates the
+    function for this body and view (the extraction cube of
+    :func:`~icon.implicit.reconstruct.extraction_box`, restricted as
+    :func:`~icon.implicit.reconstruct.in_domain` restricts it: in the silhouette, within
+    ``margin_m`` of the body), and their closest body points.
+    Rejection sampling in rounds of ``4 n`` candidates (fewer than ``n`` points only if
+    the region is nearly empty after ``max_rounds``)."""
+    lo, hi = extraction_box(features.vertices, margin_m)
+    kept, total = [], 0
+    for _ in range(max_rounds):
+        cand = rng.uniform(lo, hi, size=(4 * n, 3)).astype(np.float32)
+        cand = cand[in_silhouette(cand, view)]
+        near = features.query.closest(cand, sign=False).distance < margin_m
+        kept.append(cand[near])
+        total += int(near.sum())
+        if total >= n:
+            break
+    points = np.concatenate(kept)[:n]
+    return points, features.query.closest(points, sign=True)
 
 
 def predicted_view(normals, rgb: np.ndarray, mask: np.ndarray, body_vertices: np.ndarray,
@@ -167,10 +209,12 @@ def train_implicit(train_shards, val_shards, out_dir: str | Path,
     t0 = time.perf_counter()
     x, y = shard_features(train_shards, use_body_normal=s.use_body_normal,
                           robust_fraction=s.robust_fraction, seed=s.seed,
-                          view_stride=s.view_stride, silhouette=s.silhouette)
+                          view_stride=s.view_stride, silhouette=s.silhouette,
+                          domain_samples=s.domain_samples)
     xv, yv = shard_features(val_shards, use_body_normal=s.use_body_normal,
                             robust_fraction=s.robust_fraction, seed=s.seed + 1,
-                            view_stride=s.view_stride, silhouette=s.silhouette)
+                            view_stride=s.view_stride, silhouette=s.silhouette,
+                            domain_samples=s.domain_samples)
     log.info("features: %d train rows, %d val rows (%.1f s)", len(x), len(xv),
              time.perf_counter() - t0)
     x, y = torch.from_numpy(x).to(device), torch.from_numpy(y).to(device)

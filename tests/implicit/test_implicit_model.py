@@ -31,6 +31,8 @@ def test_training_resumes_and_loads(body, tmp_path):
     ckpt = train_implicit([shard], [val], out, settings)
     history = torch.load(ckpt, weights_only=False)["history"]
     assert [h["step"] for h in history] == [50, 100, 150]
+    # one subject, 2 views: its 2,000 own samples and 4,096 domain points per view
+    assert torch.load(ckpt, weights_only=False)["train_rows"] == 2 * (2000 + 4096)
     assert history[-1]["val_mse"] < history[0]["val_mse"]  # it learns
     assert history[-1]["val_iou"] > 0.3
     assert (out / "loss.png").is_file()

@@ -83,3 +83,24 @@ def test_points_outside_the_mask_or_far_from_the_body_are_outside(body):
                       margin_m=0.05)
     knee_z = v[:, 2].min() + 0.45
     assert res.vertices[:, 2].min() > knee_z - 0.1
+
+
+def test_domain_points_are_where_reconstruction_asks(body):
+    """Training's extra samples cover the region the field is queried in, and only it."""
+    import numpy as np
+
+    from icon.implicit.features import BodyFeatures
+    from icon.implicit.reconstruct import extraction_box, in_domain
+    from icon.implicit.train import domain_points
+
+    v, f, view = _grown_body_view(body)
+    features = BodyFeatures(v, f)
+    points, cp = domain_points(features, view, 3000, np.random.default_rng(0), margin_m=0.05)
+    assert points.shape == (3000, 3) and points.dtype == np.float32
+    assert in_domain(points, view, cp.signed_distance, 0.05).all()
+    np.testing.assert_allclose(cp.points, features.query.closest(points).points, atol=1e-6)
+    lo, hi = extraction_box(v, 0.05)
+    assert (points >= lo).all() and (points <= hi).all()
+    # uniform over the band: inside the body, near it and out at the margin alike
+    d = cp.signed_distance
+    assert (d < 0).mean() > 0.2 and (d > 0.03).mean() > 0.1

@@ -555,6 +555,15 @@ properties:
           icon/implicit/features.py), as the packaged function does; false trains on the
           paper's 7-d feature alone. The reconstruction reads them when the checkpoint
           was trained with them.
+      domain_samples:
+        type: integer
+        minimum: 0
+        default: 4096
+        description: >
+          Extra training points per view, drawn uniformly where reconstruction queries
+          the function (inside the view's silhouette, within the default 15 cm margin of
+          the body) and labelled by the ground-truth mesh, as the packaged function was
+          trained (0: the subjects' own occupancy samples only).
 
   train_normals:
     description: >

@@ -1,6 +1,7 @@
 # The data and training settings that produced icon/implicit/weights/implicit.pt (ICON's
-# 7-d feature plus the two silhouette channels; see icon/implicit/weights/README.md):
-#   snakemake synth train_implicit --configfile config/config.yaml config/implicit_v3.yaml
+# 7-d feature plus the two silhouette channels, and training points drawn where
+# reconstruction queries the function; see icon/implicit/weights/README.md):
+#   snakemake synth train_implicit --configfile config/config.yaml config/implicit_v4.yaml
 # The synth section is the normals dataset's (config/normals_v1.yaml): 120 training
 # subjects x 8 views.
 synth:
@@ -17,3 +18,4 @@ train_implicit:
   seed: 0
   use_body_normal: true
   silhouette: true
+  domain_samples: 4096
