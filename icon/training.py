@@ -67,6 +67,14 @@ def resume_key(settings: dict) -> dict:
     return {k: v for k, v in settings.items() if k not in RESUMABLE_CHANGES}
 
 
+def check_resumable(path: str | Path, saved: dict, settings: dict) -> None:
+    """Refuse (ValueError naming ``path``) to resume a checkpoint whose ``saved`` settings
+    differ from the run's ``settings`` in anything but :data:`RESUMABLE_CHANGES`."""
+    if resume_key(saved) != resume_key(settings):
+        raise ValueError(f"{path}: written with other settings ({saved}) than this run's "
+                         f"({settings}); delete it to start afresh")
+
+
 def resume_checkpoint(path: str | Path, model, opt, sched, device: str,
                       settings: dict | None = None) -> tuple[int, list[dict]] | None:
     """Load a checkpoint with ``model``, ``optimizer``, ``scheduler``, ``step`` and
@@ -80,9 +88,8 @@ def resume_checkpoint(path: str | Path, model, opt, sched, device: str,
     if not path.exists():
         return None
     ckpt = torch.load(path, map_location=device, weights_only=False)
-    if settings is not None and resume_key(ckpt.get("settings", {})) != resume_key(settings):
-        raise ValueError(f"{path}: written with other settings ({ckpt.get('settings')})"
-                         f" than this run's ({settings}); delete it to start afresh")
+    if settings is not None:
+        check_resumable(path, ckpt.get("settings", {}), settings)
     model.load_state_dict(ckpt["model"])
     opt.load_state_dict(ckpt["optimizer"])
     sched.load_state_dict(ckpt["scheduler"])

@@ -83,11 +83,15 @@ class View:
     camera: OrthoCamera
     normal_front: np.ndarray
     normal_back: np.ndarray
+    _foreground: np.ndarray | None = dataclasses.field(default=None, init=False, repr=False)
     _mask_distance: np.ndarray | None = dataclasses.field(default=None, init=False, repr=False)
 
     def foreground(self) -> np.ndarray:
-        """(H, W) bool: the person's pixels (where the front normal map is not background)."""
-        return np.abs(self.normal_front).sum(-1) > 0
+        """(H, W) bool: the person's pixels (where the front normal map is not background;
+        cached)."""
+        if self._foreground is None:
+            self._foreground = np.abs(self.normal_front).sum(-1) > 0
+        return self._foreground
 
     def mask_distance(self) -> np.ndarray:
         """(H, W) signed pixel distance to the clothed silhouette's boundary (cached)."""

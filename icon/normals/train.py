@@ -41,7 +41,13 @@ from icon.normals.losses import (
     masked_l1,
 )
 from icon.normals.model import WIDTHS, NormalNet, NormalPair
-from icon.training import autocast, curve_png, pick_device, resume_key, save_checkpoint
+from icon.training import (
+    autocast,
+    check_resumable,
+    curve_png,
+    pick_device,
+    save_checkpoint,
+)
 
 log = logging.getLogger(__name__)
 
@@ -204,9 +210,7 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
     ckpt_path, start, history = out_dir / "checkpoint.pt", 0, []
     if ckpt_path.exists():
         ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
-        if resume_key(ckpt.get("settings", {})) != resume_key(s.as_dict()):
-            raise ValueError(f"{ckpt_path}: written with other settings "
-                             f"({ckpt.get('settings')}); delete it to start afresh")
+        check_resumable(ckpt_path, ckpt.get("settings", {}), s.as_dict())
         for k in nets:
             nets[k].load_state_dict(ckpt["models"][k])
             opts[k].load_state_dict(ckpt["optimizers"][k])
