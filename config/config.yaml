@@ -85,6 +85,8 @@ synth:
   views: 12          # yaw angles per subject
   size: 512          # pixels
   resolution: 256    # ground-truth mesh grid
+  cloth: drape       # or offset (generator version 1: layers at a fixed offset)
+  look: photo        # or plain (one light, Lambert)
 
 # Training the implicit function (`snakemake train_implicit`) on synth train/val.
 train_implicit:

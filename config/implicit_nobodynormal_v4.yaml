@@ -12,6 +12,8 @@ synth:
   views: 8
   size: 512
   resolution: 256
+  cloth: offset      # generator version 1 data
+  look: plain
 train_implicit:
   steps: 8000
   batch_size: 8192

@@ -9,6 +9,8 @@ synth:
   views: 4
   size: 512
   resolution: 256
+  cloth: offset      # generator version 1 data
+  look: plain
 train_implicit:
   steps: 6000
   batch_size: 8192

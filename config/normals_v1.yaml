@@ -8,6 +8,8 @@ synth:
   views: 8
   size: 512
   resolution: 256
+  cloth: offset      # generator version 1 data
+  look: plain
 train_normals:
   steps: 1500
   batch_size: 8

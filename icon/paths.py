@@ -4,7 +4,7 @@ One environment variable decides it: ``ICON_CACHE_DIR`` (default ``~/.cache/icon
 The body-model cache lives in ``$ICON_CACHE_DIR/anny`` and warp's kernel cache in
 ``$ICON_CACHE_DIR/warp``. The Makefile points ``ICON_CACHE_DIR`` at ``.cache/`` inside
 the checkout and builds the anny cache once during set-up, so that parallel jobs only
-ever read it.
+ever read it. ``ICON_SHARED_DIR`` names the shared data folder (:func:`shared_dir`).
 """
 
 from __future__ import annotations
@@ -29,3 +29,19 @@ def anny_cache_dir() -> Path:
 def warp_cache_dir() -> Path:
     """Folder holding warp's compiled CPU kernels."""
     return cache_dir() / "warp"
+
+
+#: environment variable naming the shared data folder (real photos, scans: measuring only)
+ENV_SHARED_DIR = "ICON_SHARED_DIR"
+
+
+def shared_dir() -> Path:
+    """The shared data folder: ``$ICON_SHARED_DIR``, default ``<repository>/../shared``.
+
+    It holds data the project may measure on but never commits or trains on (see
+    ``icon.bench.real``); it may be absent.
+    """
+    value = os.environ.get(ENV_SHARED_DIR)
+    if value:
+        return Path(value).expanduser().resolve()
+    return Path(__file__).resolve().parents[2] / "shared"

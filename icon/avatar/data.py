@@ -317,7 +317,7 @@ def render_frame(poser: SubjectPoser, frame: AvatarFrame,
     subject = Subject(index=index, params=frame.params, body_vertices=body_vertices,
                       mesh_vertices=frame.vertices, mesh_faces=frame.faces,
                       mesh_colors=colours, meta={})
-    view = SynthSettings(size=frame.camera.image_size, views=1)
+    view = SynthSettings(size=frame.camera.image_size, views=1, cloth="offset", look="plain")
     (images, meta), = render_views(subject, poser.body.faces.numpy(), view,
                                    _camera_rng(settings, split, index))
     camera = OrthoCamera.from_dict(meta["camera"])

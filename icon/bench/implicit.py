@@ -21,6 +21,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from icon.bench import data_settings
+from icon.bench import synthetic_data_arguments as add_arguments  # noqa: F401  (the CLI's)
+
 
 def wears_flared(garments: list[dict]) -> bool:
     """Whether an outfit (a subject's ``meta["garments"]``) has a skirt-like volume
@@ -32,16 +35,18 @@ def _mean(values) -> float | None:
     return round(float(np.mean(values)), 3) if len(values) else None
 
 
-def run(subjects: int = 5, seed: int = 0) -> dict:
+def run(subjects: int = 5, seed: int = 0, cloth: str | None = None,
+        look: str | None = None) -> dict:
     from icon.body import load_body_model
     from icon.implicit.features import View
     from icon.implicit.reconstruct import reconstruct
     from icon.implicit.train import load_implicit
     from icon.metrics.surface import surface_metrics
-    from icon.synth.generate import subject_views
+    from icon.synth.generate import SynthSettings, subject_views
 
     body = load_body_model("anny")
     faces = body.faces.numpy()
+    settings = SynthSettings(views=1, **data_settings(cloth, look))
     from icon.implicit.train import predicted_view
     from icon.normals.predict import load_normals
 
@@ -53,7 +58,7 @@ def run(subjects: int = 5, seed: int = 0) -> dict:
     for split in ("test-fp", "test-nfp"):
         split_rows = []
         for index in range(subjects):
-            synthetic, = subject_views(body, split, index, seed)
+            synthetic, = subject_views(body, split, index, seed, settings)
             subject, images = synthetic.subject, synthetic.images
             with torch.no_grad():
                 verts = body(subject.params).vertices[0].numpy()

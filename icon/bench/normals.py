@@ -23,8 +23,12 @@ import time
 import numpy as np
 import torch
 
+from icon.bench import data_settings
+from icon.bench import synthetic_data_arguments as add_arguments  # noqa: F401  (the CLI's)
 
-def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15) -> dict:
+
+def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
+        cloth: str | None = None, look: str | None = None) -> dict:
     from icon.body import BodyParams, load_body_model
     from icon.body.perturb import perturb_params
     from icon.normals.data import decode_maps
@@ -38,7 +42,7 @@ def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15) -> 
     body = load_body_model("anny")
     faces = body.faces.numpy()
     nets = {"prior": load_normals(variant="prior"), "noprior": load_normals(variant="noprior")}
-    settings = SynthSettings(views=views)
+    settings = SynthSettings(views=views, **data_settings(cloth, look))
     rng = np.random.default_rng(seed)
     errs: dict[str, list[float]] = {}
     per_split: dict[str, dict[str, list[float]]] = {}

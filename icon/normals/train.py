@@ -73,6 +73,7 @@ class TrainSettings:
     l1_control_steps: int = 0
     precision: str = "auto"
     max_train_samples: int | None = None
+    init_from: str | None = None  # folder of exported weights to start from (fine-tuning)
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -208,6 +209,10 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
     nets = {k: v.to(device) for k, v in _variants(s).items()}
     opts = {k: torch.optim.Adam(v.parameters(), lr=s.lr) for k, v in nets.items()}
     ckpt_path, start, history = out_dir / "checkpoint.pt", 0, []
+    if s.init_from and not ckpt_path.exists():  # the L1 control starts from scratch
+        for name, file in (("prior", "normals.pt"), ("noprior", "normals_noprior.pt")):
+            if name in nets:
+                init_weights(nets[name], Path(s.init_from) / file)
     if ckpt_path.exists():
         ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
         check_resumable(ckpt_path, ckpt.get("settings", {}), s.as_dict())
@@ -269,6 +274,24 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
                        s, len(train), history)
     write_json(out_dir / "history.json", history)
     return history[-1] if history else {}
+
+
+def init_weights(net: torch.nn.Module, path: Path) -> None:
+    """Load an export (:func:`export_weights`) into ``net`` to fine-tune it.
+
+    Raises:
+        FileNotFoundError: no such export; ValueError: it is another kind of network.
+    """
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no exported network to start from (init_from)")
+    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    if ckpt.get("kind") != type(net).__name__ or bool(ckpt.get("use_body")) != net.use_body \
+            or tuple(ckpt.get("widths", ())) != WIDTHS:
+        raise ValueError(f"{path}: a {ckpt.get('kind')} (use_body {ckpt.get('use_body')}, widths "
+                         f"{ckpt.get('widths')}) cannot start a {type(net).__name__} (use_body "
+                         f"{net.use_body}, widths {list(WIDTHS)})")
+    net.load_state_dict(ckpt["model"])
+    log.info("started from %s", path)
 
 
 def export_weights(net: torch.nn.Module, path: Path, settings: TrainSettings, samples: int,

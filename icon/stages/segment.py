@@ -31,12 +31,15 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from icon.io import atomic_directory, read_image, write_image, write_json
 from icon.stages.frames import FRAME_EXT, read_frames_index
+
+if TYPE_CHECKING:
+    from icon.render.camera import OrthoCamera
 
 log = logging.getLogger(__name__)
 
@@ -155,6 +158,30 @@ def crop_to_frame(points_px: Any, crop: Crop | Mapping[str, Any], size: int) -> 
     c = Crop.from_any(crop)
     origin = np.array([c.x0, c.y0], dtype=np.float64)
     return _as_points(points_px) / c.scale(size) + origin
+
+
+def crop_camera(camera: OrthoCamera, crop: Crop | Mapping[str, Any], size: int) -> OrthoCamera:
+    """The camera of a crop: ``camera`` (body frame -> NDC of the source frame, a square
+    frame of ``camera.image_size`` pixels) followed by the crop, as a camera to the NDC of
+    the ``size`` crop. Pixels map as :func:`frame_to_crop`; NDC depth is scaled like x
+    and y (the camera stays isotropic, weak-perspective).
+
+    Args:
+        camera: the source frame's camera (square frames only: one ``image_size``).
+        crop: the crop in source-frame pixels.
+        size: side of the resampled crop, pixels.
+    """
+    from icon.render.camera import OrthoCamera  # here: it imports torch, the stage does not
+
+    c = Crop.from_any(crop)
+    w = float(camera.image_size)
+    k = w / c.side  # crop NDC per source NDC
+    # x_c = 2 (u - x0) / side - 1 with u = (x + 1) w / 2; y_c = 1 - 2 (v - y0) / side
+    offset = np.array([(w - 2.0 * c.x0) / c.side - 1.0, 1.0 - (w - 2.0 * c.y0) / c.side, 0.0])
+    return OrthoCamera(rotation=np.array(camera.rotation, dtype=np.float64),
+                       scale=float(camera.scale) * k,
+                       translation=k * np.asarray(camera.translation, dtype=np.float64) + offset,
+                       image_size=int(size))
 
 
 def crop_image(image: np.ndarray, crop: Crop | Mapping[str, Any], size: int) -> np.ndarray:
@@ -279,8 +306,8 @@ def segment_frames(
                 rgb = read_image(path)
             except (FileNotFoundError, ValueError) as exc:
                 raise SegmentError(f"{path}: {exc}; rerun the frames stage") from exc
-            record, rgba = _segment_one(pose, rgb, size=size, margin=margin,
-                                        threshold=threshold, min_area=min_area)
+            record, rgba = segment_image(pose, rgb, size=size, margin=margin,
+                                         threshold=threshold, min_area=min_area)
             record = {"frame": entry["frame"], **record}
             if rgba is not None:
                 write_image(tmp / f"{entry['frame']}.png", rgba)
@@ -310,9 +337,22 @@ def segment_frames(
     return index
 
 
-def _segment_one(pose: Any, rgb: np.ndarray, *, size: int, margin: float, threshold: float,
-                 min_area: float) -> tuple[dict[str, Any], np.ndarray | None]:
-    """Segment one RGB uint8 (H, W, 3) frame; return its index record and RGBA crop."""
+def segment_image(pose: Any, rgb: np.ndarray, *, size: int = 512, margin: float = 0.1,
+                  threshold: float = 0.5, min_area: float = 0.005
+                  ) -> tuple[dict[str, Any], np.ndarray | None]:
+    """Segment one frame as the stage does (:func:`segment_frames`, one frame).
+
+    Args:
+        pose: a MediaPipe Pose with segmentation on (``static_image_mode``, complexity
+            :data:`POSE_MODEL_COMPLEXITY`, ``enable_segmentation=True``).
+        rgb: (H, W, 3) uint8 frame.
+        size, margin, threshold, min_area: as :func:`segment_frames` (its defaults).
+
+    Returns:
+        ``(record, rgba)``: the frame's ``index.json`` record without ``frame`` (``kept``,
+        ``reason``, ``bbox``, ``crop``, ``scale``, ``mask_area``, ``landmarks``) and the
+        (size, size, 4) uint8 RGBA crop, or None when the frame is skipped.
+    """
     height, width = rgb.shape[:2]
     skipped: dict[str, Any] = {"kept": False, "reason": REASON_NO_PERSON, "bbox": None,
                                "crop": None, "scale": None, "mask_area": None,

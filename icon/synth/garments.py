@@ -30,13 +30,22 @@ import math
 
 import numpy as np
 
-from icon.geometry.mesh import smooth_vertex_values, vertex_adjacency
+from icon.geometry.mesh import smooth_vertex_values, vertex_adjacency, vertex_normals_np
 from icon.geometry.query import MeshQuery
+from icon.synth.drape import (
+    compression_folds,
+    drape_thickness,
+    fold_profile,
+    hull_gap,
+    principal_compression,
+)
 
 TOPS = ("tank", "tee", "long_sleeve", "shirt")
 BOTTOMS = ("trousers_tight", "trousers_loose", "shorts", "skirt")
 OUTERWEAR = ("coat", "jacket")
 GARMENT_TYPES: tuple[str, ...] = TOPS + BOTTOMS + ("dress",) + OUTERWEAR + ("shoes",)
+#: pieces only :func:`drape_outfit` adds
+ACCESSORIES: tuple[str, ...] = ("tie", "scarf", "hood")
 PATTERNS = ("solid", "stripes", "checks", "prints", "noise")
 HAIR_STYLES = ("short_cap", "medium", "long")
 
@@ -65,6 +74,18 @@ HAIRLINE_DROP_M = (0.075, 0.085, 0.105, 0.15, 0.17)
 LONG_HAIR_HALF_WIDTH_M = 0.15
 #: samples along each leg chain for the skirt volume
 LEG_SAMPLES = 24
+#: structures: extra thickness of a lapel, a pocket, a belt, a cuff; a collar's stand-off
+#: from the neck (metres)
+LAPEL_M, POCKET_M, BELT_M, CUFF_M, COLLAR_STANDOFF_M = 0.004, 0.003, 0.005, 0.003, 0.008
+#: fabric never stands further than this from the body it bridges or hangs from (metres)
+MAX_GAP_M = 0.08
+#: the hull gap tapers to 0 over this torso height below the neck
+NECKLINE_TAPER = 0.15
+#: mesh-smoothing iterations of structures (sharper than a hem: about 1-1.5 cm of taper)
+STRUCTURE_SMOOTHING = 2
+#: hanging flutes of a skirt-like volume: amplitude per metre below the hip (metres / m)
+#: and count around the body
+FLUTE_GAIN, FLUTE_COUNT = 0.06, (7, 13)
 
 _PALETTE = np.array([
     (0.10, 0.12, 0.16), (0.85, 0.85, 0.82), (0.55, 0.08, 0.10), (0.12, 0.25, 0.50),
@@ -138,6 +159,25 @@ class Garment:
         pattern: colours.
         rank: layering order (outer is larger).
         seed: wrinkle seed.
+
+    Cloth behaviour and structure (:func:`drape_outfit`; all off by default, which is the
+    offset layer of the first generator):
+        tension: the fraction of the depth of the body's concavities the fabric bridges
+            (1: it follows the convex hull of every cross-section; :func:`hull_gap`).
+        hang_slope: fabric falls from a wide part no more steeply than this (rise over
+            run, 0: plumb; negative: it does not hang).
+        stretch_slope: the same upwards: fabric stretched from below bridges a crease
+            across the body (negative: it does not).
+        span_m: how far the fabric bridges the body's concavities (:mod:`icon.synth.drape`).
+        sag_m: how much it hangs under gravity.
+        fold_wavelength_m: wavelength of its compression folds (0: none).
+        open_m: half-width at the neck of an open front (jackets, coats, shirts; 0: closed).
+        button_h: torso height where an open front closes (below -0.5: open to the hem).
+        lapel_m: width of the fold-over band along an open front.
+        collar_m: height of a collar standing around the neck.
+        pockets: patch pockets (0, 1: chest or back, 2: a pair at the hips).
+        belt_m: width of a belt at the waistband (bottoms).
+        cuff_m: width of a thicker band at the end of a sleeve or trouser leg.
     """
 
     kind: str
@@ -151,6 +191,19 @@ class Garment:
     pattern: Pattern
     rank: int
     seed: int
+    tension: float = 0.0
+    hang_slope: float = -1.0
+    stretch_slope: float = -1.0
+    span_m: float = 0.0
+    sag_m: float = 0.0
+    fold_wavelength_m: float = 0.0
+    open_m: float = 0.0
+    button_h: float = 0.0
+    lapel_m: float = 0.0
+    collar_m: float = 0.0
+    pockets: int = 0
+    belt_m: float = 0.0
+    cuff_m: float = 0.0
 
     @property
     def has_volume(self) -> bool:
@@ -238,6 +291,84 @@ def sample_outfit(rng: np.random.Generator) -> list[Garment]:
     return garments
 
 
+def drape_outfit(garments: list[Garment], rng: np.random.Generator) -> list[Garment]:
+    """The same outfit made of cloth rather than offset layers (a new list; the input is
+    left as it is).
+
+    Every garment but shoes gets a tension span, a gravity sag and compression folds in
+    proportion to its ease (:mod:`icon.synth.drape`); and the structure real clothes have:
+    collars and open fronts with lapels (shirts, jackets, coats), patch pockets, belts,
+    cuffs; a top is sometimes tucked into the bottom; and accessories are added
+    sometimes: a tie over a shirt, a scarf, a hood on a long-sleeved top.
+    Draws only from ``rng``, so the outfit :func:`sample_outfit` drew is unchanged.
+    """
+    u = rng.uniform
+    out = [dataclasses.replace(g) for g in garments]
+    kinds = [g.kind for g in out]
+    for g in out:
+        if g.kind == "shoes":
+            continue
+        ease = g.loose_m + g.thickness_m
+        tight = g.kind in ("trousers_tight", "tank")
+        g.tension = float(u(0.4, 0.8) if tight else u(0.75, 1.0))
+        if not tight and g.kind not in ACCESSORIES:
+            g.hang_slope = float(u(0.05, 1.0) / (1.0 + 40.0 * g.loose_m))
+            g.stretch_slope = float(u(0.3, 1.2))
+        g.span_m = float(u(0.02, 0.045) if tight else u(0.05, 0.09) + 1.5 * ease)
+        g.sag_m = float(u(0.0, 1.0) * (0.004 + 1.2 * g.loose_m))
+        g.fold_wavelength_m = float(u(0.03, 0.07))
+        if g.kind == "shirt":
+            g.collar_m = float(u(0.025, 0.045))
+            if rng.random() < 0.5:
+                g.open_m, g.button_h = float(u(0.025, 0.06)), float(u(0.7, 0.85))
+            g.pockets = int(rng.random() < 0.4)
+            g.cuff_m = float(u(0.03, 0.06)) if g.sleeve > 0.8 else 0.0
+        elif g.kind in OUTERWEAR:
+            g.collar_m = float(u(0.03, 0.07)) if rng.random() < 0.8 else 0.0
+            if rng.random() < 0.7:
+                g.open_m = float(u(0.06, 0.12))
+                g.button_h = float(u(0.2, 0.5)) if rng.random() < 0.6 else -1.0
+                g.lapel_m = float(u(0.04, 0.08)) if g.collar_m > 0 else 0.0
+            g.pockets = 2 if rng.random() < 0.7 else 0
+            g.cuff_m = float(u(0.0, 0.06))
+        elif g.kind in ("trousers_tight", "trousers_loose", "shorts", "skirt"):
+            g.belt_m = float(u(0.025, 0.045)) if rng.random() < 0.35 else 0.0
+            g.pockets = 1 if rng.random() < 0.5 else 0
+            g.cuff_m = float(u(0.02, 0.05)) if rng.random() < 0.3 else 0.0
+        elif g.kind == "long_sleeve":
+            g.cuff_m = float(u(0.03, 0.06)) if rng.random() < 0.5 else 0.0
+
+    def add(kind, **kw):
+        out.append(Garment(kind=kind, pattern=_random_pattern(rng), rank=0,
+                           seed=int(rng.integers(2**31)), **kw))
+
+    top = next((g for g in out if g.kind in TOPS), None)
+    bottom = next((g for g in out if g.kind in BOTTOMS), None)
+    if top is not None and bottom is not None and rng.random() < 0.3:  # tucked in
+        top.hem = min(top.hem, bottom.rise - 0.12)
+        out.remove(bottom)
+        out.insert(out.index(top) + 1, bottom)
+    if top is not None and top.kind == "long_sleeve" and "coat" not in kinds and \
+            rng.random() < 0.3:
+        add("hood", thickness_m=float(u(0.015, 0.03)), loose_m=0.0, wrinkle_m=0.004,
+            sleeve=0.0, hem=0.0, rise=0.0, flare_m=0.0, span_m=0.06, sag_m=0.01,
+            fold_wavelength_m=float(u(0.03, 0.05)))
+    if top is not None and top.kind == "shirt" and rng.random() < 0.35:
+        add("tie", thickness_m=top.thickness_m + float(u(0.004, 0.007)), loose_m=0.0,
+            wrinkle_m=0.0005, sleeve=0.0, hem=float(u(0.25, 0.4)), rise=0.0, flare_m=0.0,
+            open_m=float(u(0.035, 0.05)))
+        out.insert(out.index(top) + 1, out.pop())  # under any jacket
+    if rng.random() < (0.3 if any(k in OUTERWEAR for k in kinds) else 0.06):
+        add("scarf", thickness_m=float(u(0.02, 0.04)), loose_m=0.0, wrinkle_m=0.004,
+            sleeve=0.0, hem=float(u(0.3, 0.8)), rise=0.0, flare_m=0.0, span_m=0.05,
+            sag_m=0.01, fold_wavelength_m=float(u(0.03, 0.06)))
+    shoes = [g for g in out if g.kind == "shoes"]
+    out = [g for g in out if g.kind != "shoes"] + shoes
+    for rank, g in enumerate(out):
+        g.rank = rank
+    return out
+
+
 class _BodyCoordinates:
     """Per-vertex body coordinates of the rest mesh (torso height, arm and leg fractions)."""
 
@@ -263,6 +394,8 @@ class _BodyCoordinates:
                                    parts.index(f"foot_{s}")])
             self.leg[leg] = (hip[2] - rest_vertices[leg, 2]) / (hip[2] - ankle[2])
         self.labels, self.parts = labels, parts
+        self.x = rest_vertices[:, 0] - rest_vertices[self.part_mask("torso"), 0].mean()
+        self.neck = j["neck01"]
 
     def part_mask(self, *names: str) -> np.ndarray:
         return np.isin(self.labels, [self.parts.index(n) for n in names])
@@ -301,7 +434,9 @@ class ClothedBody:
         self._joints = {n: np.asarray(joints)[names.index(n)] for n in names}
         self._rest_joints = {n: np.asarray(rest_joints)[names.index(n)] for n in names}
         self._up = np.asarray(root_rotation)[:, 2]
+        self.front = _rest_normals(self.rest, self.faces)[:, 1] < 0.0  # the body faces -Y
         adjacency = vertex_adjacency(self.faces, len(self.rest))
+        self._adjacency, self._gap_cache = adjacency, {}
         layers = self._layer_tables()
         n = len(self.rest)
         cover = np.stack([c for c, _ in layers], 1) if layers else np.zeros((n, 0))
@@ -309,7 +444,17 @@ class ClothedBody:
         if layers:
             cover = smooth_vertex_values(cover, self.faces, COVERAGE_SMOOTHING, adjacency)
             thick = smooth_vertex_values(thick, self.faces, COVERAGE_SMOOTHING, adjacency)
+            for i, layer in enumerate(self._layers()):
+                if isinstance(layer, Garment):
+                    more, extra = smooth_vertex_values(np.stack(self._structure(layer), 1),
+                                                       self.faces, STRUCTURE_SMOOTHING,
+                                                       adjacency).T
+                    cover[:, i] = np.maximum(cover[:, i], more)
+                    thick[:, i] += extra
         self.cover = _sharpen(cover).astype(np.float32)  # (V, L)
+        if any(isinstance(g, Garment) and (g.span_m > 0 or g.sag_m > 0 or g.fold_wavelength_m > 0)
+               for g in self._layers()):
+            thick = self._drape(thick, adjacency)
         self.thick = thick.astype(np.float32)  # (V, L)
         self._wrinkles = [self._wrinkle_waves(layer) for layer in self._layers()]
         self._volumes = [g for g in self.garments if g.has_volume]
@@ -321,9 +466,69 @@ class ClothedBody:
         grow = float(self.thick.max()) if self.thick.size else 0.0
         grow += max((g.wrinkle_m for g in self.garments), default=0.0)
         for g in self._volumes:
-            grow = max(grow, SKIRT_HIP_RADIUS_M + g.thickness_m + g.flare_m)
+            flutes = FLUTE_GAIN if g.sag_m > 0 or g.fold_wavelength_m > 0 else 0.0
+            reach = SKIRT_HIP_RADIUS_M + g.thickness_m + g.flare_m
+            grow = max(grow, reach + flutes * float(np.ptp(self.vertices[:, 2])))
         lo, hi = self.vertices.min(0), self.vertices.max(0)
         return lo - grow - margin_m, hi + grow + margin_m
+
+    def _drape(self, thick: np.ndarray, adjacency) -> np.ndarray:
+        """Per-layer thickness of the garments as cloth over the posed body (tension,
+        gravity, compression folds: :mod:`icon.synth.drape`); each layer stays outside
+        the layers under it wherever both cover the body."""
+        normals = vertex_normals_np(self.vertices, self.faces)
+        amount, direction = principal_compression(self.rest, self.vertices, self.faces,
+                                                  adjacency=adjacency)
+        thick = thick.copy()
+        envelope = np.full(len(self.rest), -np.inf)
+        for i, layer in enumerate(self._layers()):
+            covered = self.cover[:, i] > 0.05
+            if isinstance(layer, Garment) and layer.kind != "shoes":
+                t = thick[:, i]
+                if layer.tension > 0:
+                    gap = self._hull_gap(layer.hang_slope if layer.hang_slope >= 0 else None,
+                                         layer.stretch_slope if layer.stretch_slope >= 0
+                                         else None)
+                    t = t + layer.tension * np.minimum(gap, MAX_GAP_M)
+                t = drape_thickness(self.vertices, normals, t, covered, adjacency,
+                                    span_m=layer.span_m, sag_m=layer.sag_m)
+                if layer.fold_wavelength_m > 0:
+                    t = t + compression_folds(self.rest, amount, direction,
+                                              wavelength_m=layer.fold_wavelength_m,
+                                              ease_m=layer.loose_m + layer.thickness_m,
+                                              seed=layer.seed)
+                thick[:, i] = np.where(covered, np.maximum(t, envelope + LAYER_STEP_M), t)
+            envelope = np.where(self.cover[:, i] > 0.5, np.maximum(envelope, thick[:, i]),
+                                envelope)
+        return thick
+
+    def _hull_gap(self, slope: float | None, rise: float | None) -> np.ndarray:
+        """(V,) rest-pose depth of every vertex inside the convex hull of its part's cross
+        section (:func:`icon.synth.drape.hull_gap`): the torso cut across the vertical
+        from the neck down, each arm across its axis from the shoulder, each leg from the
+        hip; hanging with ``slope`` and stretched with ``rise`` (None: neither). Smoothed
+        over the mesh."""
+        key = (slope, rise)
+        if key in self._gap_cache:
+            return self._gap_cache[key]
+        c, j = self.coords, self._rest_joints
+        gap = np.zeros(len(self.rest))
+        chains = [(("torso",), j["neck01"], np.array([0.0, 0.0, -1.0]))]
+        for side, s in (("L", "l"), ("R", "r")):
+            chains.append(((f"upper_arm_{s}", f"lower_arm_{s}"), j[f"upperarm01.{side}"],
+                           j[f"wrist.{side}"] - j[f"upperarm01.{side}"]))
+            chains.append(((f"upper_leg_{s}", f"lower_leg_{s}"), j[f"upperleg01.{side}"],
+                           j[f"foot.{side}"] - j[f"upperleg01.{side}"]))
+        for parts, origin, axis in chains:
+            sel = c.part_mask(*parts)
+            gap[sel] = hull_gap(self.rest[sel], origin, axis, slope=slope, rise=rise)
+        # at the neckline fabric lies on the collarbones: the hull of the shoulders' slices
+        # would otherwise hang a bib over the upper chest
+        gap *= np.where(c.part_mask("torso"), np.clip((1.0 - c.torso_h) / NECKLINE_TAPER,
+                                                      0.0, 1.0), 1.0)
+        gap = smooth_vertex_values(gap, self.faces, STRUCTURE_SMOOTHING, self._adjacency)
+        self._gap_cache[key] = gap
+        return gap
 
     # ---- layers ---------------------------------------------------------------------
     def _layers(self) -> list[Garment | Hair]:
@@ -365,9 +570,98 @@ class ClothedBody:
                 thickness = g.thickness_m + 0.02 * ramp
                 out.append((cover.astype(np.float64), thickness + rank * LAYER_STEP_M))
                 continue
+            if g.kind in ACCESSORIES:
+                cover = self._accessory_cover(g)
+            elif g.open_m > 0:
+                cover &= ~self._opening(g)
             thickness = g.thickness_m + g.loose_m * ramp ** 1.5 + rank * LAYER_STEP_M
             out.append((cover.astype(np.float64), thickness))
         return out
+
+    # ---- structure (drape_outfit) ---------------------------------------------------
+    def _front_half_width(self, g: Garment) -> np.ndarray:
+        """(V,) half-width of an open front at each vertex's torso height (metres): a V
+        from ``open_m`` at the neck to 0 at ``button_h``, or a straight opening below it
+        when the front is open to the hem."""
+        h = self.coords.torso_h
+        v = g.open_m * np.clip((h - g.button_h) / max(1.0 - g.button_h, 1e-3), 0.0, 1.0)
+        if g.button_h < -0.5:
+            v = np.maximum(v, 0.3 * g.open_m)
+        return v
+
+    def _opening(self, g: Garment) -> np.ndarray:
+        c = self.coords
+        return c.part_mask("torso") & self.front & (np.abs(c.x) < self._front_half_width(g))
+
+    def _neck_band(self, height_m: float) -> np.ndarray:
+        """Vertices of the neck from its base up to ``height_m`` above it (no chin)."""
+        c = self.coords
+        d = self.rest - c.neck
+        radial = np.hypot(d[:, 0], d[:, 1])
+        return (d[:, 2] > -0.03) & (d[:, 2] < height_m) & (radial < 0.085) & \
+            c.part_mask("torso", "head") & ~((d[:, 1] < -0.03) & (d[:, 2] > 0.02))
+
+    def _accessory_cover(self, g: Garment) -> np.ndarray:
+        c = self.coords
+        torso = c.part_mask("torso")
+        if g.kind == "tie":  # a strip down the front centre, widening to the tip
+            h = c.torso_h
+            width = np.where(h > 0.9, 0.02, g.open_m * (0.5 + 0.5 * (0.9 - h) / 0.6))
+            return (torso & self.front & (h > g.hem) & (h < 1.0) & (np.abs(c.x) < width)) | \
+                (self._neck_band(0.02) & self.front)
+        if g.kind == "scarf":  # wound round the neck, one end hanging in front
+            end = torso & self.front & (c.torso_h > g.hem) & (c.torso_h < 0.95) & \
+                (c.x > 0.02) & (c.x < 0.11)
+            return self._neck_band(0.06) | (torso & (c.torso_h > 0.9)) | end
+        if g.kind == "hood":  # bunched on the upper back and round the back of the neck
+            back = ~self.front
+            return (torso & back & (c.torso_h > 0.72) & (np.abs(c.x) < 0.16)) | \
+                (self._neck_band(0.05) & back)
+        raise ValueError(f"not an accessory: {g.kind!r}")
+
+    def _structure(self, g: Garment) -> tuple[np.ndarray, np.ndarray]:
+        """(V,) extra coverage and (V,) extra thickness (metres) of a garment's lapels,
+        collar, pockets, belt and cuffs, before the sharper smoothing of structures."""
+        c = self.coords
+        n = len(self.rest)
+        extra_cover = np.zeros(n, dtype=bool)
+        extra = np.zeros(n)
+        torso = c.part_mask("torso")
+        h = c.torso_h
+        if g.lapel_m > 0 and g.open_m > 0:
+            w = self._front_half_width(g)
+            band = torso & self.front & (np.abs(c.x) >= w) & (np.abs(c.x) < w + g.lapel_m) & \
+                (h > max(g.button_h, 0.0) + 0.05) & (h < 0.97)
+            extra[band] += LAPEL_M
+        if g.collar_m > 0:
+            collar = self._neck_band(g.collar_m)
+            if g.open_m > 0:
+                collar &= ~(self.front & (np.abs(c.x) < 0.5 * g.open_m + 0.01))
+            extra_cover |= collar
+            extra[collar] += COLLAR_STANDOFF_M
+        if g.pockets:
+            if g.kind in OUTERWEAR:  # a pair at the hips
+                box = torso & self.front & (h > 0.02) & (h < 0.2) & \
+                    (np.abs(c.x) > 0.05) & (np.abs(c.x) < 0.15)
+            elif g.kind in TOPS:  # a chest pocket on the left
+                box = torso & self.front & (h > 0.62) & (h < 0.76) & (c.x > 0.04) & (c.x < 0.13)
+            else:  # back pockets
+                box = torso & ~self.front & (h > g.rise - 0.3) & (h < g.rise - 0.12) & \
+                    (np.abs(c.x) > 0.03) & (np.abs(c.x) < 0.14)
+            extra[box] += POCKET_M
+        if g.belt_m > 0:
+            span = g.belt_m / max(c.neck_z - c.hip_z, 1e-3)
+            extra[torso & (h <= g.rise) & (h > g.rise - span)] += BELT_M
+        if g.cuff_m > 0:
+            if g.kind in BOTTOMS:
+                leg = np.nan_to_num(c.leg, nan=9.0)
+                span = g.cuff_m / 0.85
+                extra[(leg <= g.hem) & (leg > g.hem - span)] += CUFF_M
+            else:
+                arm = np.nan_to_num(c.arm, nan=9.0)
+                span = g.cuff_m / 0.55
+                extra[(arm <= g.sleeve) & (arm > g.sleeve - span)] += CUFF_M
+        return extra_cover.astype(np.float64), extra
 
     def _hair_table(self, hair: Hair) -> tuple[np.ndarray, np.ndarray]:
         """Scalp coverage with a hairline that depends on the azimuth around the head:
@@ -463,6 +757,16 @@ class ClothedBody:
         below = np.clip((hip_h - h) / max(hip_h - hem_h, 1e-3), 0.0, 1.0)
         radius = (SKIRT_HIP_RADIUS_M + g.thickness_m) * (1.0 - above[:, 0]) + \
             g.flare_m * below ** 1.3
+        if g.sag_m > 0 or g.fold_wavelength_m > 0:  # cloth: hanging flutes below the hip
+            e1 = flat(pelvis + np.array([1.0, 0.0, 0.0]))
+            e1 = e1[0] / max(np.linalg.norm(e1[0]), 1e-9)
+            e2 = np.cross(up, e1)
+            m = q - 0.5 * (a + b)
+            theta = np.arctan2(m @ e2, m @ e1)
+            rng = np.random.default_rng(g.seed)
+            count = int(rng.integers(*FLUTE_COUNT))
+            phase = count * theta + rng.uniform(0, 2 * math.pi) + 2.0 * np.sin(3.0 * h)
+            radius = radius + FLUTE_GAIN * np.clip(hip_h - h, 0.0, None) * fold_profile(phase)
         return np.maximum.reduce([dist - radius, h - h_top, hem_h - h])
 
     # ---- the field -----------------------------------------------------------------
@@ -529,6 +833,4 @@ def _smooth_min(a: np.ndarray, b: np.ndarray, k: float) -> np.ndarray:
 
 
 def _rest_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    from icon.geometry.mesh import vertex_normals_np
-
     return vertex_normals_np(vertices, faces)

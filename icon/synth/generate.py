@@ -31,14 +31,24 @@ from icon.render.camera import OrthoCamera, yaw_view
 
 log = logging.getLogger(__name__)
 
-#: bump when the output of the generator changes for the same inputs
-GENERATOR_VERSION = "1"
+#: bump when the output of the generator changes for the same inputs (version 2 added the
+#: ``cloth`` and ``look`` settings; their "offset" / "plain" values give version 1's bytes)
+GENERATOR_VERSION = "2"
+#: how garments are made: offset layers over the body, or cloth (tension, gravity,
+#: folds, structure: :func:`icon.synth.garments.drape_outfit`)
+CLOTH_MODELS = ("offset", "drape")
+#: how views are lit and shaded: one light, Lambert; or closer to a photograph
+#: (:mod:`icon.synth.look`)
+LOOKS = ("plain", "photo")
 #: hair styles of the subject sampler -> the geometry built for them (bald: none; a
 #: ponytail is built as long hair on the back for now)
 HAIR_STYLES_BUILT = {"short_cap": "short_cap", "medium": "medium", "long": "long",
                      "ponytail": "long"}
 #: independent random streams of one subject
 STREAM_OUTFIT, STREAM_VIEWS, STREAM_OCCUPANCY, STREAM_HAIR = 1, 2, 3, 4
+#: the cloth of an outfit and the photographic look of the views draw from their own
+#: streams, so the offset / plain data stay what they were
+STREAM_DRAPE, STREAM_LOOK = 5, 6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,6 +64,14 @@ class SynthSettings:
     sigma_small_m: float = 0.01
     sigma_large_m: float = 0.05
     shadow_prob: float = 0.5
+    cloth: str = "drape"  # one of CLOTH_MODELS
+    look: str = "photo"  # one of LOOKS
+
+    def __post_init__(self):
+        if self.cloth not in CLOTH_MODELS:
+            raise ValueError(f"cloth must be one of {CLOTH_MODELS}, got {self.cloth!r}")
+        if self.look not in LOOKS:
+            raise ValueError(f"look must be one of {LOOKS}, got {self.look!r}")
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -76,13 +94,16 @@ class Subject:
     mesh_faces: np.ndarray  # (Fc, 3)
     mesh_colors: np.ndarray  # (Vc, 3) uint8
     meta: dict
+    mesh_layers: np.ndarray | None = None  # (Vc,) int16 layer of each vertex (-1: skin)
+    layer_names: tuple[str, ...] = ()  # the layers' names (garment kinds, hair_*)
 
 
 def make_subject(body, split: str, index: int, seed: int, settings: SynthSettings) -> Subject:
     """Sample and mesh one clothed subject (see the module docstring)."""
     from icon.body import BodyParams
     from icon.implicit.surface import extract_surface
-    from icon.synth.garments import ClothedBody, Hair, sample_outfit
+    from icon.synth.garments import ClothedBody, Hair, drape_outfit, sample_outfit
+    from icon.synth.look import mesh_layers
     from icon.synth.poses import sample_split_pose
     from icon.synth.subjects import sample_split_subject
 
@@ -101,6 +122,8 @@ def make_subject(body, split: str, index: int, seed: int, settings: SynthSetting
     with torch.no_grad():
         out, rest = body(params), body(rest_params)
     outfit = sample_outfit(split_rng(split, index, seed, STREAM_OUTFIT))
+    if settings.cloth == "drape":
+        outfit = drape_outfit(outfit, split_rng(split, index, seed, STREAM_DRAPE))
     spec = who.hair
     hair = None
     if spec is not None and spec.style in HAIR_STYLES_BUILT:
@@ -116,6 +139,7 @@ def make_subject(body, split: str, index: int, seed: int, settings: SynthSetting
     surface = extract_surface(clothed.field, lo, hi, resolution=settings.resolution, level=0.0,
                               inside="below", coarse_resolution=settings.resolution // 8)
     colors = np.clip(np.rint(clothed.colors(surface.vertices) * 255), 0, 255).astype(np.uint8)
+    layers = mesh_layers(clothed, surface.vertices) if settings.look == "photo" else None
     meta = {
         "index": index, "split": split, "pose_family": pose.family,
         "phenotype": np.asarray(who.phenotype).tolist(),
@@ -132,7 +156,8 @@ def make_subject(body, split: str, index: int, seed: int, settings: SynthSetting
              time.perf_counter() - t0, surface.queries)
     return Subject(index=index, params=params, body_vertices=out.vertices[0].numpy(),
                    mesh_vertices=surface.vertices, mesh_faces=surface.faces,
-                   mesh_colors=colors, meta=meta)
+                   mesh_colors=colors, meta=meta, mesh_layers=layers,
+                   layer_names=tuple(clothed.layer_names()))
 
 
 def _cube(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -159,9 +184,23 @@ def _backdrop(rng: np.random.Generator, size: int) -> np.ndarray:
 
 
 def render_views(subject: Subject, body_faces: np.ndarray, settings: SynthSettings,
-                 rng: np.random.Generator) -> list[tuple[dict, dict]]:
-    """Render every view of a subject: a list of (images, metadata) pairs."""
+                 rng: np.random.Generator,
+                 look_rng: np.random.Generator | None = None) -> list[tuple[dict, dict]]:
+    """Render every view of a subject: a list of (images, metadata) pairs.
+
+    ``rng`` draws the yaws and the plain look's light; ``look_rng`` (required when
+    ``settings.look`` is "photo") the photographic look's materials, lights and backdrops,
+    so that both looks see a subject from the same yaws.
+    """
     from icon.render.raycast import RayCaster, interpolate, shade
+    from icon.synth.look import layer_materials, photo_backdrop, photo_shade
+
+    photo = settings.look == "photo"
+    if photo:
+        if look_rng is None or subject.mesh_layers is None:
+            raise ValueError("the photo look needs look_rng and the subject's mesh_layers")
+        materials = layer_materials(list(subject.layer_names), look_rng)
+        texture_seed = int(look_rng.integers(2**31))
 
     size = settings.size
     clothed = RayCaster(subject.mesh_vertices, subject.mesh_faces, size=size)
@@ -183,9 +222,17 @@ def render_views(subject: Subject, body_faces: np.ndarray, settings: SynthSettin
         shadow = clothed.shadow(front, light, camera, samples=4, spread=0.08) if shadows else None
         albedo = interpolate(front, subject.mesh_faces, albedo_v)
         background = _backdrop(rng, size)
-        rgb = shade(front, albedo, light, ambient=ambient, shadow=shadow)
-        rgb = np.where(front.mask[..., None], rgb,
-                       np.rint(background * 255).astype(np.uint8)).astype(np.uint8)
+        if photo:
+            person = albedo[front.mask].mean(0) if front.mask.any() else np.full(3, 0.5)
+            background = photo_backdrop(look_rng, size, person, _backdrop)
+            lit = photo_shade(clothed, front, camera, albedo, subject.mesh_layers, materials,
+                              texture_seed, look_rng, shadows=bool(look_rng.random() < 0.7))
+            rgb = np.where(front.mask[..., None], lit, background)
+            rgb = np.clip(np.rint(rgb * 255), 0, 255).astype(np.uint8)
+        else:
+            rgb = shade(front, albedo, light, ambient=ambient, shadow=shadow)
+            rgb = np.where(front.mask[..., None], rgb,
+                           np.rint(background * 255).astype(np.uint8)).astype(np.uint8)
         images = {"rgb": rgb, "mask": front.mask.astype(np.uint8) * 255,
                   "normal_front": front.normal_rgb(), "normal_back": back.normal_rgb(),
                   "body_normal_front": body_front.normal_rgb(),
@@ -232,7 +279,8 @@ def subject_views(body, split: str, index: int, seed: int = 0,
     subject = make_subject(body, split, index, seed, settings)
     return [SyntheticView(subject, images, meta, OrthoCamera.from_dict(meta["camera"]))
             for images, meta in render_views(subject, body.faces.numpy(), settings,
-                                             split_rng(split, index, seed, STREAM_VIEWS))]
+                                             split_rng(split, index, seed, STREAM_VIEWS),
+                                             split_rng(split, index, seed, STREAM_LOOK))]
 
 
 def occupancy_samples(subject: Subject, settings: SynthSettings,
@@ -283,7 +331,8 @@ def generate_shard(path: str | Path, *, split: str, shard: int, subjects_per_sha
                                 "mesh_faces": subject.mesh_faces.astype(np.int32),
                                 "mesh_colors": subject.mesh_colors, "occ_points": points,
                                 "occ_inside": inside}, subject.meta)
-        views = render_views(subject, faces, settings, split_rng(split, index, seed, STREAM_VIEWS))
+        views = render_views(subject, faces, settings, split_rng(split, index, seed, STREAM_VIEWS),
+                             split_rng(split, index, seed, STREAM_LOOK))
         for images, meta in views:
             writer.add_sample(images, dict(meta, subject=s, subject_index=index))
         log.info("%s subject %d: %s, %d views, %.1f s", split, index, subject.meta["pose_family"],

@@ -101,3 +101,55 @@ def test_icp_rigid_and_given_init(box_and_ball):
     # starting at the answer, it stays there
     aligned, fit = icp_align(rec, v, f, init=rigid.inverse(), iterations=5)
     assert np.linalg.norm(aligned - v, axis=1).max() < 0.01 * MM
+
+
+def test_through_image_maps_one_camera_frame_onto_another() -> None:
+    from icon.metrics.align import through_image
+    from icon.render.camera import OrthoCamera, yaw_view
+
+    a = OrthoCamera(rotation=yaw_view(0.3), scale=1.2, translation=np.array([0.1, -0.3, 0.05]))
+    b = OrthoCamera(rotation=yaw_view(-1.1), scale=0.8, translation=np.array([-0.2, 0.4, 0.0]))
+    x = np.random.default_rng(3).normal(size=(20, 3))
+    t = through_image(a, b)
+    np.testing.assert_allclose(b.to_ndc(t.apply(x)), a.to_ndc(x), atol=1e-12)
+    assert t.scale == pytest.approx(1.2 / 0.8)
+
+
+@pytest.fixture(scope="module")
+def capsule_and_partial_copy():
+    """A capsule (a limb, metres) and a shrunken, turned, shifted copy of its front part
+    (faces whose normal is not towards +y: what one view reconstructs, the back missing)."""
+    cap = trimesh.creation.capsule(height=0.5, radius=0.1, count=[32, 32])
+    v, f = np.asarray(cap.vertices), np.asarray(cap.faces)
+    keep = cap.face_normals[:, 1] < 0.3
+    used = np.unique(f[keep])
+    remap = np.full(len(v), -1)
+    remap[used] = np.arange(len(used))
+    true = SimilarityTransform(0.7, Rotation.from_euler("z", 5, degrees=True).as_matrix(),
+                               np.array([0.03, -0.04, 0.02]))
+    return v, f, true.apply(v[used]), remap[f[keep]], true
+
+
+def test_two_way_icp_recovers_the_scale_where_one_way_shrinks(capsule_and_partial_copy):
+    v, f, rec_v, rec_f, true = capsule_and_partial_copy
+    start = SimilarityTransform.identity()  # the copy sits inside the capsule
+    _, one_way = icp_align(rec_v, v, f, init=start, iterations=60)
+    _, two_way = icp_align(rec_v, v, f, init=start, iterations=60, symmetric=True, rec_f=rec_f)
+    true_scale = 1.0 / true.scale
+    # one-way: every copy point finds the capsule's surface close by from the inside, and
+    # the copy collapses towards the axis (measured: 0.38 of the true scale)
+    assert one_way.scale < 0.6 * true_scale
+    # two-way: the capsule's points pull it back out (measured: within 0.1 %)
+    assert two_way.scale == pytest.approx(true_scale, rel=0.01)
+    # the capsule's uncovered back pulls the copy a few mm backwards (measured: 5.7 mm)
+    assert point_to_surface(two_way.apply(rec_v), v, f).mean() < 10 * MM
+
+
+def test_two_way_icp_is_exact_on_a_full_copy_and_needs_faces(box_and_ball):
+    v, f = box_and_ball
+    true = _true_transform()
+    aligned, fit = icp_align(true.apply(v), v, f, symmetric=True, rec_f=f, iterations=60)
+    assert np.linalg.norm(aligned - v, axis=1).max() < 0.1 * MM
+    assert fit.scale == pytest.approx(1 / 1.1, rel=1e-4)
+    with pytest.raises(ValueError, match="rec_f"):
+        icp_align(v, v, f, symmetric=True)

@@ -187,3 +187,21 @@ def test_training_resumes_exports_and_loads(body, tmp_path):
         load_normals(out / "normals_l1.pt")
     with pytest.raises(FileNotFoundError, match="train_normals"):
         load_normals(tmp_path / "missing.pt")
+
+    # fine-tuning: a run that starts from these exports starts from their weights
+    from icon.normals.train import init_weights
+
+    start = NormalPair(use_body=True)
+    init_weights(start, out / "normals.pt")
+    for a, b in zip(start.state_dict().values(), net.state_dict().values(), strict=True):
+        torch.testing.assert_close(a, b)
+    with pytest.raises(ValueError, match="cannot start"):
+        init_weights(NormalPair(use_body=False), out / "normals.pt")
+    with pytest.raises(ValueError, match="cannot start"):
+        init_weights(NormalNet(use_body=True), out / "normals.pt")
+    with pytest.raises(FileNotFoundError, match="init_from"):
+        init_weights(start, tmp_path / "missing.pt")
+    tuned = train_normals([train], [val], tmp_path / "tuned",
+                          TrainSettings(**{**s.as_dict(), "steps": 2, "init_from": str(out),
+                                           "l1_control_steps": 0}))
+    assert tuned["step"] == 2

@@ -13,6 +13,7 @@ from icon.stages.segment import (
     REASON_NO_PERSON,
     SEGMENT_INDEX,
     Crop,
+    crop_camera,
     crop_image,
     crop_to_frame,
     frame_to_crop,
@@ -72,6 +73,24 @@ def test_crop_image_follows_the_pixel_convention(crop: Crop, size: int) -> None:
     ys, xs = np.mgrid[0:size, 0:size]
     centroid_crop = np.array([(out * (xs + 0.5)).sum(), (out * (ys + 0.5)).sum()]) / out.sum()
     np.testing.assert_allclose(crop_to_frame(centroid_crop, crop, size), centre, atol=0.05)
+
+
+@pytest.mark.parametrize("crop", [Crop(x0=-14, y0=-14, side=540), Crop(x0=100, y0=37, side=211)])
+def test_crop_camera_projects_like_frame_to_crop(crop: Crop) -> None:
+    from icon.render.camera import OrthoCamera, yaw_view
+
+    rng = np.random.default_rng(0)
+    source = OrthoCamera(rotation=yaw_view(0.7), scale=1.1, translation=np.array([0.1, -0.2, 0.3]),
+                         image_size=512)
+    points = rng.uniform(-0.8, 0.8, size=(50, 3))
+    cam = crop_camera(source, crop, 256)
+    assert cam.image_size == 256
+    np.testing.assert_allclose(cam.to_pixels(points),
+                               frame_to_crop(source.to_pixels(points), crop, 256), atol=1e-9)
+    # depth keeps its direction and is scaled like x and y (the camera stays isotropic)
+    dz = cam.to_ndc(points)[:, 2] - cam.to_ndc(points[:1])[:, 2]
+    dz0 = source.to_ndc(points)[:, 2] - source.to_ndc(points[:1])[:, 2]
+    np.testing.assert_allclose(dz, dz0 * 512 / crop.side, atol=1e-9)
 
 
 def test_largest_component_keeps_the_biggest_blob() -> None:

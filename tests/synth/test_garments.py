@@ -155,3 +155,90 @@ def test_meshed_outfit_is_watertight_and_encloses_the_body(body, posed):
     assert mesh.volume > body_mesh.volume
     colors = cb.colors(res.vertices)
     assert colors.shape == (len(res.vertices), 3) and 0 <= colors.min() and colors.max() <= 1
+
+
+# ---- cloth (drape_outfit) --------------------------------------------------------------
+def test_drape_outfit_keeps_the_outfit_and_adds_structure():
+    from icon.synth.garments import ACCESSORIES, drape_outfit
+
+    seen = {"collar": 0, "open": 0, "lapel": 0, "pockets": 0, "belt": 0, "cuff": 0, "tuck": 0}
+    accessories = set()
+    for seed in range(300):
+        plain = sample_outfit(np.random.default_rng(seed))
+        before = [g.as_dict() for g in plain]
+        cloth = drape_outfit(plain, np.random.default_rng(seed + 1000))
+        assert [g.as_dict() for g in plain] == before  # the input is left alone
+        assert [g.rank for g in cloth] == list(range(len(cloth)))
+        kinds = [g.kind for g in cloth]
+        assert kinds[-1] == "shoes" or "shoes" not in kinds
+        base = {g.kind: g for g in plain}
+        for g in cloth:
+            if g.kind in base:  # what sample_outfit drew stays, but a tucked hem
+                for key in ("thickness_m", "loose_m", "sleeve", "rise", "flare_m", "seed"):
+                    assert getattr(g, key) == getattr(base[g.kind], key)
+            if g.kind in base and g.kind != "shoes":
+                assert g.span_m > 0 and 0 < g.tension <= 1 and g.fold_wavelength_m > 0
+        accessories |= set(kinds) & set(ACCESSORIES)
+        seen["collar"] += any(g.collar_m > 0 for g in cloth)
+        seen["open"] += any(g.open_m > 0 and g.kind != "tie" for g in cloth)
+        seen["lapel"] += any(g.lapel_m > 0 for g in cloth)
+        seen["pockets"] += any(g.pockets for g in cloth)
+        seen["belt"] += any(g.belt_m > 0 for g in cloth)
+        seen["cuff"] += any(g.cuff_m > 0 for g in cloth)
+        order = [k for k in kinds if k in TOPS_AND_BOTTOMS]
+        seen["tuck"] += len(order) == 2 and order[0] in ("tank", "tee", "long_sleeve", "shirt")
+    assert accessories == set(ACCESSORIES)
+    assert all(n >= 10 for n in seen.values()), seen
+    a = drape_outfit(sample_outfit(np.random.default_rng(4)), np.random.default_rng(9))
+    b = drape_outfit(sample_outfit(np.random.default_rng(4)), np.random.default_rng(9))
+    assert [g.as_dict() for g in a] == [g.as_dict() for g in b]
+
+
+TOPS_AND_BOTTOMS = ("tank", "tee", "long_sleeve", "shirt", "trousers_tight", "trousers_loose",
+                    "shorts", "skirt")
+
+
+def test_cloth_bridges_the_body_where_an_offset_layer_follows_it(body, posed):
+    import dataclasses
+
+    offset = _garment("long_sleeve", thickness_m=0.004, loose_m=0.01, sleeve=0.9, hem=-0.1)
+    cloth = dataclasses.replace(offset, tension=1.0, hang_slope=0.2, stretch_slope=0.5,
+                                span_m=0.06, sag_m=0.005)
+    a, b = _clothed(body, posed, [offset]), _clothed(body, posed, [cloth])
+    covered = a.cover[:, 0] > 0.5
+    extra = (b.thick[:, 0] - a.thick[:, 0])[covered]
+    assert extra.min() > -1e-6  # cloth never dips under the offset layer
+    assert np.percentile(extra, 90) > 0.008  # and stands off the body in its hollows
+    torso = a.coords.part_mask("torso")[covered]
+    assert np.percentile(extra[torso], 50) < 0.01  # most of it still rests on the body
+
+
+def test_an_open_jacket_shows_the_top_under_it(body, posed):
+    tee = _garment("tee", sleeve=0.3, hem=-0.05, rank=0)
+    jacket = _garment("jacket", thickness_m=0.015, sleeve=0.95, hem=-0.1, rank=1, open_m=0.1,
+                      button_h=0.3, lapel_m=0.06, collar_m=0.04)
+    cb = _clothed(body, posed, [tee, jacket])
+    c = cb.coords
+    chest = c.part_mask("torso") & cb.front & (c.torso_h > 0.6) & (c.torso_h < 0.85)
+    centre = chest & (np.abs(c.x) < 0.02)
+    side = chest & (np.abs(c.x) > 0.12) & (np.abs(c.x) < 0.18)
+    assert cb.cover[centre, 1].max() < 0.5 and cb.cover[centre, 0].min() > 0.5
+    assert cb.cover[side, 1].min() > 0.5
+    lapel = chest & (np.abs(c.x) > 0.07) & (np.abs(c.x) < 0.09)
+    plain = _clothed(body, posed, [tee, _garment("jacket", thickness_m=0.015, sleeve=0.95,
+                                                 hem=-0.1, rank=1)])
+    assert (cb.thick[lapel, 1] - plain.thick[lapel, 1]).mean() > 0.002  # the fold-over
+
+
+def test_a_draped_outfit_meshes_watertight(body, posed):
+    from icon.implicit.surface import extract_surface
+    from icon.synth.garments import drape_outfit
+
+    outfit = drape_outfit(sample_outfit(np.random.default_rng(3)), np.random.default_rng(3))
+    cb = _clothed(body, posed, outfit)
+    lo, hi = cb.bounds()
+    res = extract_surface(cb.field, lo, hi, resolution=96, coarse_resolution=12, level=0.0,
+                          inside="below")
+    assert trimesh.Trimesh(res.vertices, res.faces, process=False).is_watertight
+    v = res.vertices
+    assert (v.min(0) > lo).all() and (v.max(0) < hi).all()

@@ -8,6 +8,8 @@ rule synth_shard:
         views=config["synth"]["views"],
         size=config["synth"]["size"],
         resolution=config["synth"]["resolution"],
+        cloth=config["synth"]["cloth"],
+        look=config["synth"]["look"],
     log:
         "logs/synth_shard/{split}_{shard}.log",
     benchmark:

@@ -513,6 +513,25 @@ properties:
         type: integer
         minimum: 64
         default: 256
+      cloth:
+        description: >
+          How garments are made (icon.synth.generate.CLOTH_MODELS): `drape`, cloth that
+          bridges the body's concavities, hangs, folds and has structure (collars, open
+          fronts and lapels, pockets, belts, cuffs, ties, scarves, hoods; icon.synth.drape);
+          or `offset`, layers at a fixed offset over the body (generator version 1, which
+          the packaged version-1 checkpoints were trained on).
+        type: string
+        enum: [drape, offset]
+        default: drape
+      look:
+        description: >
+          How views are shaded (icon.synth.generate.LOOKS): `photo`, materials with
+          highlights and fabric texture, several coloured lights, a sky/ground ambient,
+          ambient occlusion, busy or dark backdrops (icon.synth.look); or `plain`, one
+          light and Lambert (generator version 1).
+        type: string
+        enum: [photo, plain]
+        default: photo
 
   train_implicit:
     description: >
@@ -587,6 +606,13 @@ properties:
       l1_control_steps: {type: integer, minimum: 0, default: 0, description: Also train an L1-only front network for this many steps (the control for the gradient loss).}
       precision: {type: string, enum: [auto, fp32, bf16], default: auto, description: bf16 autocast where the hardware has it (auto), or forced.}
       max_train_samples: {type: [integer, "null"], minimum: 1, default: null, description: Use at most this many training samples.}
+      init_from:
+        description: >
+          A folder with exported networks to start from instead of random weights
+          (normals.pt, and normals_noprior.pt when `noprior`; e.g. an earlier version's
+          packaged weights, for fine-tuning on new data). null: from scratch.
+        type: [string, "null"]
+        default: null
 
   evaluate:
     description: >

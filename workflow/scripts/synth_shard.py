@@ -10,4 +10,5 @@ with job_log(snakemake.log[0]):
     generate_shard(snakemake.output[0], split=snakemake.wildcards.split,
                    shard=int(snakemake.wildcards.shard), subjects_per_shard=p.subjects_per_shard,
                    seed=p.seed,
-                   settings=SynthSettings(size=p.size, views=p.views, resolution=p.resolution))
+                   settings=SynthSettings(size=p.size, views=p.views, resolution=p.resolution,
+                                         cloth=p.cloth, look=p.look))

@@ -1,0 +1,49 @@
+"""The real-data bench: skipped with a clear JSON line without the shared data; one view
+end to end when the scan is there."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from icon.bench.__main__ import main
+from icon.bench.real import SCAN_SUBDIR, run
+from icon.paths import shared_dir
+
+SCAN = shared_dir() / SCAN_SUBDIR
+
+
+def test_skips_with_a_json_line_without_the_shared_folder(tmp_path, capsys) -> None:
+    assert main(["real", "--shared", str(tmp_path / "absent"), "--out", str(tmp_path)]) == 0
+    captured = capsys.readouterr()
+    result = json.loads(captured.out.strip().splitlines()[-1])
+    assert result["bench"] == "real" and result["skipped"] is True
+    assert "skipped" in captured.err and str(tmp_path / "absent") in result["reason"]
+    assert not list(tmp_path.glob("*.png"))
+
+
+@pytest.mark.slow  # the whole chain on one view: about a minute on 2 free cores
+@pytest.mark.skipif(not SCAN.is_dir(), reason=f"no real scan at {SCAN} (shared data absent)")
+def test_one_view_end_to_end(tmp_path) -> None:
+    # quick settings (a coarser grid, a shorter scan fit): this checks the machinery; the
+    # figures to report come from the full bench
+    r = run(views=[0], out_dir=tmp_path, resolution=128, scan_fit_iterations=60)
+    assert r["skipped"] is False and r["views_scored"] == [0], r["failed_views"]
+    view = r["per_view"]["0"]
+    for key in ("real_chamfer_cm", "real_p2s_cm", "real_body_chamfer_cm",
+                "real_chamfer_cm_gtbody", "real_normal_front_deg", "body_copy_front_deg"):
+        assert math.isfinite(view[key]) and view[key] > 0, key
+    assert view["real_chamfer_cm"] < 6.0  # cm: the aligned mesh is on the scan
+    assert view["real_chamfer_cm_gtbody"] < 4.0  # no alignment: the frames agree
+    assert 0.9 < view["mask_iou"] <= 1.0  # MediaPipe's person against the scan's mask
+    assert 0.8 < view["icp_scale"] < 1.25  # the cameras' start is close
+    assert 0 < view["real_normal_front_deg"] < 60 and 0 < view["real_normal_back_deg"] < 60
+    assert r["real_clothing_gain_cm"] == pytest.approx(
+        r["real_body_chamfer_cm"] - r["real_chamfer_cm"], abs=2e-3)
+    assert r["scan_fit_chamfer_cm"] < 4.0
+    assert set(r["targets"]) == set(r["targets_met"])
+    assert (tmp_path / "view_000_normals.png").is_file()
+    assert (tmp_path / "view_000_side.png").is_file()
+    json.dumps(r)  # the last line must serialise
