@@ -1,5 +1,5 @@
 # The data and training settings that produced icon/implicit/weights/implicit.pt (version
-# 5: the recipe of implicit_v4.yaml on the cloth data of config/normals_v2.yaml):
+# 5: implicit_v4.yaml's function fine-tuned on the cloth data of config/normals_v2.yaml):
 #   snakemake synth train_implicit --configfile config/config.yaml config/implicit_v5.yaml
 synth:
   seed: 0
@@ -10,11 +10,15 @@ synth:
   resolution: 256
   cloth: drape
   look: photo
+# Fine-tuned from the version-4 function (offset-layer data, config/implicit_v4.yaml),
+# which git keeps: git show a32b0f5:icon/implicit/weights/implicit.pt > results/implicit_v4.pt
 train_implicit:
-  steps: 8000
+  steps: 2000
   batch_size: 8192
-  lr: 0.001
+  lr: 0.0005
+  lr_final: 0.00005
   seed: 0
   use_body_normal: true
   silhouette: true
   domain_samples: 4096
+  init_from: results/implicit_v4.pt

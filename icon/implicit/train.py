@@ -58,6 +58,7 @@ class TrainSettings:
     view_stride: int = 1  # use every view_stride-th view of each subject (8 views, 2 -> 4)
     silhouette: bool = True  # the two silhouette channels (False: ICON's 7-d feature alone)
     domain_samples: int = 4096  # extra points per view where reconstruction queries (0: none)
+    init_from: str | None = None  # an implicit.pt to start from (fine-tuning); None: scratch
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -228,6 +229,13 @@ def train_implicit(train_shards, val_shards, out_dir: str | Path,
         start, history = resumed
         rng = np.random.default_rng([s.seed, start])
         log.info("resumed at step %d", start)
+    elif s.init_from:
+        initial = load_implicit(s.init_from, device=device)
+        if initial.in_dim != model.in_dim:
+            raise ValueError(f"{s.init_from}: a function of {initial.in_dim} inputs cannot start "
+                             f"one of {model.in_dim} (silhouette={s.silhouette})")
+        model.load_state_dict(initial.state_dict())
+        log.info("started from %s", s.init_from)
     for step in range(start, s.steps):
         idx = torch.from_numpy(rng.integers(0, len(x), s.batch_size)).to(device)
         loss = ((model(x[idx]) - y[idx]) ** 2).mean()

@@ -63,3 +63,13 @@ def test_training_resumes_and_loads(body, tmp_path):
                                          silhouette=False))
     model = load_implicit(plain)
     assert model.in_dim == 7 and not model.silhouette
+    # fine-tuning: a run started from a function begins where it ended
+    tuned = train_implicit([shard], [val], tmp_path / "tuned",
+                           TrainSettings(steps=50, batch_size=1024, val_every=50,
+                                         init_from=str(ckpt)))
+    first = torch.load(tuned, weights_only=False)["history"][0]["val_mse"]
+    assert first < history[0]["val_mse"]  # better than a fresh start after as many steps
+    with pytest.raises(ValueError, match="cannot start"):
+        train_implicit([shard], [val], tmp_path / "mismatch",
+                       TrainSettings(steps=50, batch_size=1024, val_every=50, silhouette=False,
+                                     init_from=str(ckpt)))

@@ -544,6 +544,7 @@ properties:
       steps: {type: integer, minimum: 1, default: 3000, description: Optimiser steps.}
       batch_size: {type: integer, minimum: 1, default: 8192, description: Points per step.}
       lr: {type: number, exclusiveMinimum: 0, default: 0.001, description: Initial Adam learning rate.}
+      lr_final: {type: number, exclusiveMinimum: 0, default: 0.0001, description: Learning rate at the last step (exponential decay).}
       seed: {type: integer, minimum: 0, default: 0, description: Seed of initialisation and batches.}
       use_body_normal:
         type: boolean
@@ -578,6 +579,13 @@ properties:
         type: integer
         minimum: 0
         default: 4096
+      init_from:
+        description: >
+          An implicit.pt to start from instead of random weights (fine-tuning on new data,
+          e.g. an earlier version's packaged function; its inputs must match `silhouette`).
+          null: from scratch.
+        type: [string, "null"]
+        default: null
         description: >
           Extra training points per view, drawn uniformly where reconstruction queries
           the function (inside the view's silhouette, within the default 15 cm margin of
