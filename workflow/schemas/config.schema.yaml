@@ -579,6 +579,11 @@ properties:
         type: integer
         minimum: 0
         default: 4096
+        description: >
+          Extra training points per view, drawn uniformly where reconstruction queries
+          the function (inside the view's silhouette, within the default 15 cm margin of
+          the body) and labelled by the ground-truth mesh, as the packaged function was
+          trained (0: the subjects' own occupancy samples only).
       init_from:
         description: >
           An implicit.pt to start from instead of random weights (fine-tuning on new data,
@@ -586,11 +591,6 @@ properties:
           null: from scratch.
         type: [string, "null"]
         default: null
-        description: >
-          Extra training points per view, drawn uniformly where reconstruction queries
-          the function (inside the view's silhouette, within the default 15 cm margin of
-          the body) and labelled by the ground-truth mesh, as the packaged function was
-          trained (0: the subjects' own occupancy samples only).
 
   train_normals:
     description: >
