@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from icon.geometry.mesh import mesh_edges, smooth_vertex_values, vertex_adjacency
+from icon.geometry.mesh import mesh_edges, smooth_vertex_values
 
 #: body-frame direction of gravity
 DOWN = np.array([0.0, 0.0, -1.0])
@@ -43,12 +43,6 @@ DOWN = np.array([0.0, 0.0, -1.0])
 MAX_ITERATIONS = 400
 #: a fold may rise this much above the garment's ease (the fabric's own give), metres
 FOLD_SLACK_M = 0.004
-
-
-def mean_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
-    """Mean edge length of a mesh (its units)."""
-    edges, _ = mesh_edges(faces)
-    return float(np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1).mean())
 
 
 def drape_thickness(vertices: np.ndarray, normals: np.ndarray, base: np.ndarray,
@@ -238,5 +232,5 @@ def compression_folds(rest: np.ndarray, amount: np.ndarray, direction: np.ndarra
     return amplitude * fold_profile(phase)
 
 
-__all__ = ["DOWN", "compression_folds", "drape_thickness", "fold_profile", "mean_edge_length",
-           "principal_compression", "vertex_adjacency"]
+__all__ = ["DOWN", "compression_folds", "drape_thickness", "fold_profile", "hull_gap",
+           "principal_compression"]

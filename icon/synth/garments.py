@@ -434,7 +434,8 @@ class ClothedBody:
         self._joints = {n: np.asarray(joints)[names.index(n)] for n in names}
         self._rest_joints = {n: np.asarray(rest_joints)[names.index(n)] for n in names}
         self._up = np.asarray(root_rotation)[:, 2]
-        self.front = _rest_normals(self.rest, self.faces)[:, 1] < 0.0  # the body faces -Y
+        self._rest_normals = vertex_normals_np(self.rest, self.faces)
+        self.front = self._rest_normals[:, 1] < 0.0  # the body faces -Y
         adjacency = vertex_adjacency(self.faces, len(self.rest))
         self._adjacency, self._gap_cache = adjacency, {}
         layers = self._layer_tables()
@@ -565,7 +566,7 @@ class ClothedBody:
             if g.kind == "shoes":
                 leg = np.nan_to_num(c.leg, nan=-9.0)
                 cover |= c.part_mask("foot_l", "foot_r") | (leg >= 0.96)
-                normals = _rest_normals(self.rest, self.faces)
+                normals = self._rest_normals
                 ramp = np.clip(-normals[:, 2] * 2.0 - 0.6, 0.0, 1.0)  # the sole
                 thickness = g.thickness_m + 0.02 * ramp
                 out.append((cover.astype(np.float64), thickness + rank * LAYER_STEP_M))
@@ -830,7 +831,3 @@ def _smooth_min(a: np.ndarray, b: np.ndarray, k: float) -> np.ndarray:
     """Polynomial smooth minimum: min(a, b) rounded over a band of width ``k``."""
     h = np.clip(0.5 + 0.5 * (b - a) / k, 0.0, 1.0)
     return b + (a - b) * h - k * h * (1.0 - h)
-
-
-def _rest_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    return vertex_normals_np(vertices, faces)

@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from icon.render.camera import OrthoCamera, pixel_centers_ndc
-from icon.render.raycast import RayCaster, RenderMaps, interpolate
+from icon.render.raycast import RayCaster, RenderMaps
 
 #: fabric textures: none, a diagonal twill (denim, suiting), vertical ribs (knit), a
 #: fine random weave
@@ -215,5 +215,5 @@ def mesh_layers(clothed, vertices: np.ndarray) -> np.ndarray:
 
 
 __all__ = ["HAIR", "SKIN", "TEXTURES", "Material", "ambient_occlusion", "busy_backdrop",
-           "fabric_texture", "garment_material", "interpolate", "layer_materials",
+           "fabric_texture", "garment_material", "layer_materials",
            "mesh_layers", "photo_backdrop", "photo_shade"]
