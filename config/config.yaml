@@ -33,12 +33,13 @@ hps:
 # The clothed-normal networks G_front / G_back (stage refine).
 normals:
   checkpoint: null     # or a normals.pt from `snakemake train_normals` (null: the packaged one)
+  noprior_checkpoint: null  # the image-only pair: the loop targets (refine.loop_normals)
 
 # Normal-guided body refinement (stage refine; icon.refine.loop.RefineSettings).
 refine:
   iterations: 50       # loss evaluations (0: no loop, the body stays as fitted)
   size: 256            # loop resolution, pixels (a multiple of 32)
-  lambda_normal: 2.0   # weight of the front + back normal terms
+  lambda_normal: 6.0   # weight of the front + back normal terms (chosen on val)
   lambda_silhouette: 160.0  # chosen on the val split: icon.bench.refine_tune
   front_weight: 1.0
   back_weight: 1.0
@@ -48,6 +49,7 @@ refine:
   tolerance: 0.001     # relative improvement that counts as progress
   optimize: [shape, global_orient, body_pose, transl]
   snapshot_every: 5    # frames of loop.gif (0: fitted and refined only)
+  loop_normals: noprior  # loop targets: noprior (image only; val) or prior (G_f / G_b)
 
 # Implicit reconstruction of the clothed surface (stage reconstruct).
 reconstruct:

@@ -10,8 +10,9 @@ then:
   perturbed body; the packaged implicit function reconstructs from that body and those
   normals;
 - loop: :func:`icon.refine.infer.refine_with_networks` (default
-  :class:`~icon.refine.loop.RefineSettings`: 50 iterations at 256^2, lambda_N = 2, front
-  and back terms) refines the body first; final normals at 512^2; reconstruction; then
+  :class:`~icon.refine.loop.RefineSettings`: 50 iterations at 256^2, front and back terms,
+  the targets and their weight as ``loop_normals`` / ``lambda_normal`` say) refines the
+  body first; final normals at 512^2; reconstruction; then
   cleaning (:func:`icon.post.clean.clean_mesh`, default settings) and vertex colours.
 
 Figures (last line, JSON): ``body_err_before_cm`` / ``body_err_after_cm``: mean per-vertex
@@ -27,13 +28,25 @@ its starting error is controlled).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
 import torch
 
 
-def run(subjects: int = 3, seed: int = 0) -> dict:
+def add_arguments(parser) -> None:
+    parser.add_argument("--subjects", type=int, default=3, help="subjects per test split")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--loop-normals", dest="loop_normals", choices=("prior", "noprior"),
+                        default=None, help="the loop's target networks (default: "
+                        "RefineSettings')")
+    parser.add_argument("--lambda-normal", dest="lambda_normal", type=float, default=None,
+                        help="weight of the normal terms (default: RefineSettings')")
+
+
+def run(subjects: int = 3, seed: int = 0, loop_normals: str | None = None,
+        lambda_normal: float | None = None) -> dict:
     import mediapipe as mp
 
     from icon.body import load_body_model
@@ -56,6 +69,10 @@ def run(subjects: int = 3, seed: int = 0) -> dict:
     faces = body.faces.numpy()
     net, implicit = load_normals(), load_implicit()
     loop_settings = RefineSettings()
+    if loop_normals is not None:
+        loop_settings = dataclasses.replace(loop_settings, loop_normals=loop_normals)
+    if lambda_normal is not None:
+        loop_settings = dataclasses.replace(loop_settings, lambda_normal=float(lambda_normal))
     noloop_settings = RefineSettings(iterations=1, optimize=(), patience=None)
     rng = np.random.default_rng(seed)
     pose = mp.solutions.pose.Pose(static_image_mode=True, model_complexity=1,
@@ -126,6 +143,7 @@ def run(subjects: int = 3, seed: int = 0) -> dict:
 
     return {
         "bench": "frame", "subjects_per_split": subjects, "frames": len(rows["sec"]),
+        "loop_normals": loop_settings.loop_normals, "lambda_normal": loop_settings.lambda_normal,
         "body_err_before_cm": mean("body_before"), "body_err_after_cm": mean("body_after"),
         "chamfer_cm_noloop": mean("chamfer_noloop"), "chamfer_cm_loop": mean("chamfer_loop"),
         "p2s_cm_loop": mean("p2s_loop"), "normal_err_loop": mean("normal_err_loop", 4),

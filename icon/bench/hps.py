@@ -2,21 +2,34 @@
 
 For each of the test splits (test-fp: poses like the training families; test-nfp: held-out
 families), ``subjects`` subjects are generated and rendered from ``views`` yaw angles at
-512^2; each render goes through the project's landmark detector and the body fit
-(independent frames, fitted as one batch). Ground truth is the subject's own body.
+512^2. Each render is treated as a user's frame: it goes through the pipeline's own
+``segment`` and ``landmarks`` stages (:func:`icon.stages.hps.observe_frame`: MediaPipe's
+person mask and crop, landmarks on the crop) and the body fit with the workflow's default
+settings, on MediaPipe's mask (never the true one), frames fitted independently as one
+batch. Ground truth is the subject's own body, seen through the crop's exact camera
+(:func:`icon.stages.segment.crop_camera`).
+
+Every frame is counted. A frame the segmenter skips, where MediaPipe finds no landmarks or
+whose fit fails is a *failure*: it is listed (split, subject, yaw, reason) and lowers
+``detect_rate``; it has no joint error, so ``pa_mpjpe_*`` average the fitted frames and
+``frames_*`` / ``failures_*`` say how many there were.
 
 Figures (last line, JSON):
 - ``pa_mpjpe_mm_fp`` / ``pa_mpjpe_mm_nfp``: mean COCO-17 joint error after a similarity
   (Procrustes) alignment of the fitted joints to the true ones, in the camera frame, mm;
+- ``pa_depth_mm_*`` / ``pa_plane_mm_*``: the same aligned residuals split into the camera's
+  depth axis (mean absolute) and its image plane (mean length), mm;
 - ``reproj_px``: mean 2D distance between the fitted and the true COCO-17 joints in the
-  image, pixels at 512;
-- ``mask_iou``: the fitted body's silhouette vs the person (clothed) mask;
-- ``sec_per_frame``: landmark detection plus fitting, per frame;
-- ``detect_rate``: frames where the detector found a person.
+  crop, pixels at 512;
+- ``mask_iou``: the fitted body's silhouette vs the true person (clothed) mask in the crop;
+  ``segment_iou``: MediaPipe's mask (what the fit sees) vs the true mask;
+- ``sec_per_frame``: segmentation, landmark detection and fitting, per frame;
+- ``detect_rate``: frames fitted / frames (over both splits); ``failures``: the list.
 """
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -34,65 +47,110 @@ def procrustes_align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return scale * a0 @ r.T + mb
 
 
-def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512) -> dict:
+def add_arguments(parser) -> None:
+    from icon.bench import synthetic_data_arguments
+
+    parser.add_argument("--subjects", type=int, default=6, help="subjects per test split")
+    parser.add_argument("--views", type=int, default=2, help="yaws per subject")
+    parser.add_argument("--seed", type=int, default=0)
+    synthetic_data_arguments(parser)
+
+
+def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
+        cloth: str | None = None, look: str | None = None) -> dict:
     import mediapipe as mp
 
+    from icon.bench import data_settings
     from icon.body import BodyParams, load_body_model
-    from icon.hps.fit import fit_frames
-    from icon.hps.landmarks import detect_landmarks, observation_from
+    from icon.config import validate_config
+    from icon.hps.fit import FitSettings, fit_frames
+    from icon.hps.landmarks import create_pose, observation_from
     from icon.render.camera import OrthoCamera
     from icon.render.raycast import RayCaster
+    from icon.stages.hps import observe_frame
+    from icon.stages.segment import POSE_MODEL_COMPLEXITY, crop_camera, crop_image
     from icon.synth.generate import SynthSettings, subject_views
 
+    cfg = validate_config({})
+    seg = dict(cfg["segment"])
+    fit_settings = FitSettings(**{k: v for k, v in cfg["hps"].items()
+                                  if k not in ("params_dir", "video")})
+    crop_size = int(seg["size"])
     body = load_body_model("anny")
     faces = body.faces.numpy()
-    settings = SynthSettings(size=size, views=views, resolution=128)
-    pose = mp.solutions.pose.Pose(static_image_mode=True, model_complexity=1,
-                                  enable_segmentation=False)
-    out: dict = {"bench": "hps", "subjects_per_split": subjects, "views": views}
-    ious, reproj, seconds, frames, detected = [], [], 0.0, 0, 0
-    for split, key in (("test-fp", "fp"), ("test-nfp", "nfp")):
-        obs, truth = [], []
-        for index in range(subjects):
-            for view in subject_views(body, split, index, seed, settings):
-                subject, images, meta = view.subject, view.images, view.meta
-                frames += 1
-                t0 = time.perf_counter()
-                lm = detect_landmarks(images["rgb"], pose=pose)
-                seconds += time.perf_counter() - t0
-                if lm is None:
+    settings = SynthSettings(size=size, views=views, resolution=128,
+                             **data_settings(cloth, look))
+    out: dict = {"bench": "hps", "subjects_per_split": subjects, "views": views,
+                 "cloth": settings.cloth, "look": settings.look, "mask": "mediapipe"}
+    ious, seg_ious, reproj, failures = [], [], [], []
+    seconds, frames = 0.0, 0
+    with mp.solutions.pose.Pose(static_image_mode=True, model_complexity=POSE_MODEL_COMPLEXITY,
+                                enable_segmentation=True) as seg_pose, create_pose() as lm_pose:
+        for split, key in (("test-fp", "fp"), ("test-nfp", "nfp")):
+            obs, truth = [], []
+            for index in range(subjects):
+                for view in subject_views(body, split, index, seed, settings):
+                    frames += 1
+                    where = {"split": split, "subject": index,
+                             "yaw_deg": round(math.degrees(view.meta["yaw"]), 1)}
+                    t0 = time.perf_counter()
+                    seen = observe_frame(seg_pose, lm_pose, view.images["rgb"], seg)
+                    seconds += time.perf_counter() - t0
+                    if not seen.ok:
+                        failures.append({**where, "reason": seen.reason})
+                        continue
+                    crop = seen.record["crop"]
+                    camera = crop_camera(OrthoCamera.from_dict(view.meta["camera"]), crop,
+                                         crop_size)
+                    true_mask = crop_image((view.images["mask"] > 0).astype(np.uint8) * 255,
+                                           crop, crop_size) >= 128
+                    obs.append(observation_from(seen.landmarks, seen.mask))
+                    truth.append((view.subject, camera, true_mask, seen.mask, where))
+            t0 = time.perf_counter()
+            results = fit_frames(body, obs, video=False, settings=fit_settings) if obs else []
+            seconds += time.perf_counter() - t0
+            errors, depth, plane = [], [], []
+            for res, (subject, camera, true_mask, seen_mask, where) in zip(results, truth,
+                                                                         strict=True):
+                if not res.ok:
+                    failures.append({**where, "reason": f"fit: {res.reason}"})
                     continue
-                detected += 1
-                obs.append(observation_from(lm, images["mask"] > 0))
-                truth.append((subject, meta, images["mask"] > 0))
-        t0 = time.perf_counter()
-        results = fit_frames(body, obs, video=False)
-        seconds += time.perf_counter() - t0
-        errors = []
-        for res, (subject, meta, mask) in zip(results, truth, strict=True):
-            gt = BodyParams.from_numpy({k: np.asarray(v) for k, v in
-                                        subject.meta["body_params"].items()})
-            with torch.no_grad():
-                gt_kp = body.keypoints(body(gt), "coco17")[0].numpy()
-                fit_out = body(res.params)
-                fit_kp = body.keypoints(fit_out, "coco17")[0].numpy()
-            camera = OrthoCamera.from_dict(meta["camera"])
-            g3 = gt_kp @ camera.rotation.T
-            f3 = fit_kp @ res.camera.rotation.T
-            errors.append(np.linalg.norm(procrustes_align(f3, g3) - g3, axis=1).mean() * 1000)
-            reproj.append(np.linalg.norm(res.camera.to_pixels(fit_kp) - camera.to_pixels(gt_kp),
-                                         axis=1).mean())
-            sil = RayCaster(fit_out.vertices[0].numpy(), faces, size=size).render("front",
-                                                                                 res.camera).mask
-            ious.append(float((sil & mask).sum() / max((sil | mask).sum(), 1)))
-        out[f"pa_mpjpe_mm_{key}"] = round(float(np.mean(errors)), 2) if errors else None
-        out[f"frames_{key}"] = len(errors)
-    pose.close()
+                gt = BodyParams.from_numpy({k: np.asarray(v) for k, v in
+                                            subject.meta["body_params"].items()})
+                with torch.no_grad():
+                    gt_kp = body.keypoints(body(gt), "coco17")[0].numpy()
+                    fit_out = body(res.params)
+                    fit_kp = body.keypoints(fit_out, "coco17")[0].numpy()
+                g3 = gt_kp @ camera.rotation.T
+                f3 = fit_kp @ res.camera.rotation.T
+                residual = procrustes_align(f3, g3) - g3  # camera frame: z towards the viewer
+                errors.append(np.linalg.norm(residual, axis=1).mean() * 1e3)
+                depth.append(np.abs(residual[:, 2]).mean() * 1e3)
+                plane.append(np.linalg.norm(residual[:, :2], axis=1).mean() * 1e3)
+                reproj.append(np.linalg.norm(res.camera.to_pixels(fit_kp)
+                                             - camera.to_pixels(gt_kp), axis=1).mean())
+                sil = RayCaster(fit_out.vertices[0].numpy(), faces,
+                                size=crop_size).render("front", res.camera).mask
+                ious.append(_iou(sil, true_mask))
+                seg_ious.append(_iou(seen_mask, true_mask))
+            out[f"pa_mpjpe_mm_{key}"] = round(float(np.mean(errors)), 2) if errors else None
+            out[f"pa_depth_mm_{key}"] = round(float(np.mean(depth)), 2) if depth else None
+            out[f"pa_plane_mm_{key}"] = round(float(np.mean(plane)), 2) if plane else None
+            out[f"frames_{key}"] = subjects * views
+            out[f"failures_{key}"] = subjects * views - len(errors)
+    fitted = frames - len(failures)
     out.update({
-        "reproj_px": round(float(np.mean(reproj)), 2), "mask_iou": round(float(np.mean(ious)), 4),
-        "sec_per_frame": round(seconds / max(detected, 1), 3),
-        "detect_rate": round(detected / max(frames, 1), 4),
-        "targets": {"pa_mpjpe_mm_fp": 60, "pa_mpjpe_mm_nfp": 90, "mask_iou": 0.8,
+        "reproj_px": round(float(np.mean(reproj)), 2) if reproj else None,
+        "mask_iou": round(float(np.mean(ious)), 4) if ious else None,
+        "segment_iou": round(float(np.mean(seg_ious)), 4) if seg_ious else None,
+        "sec_per_frame": round(seconds / max(frames, 1), 3),
+        "detect_rate": round(fitted / max(frames, 1), 4),
+        "failures": failures,
+        "targets": {"pa_mpjpe_mm_fp": 45, "pa_mpjpe_mm_nfp": 60, "detect_rate": 0.95,
                     "sec_per_frame": 3},
     })
     return out
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    return float((a & b).sum() / max((a | b).sum(), 1))

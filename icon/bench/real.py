@@ -64,19 +64,23 @@ Figures (last line, JSON): ``per_view`` (by yaw), and their means: ``real_chamfe
 ``real_body_p2s_cm`` (the refined body alone), ``real_fit_chamfer_cm`` (the fitted body
 before the loop), ``real_clothing_gain_cm`` (= real_body_chamfer_cm - real_chamfer_cm),
 ``real_normal_front_deg`` / ``real_normal_back_deg`` and ``body_copy_front_deg`` /
-``body_copy_back_deg``, ``real_chamfer_cm_gtbody``, ``real_p2s_cm_gtbody``,
-``real_normal_err_gtbody``, ``real_normal_front_deg_gtbody``, ``real_normal_back_deg_gtbody``,
-``scan_fit_chamfer_cm``, ``seconds``, and ``targets``.
+``body_copy_back_deg``, ``loop_target_front_deg`` / ``loop_target_back_deg`` (the same
+error of the refinement loop's last targets, upsampled from the loop's resolution: with
+``refine.loop_normals`` noprior, the image-only networks), ``real_chamfer_cm_gtbody``,
+``real_p2s_cm_gtbody``, ``real_normal_err_gtbody``, ``real_normal_front_deg_gtbody``,
+``real_normal_back_deg_gtbody``, ``scan_fit_chamfer_cm``, ``seconds``, and ``targets``.
 
 Heavy imports (MediaPipe, open3d, the networks) happen inside the functions, so that the
 skip path and ``--help`` cost nothing.
 
 Pictures, per view, in the output folder: ``view_YYY_normals.png`` (top: the crop, the
-predicted front normals, the scan's, the refined body's, the ground-truth-body
-prediction; bottom: the masks (green both, red MediaPipe only, blue the scan only) and the
-same for the back) and ``view_YYY_side.png`` (our cleaned mesh from the view's camera
-(before alignment), then, after alignment, our mesh, the scan and the ground-truth-body
-reconstruction from one camera turned 90 degrees about the vertical from the view's).
+predicted front normals, the refinement loop's last targets (at the loop's resolution;
+the image-only networks' answer when ``refine.loop_normals`` is noprior), the scan's, the
+refined body's, the ground-truth-body prediction; bottom: the masks (green both, red
+MediaPipe only, blue the scan only) and the same for the back) and ``view_YYY_side.png``
+(our cleaned mesh from the view's camera (before alignment), then, after alignment, our
+mesh, the scan and the ground-truth-body reconstruction from one camera turned 90 degrees
+about the vertical from the view's).
 """
 
 from __future__ import annotations
@@ -182,6 +186,7 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
     from icon.implicit.train import load_implicit
     from icon.metrics.surface import surface_metrics
     from icon.normals.predict import load_normals
+    from icon.refine.loop import RefineSettings
 
     scan = read_scan(folder, yaws=views)
     body = load_body_model("anny")
@@ -213,13 +218,16 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
               "failed_views": {str(k): v for k, v in sorted(failed.items())},
               "normals_checkpoint": normals_checkpoint or "packaged",
               "implicit_checkpoint": implicit_checkpoint or "packaged",
+              "loop_normals": RefineSettings().loop_normals,
+              "lambda_normal": RefineSettings().lambda_normal,
               "out_dir": str(out_dir)}
     keys = ("real_chamfer_cm", "real_p2s_cm", "real_body_chamfer_cm", "real_body_p2s_cm",
             "real_fit_chamfer_cm", "real_fit_p2s_cm", "real_normal_front_deg",
             "real_normal_back_deg", "body_copy_front_deg", "body_copy_back_deg",
             "real_chamfer_cm_gtbody", "real_p2s_cm_gtbody", "real_normal_front_deg_gtbody",
             "real_normal_back_deg_gtbody", "body_copy_front_deg_gtbody",
-            "body_copy_back_deg_gtbody", "mask_iou", "icp_scale", "icp_scale_oneway")
+            "body_copy_back_deg_gtbody", "loop_target_front_deg", "loop_target_back_deg",
+            "mask_iou", "icp_scale", "icp_scale_oneway")
     for key in keys:
         result[key] = _mean(per_view, key)
     for key in ("real_normal_err", "real_body_normal_err", "real_fit_normal_err",
@@ -275,8 +283,9 @@ def _front_half(body, scan, cfg) -> tuple[dict[int, _Front], dict[int, str]]:
     import mediapipe as mp
 
     from icon.hps.fit import FitSettings, fit_frames
-    from icon.hps.landmarks import create_pose, detect_landmarks, mask_from_alpha, observation_from
-    from icon.stages.segment import POSE_MODEL_COMPLEXITY, crop_camera, crop_image, segment_image
+    from icon.hps.landmarks import create_pose, observation_from
+    from icon.stages.hps import observe_frame
+    from icon.stages.segment import POSE_MODEL_COMPLEXITY, crop_camera, crop_image
 
     seg = dict(cfg["segment"])
     fit_settings = FitSettings(**{k: v for k, v in cfg["hps"].items()
@@ -286,19 +295,15 @@ def _front_half(body, scan, cfg) -> tuple[dict[int, _Front], dict[int, str]]:
                                 enable_segmentation=True) as seg_pose, create_pose() as lm_pose:
         for yaw, view in scan.views.items():
             t0 = time.perf_counter()
-            record, rgba = segment_image(seg_pose, view.rgb, **seg)
-            if rgba is None:
-                failed[yaw] = f"segment: {record['reason']}"
+            seen = observe_frame(seg_pose, lm_pose, view.rgb, seg)
+            if not seen.ok:
+                failed[yaw] = seen.reason
                 continue
-            rgb, mask = np.ascontiguousarray(rgba[..., :3]), mask_from_alpha(rgba[..., 3])
+            rgb, mask, marks, record = seen.rgb, seen.mask, seen.landmarks, seen.record
             scan_mask = crop_image(view.mask.astype(np.uint8) * 255, record["crop"],
                                    seg["size"]) >= 128
             camera = crop_camera(view.camera, record["crop"], seg["size"])
             t1 = time.perf_counter()
-            marks = detect_landmarks(rgb, lm_pose)
-            if marks is None:
-                failed[yaw] = "landmarks: MediaPipe found no person in the crop"
-                continue
             fit, = fit_frames(body, [observation_from(marks, mask)], video=False,
                               settings=fit_settings)
             t2 = time.perf_counter()
@@ -306,7 +311,7 @@ def _front_half(body, scan, cfg) -> tuple[dict[int, _Front], dict[int, str]]:
                 failed[yaw] = f"fit: {fit.reason}"
                 continue
             fronts[yaw] = _Front(yaw, rgb, mask, scan_mask, camera, marks, fit,
-                                 {"segment": t1 - t0, "landmarks_fit": t2 - t1})
+                                 {"segment_landmarks": t1 - t0, "fit": t2 - t1})
     return fronts, failed
 
 
@@ -403,6 +408,17 @@ def _normal_errors(pred_front, pred_back, scan_front, scan_back, pixels) -> tupl
             float(angular_error_deg(_chw(pred_back), _chw(scan_back), m)))
 
 
+def _at_size(target: torch.Tensor, size: int) -> np.ndarray:
+    """(3, h, w) loop-resolution normals -> (size, size, 3) unit normals (bilinear,
+    renormalised; zeros stay zeros)."""
+    import cv2
+
+    n = np.moveaxis(target.detach().cpu().numpy(), 0, -1).astype(np.float32)
+    up = cv2.resize(n, (size, size), interpolation=cv2.INTER_LINEAR)
+    norm = np.linalg.norm(up, axis=-1, keepdims=True)
+    return np.where(norm > 1e-6, up / np.maximum(norm, 1e-6), 0.0).astype(np.float32)
+
+
 def _copy_errors(body_front, body_back, scan_front, scan_back, pixels) -> tuple[float, float]:
     """:func:`_normal_errors` of copying the body's maps (facing normals off the body)."""
     from icon.normals.train import copy_body
@@ -489,6 +505,10 @@ def _score_view(body, scan, front: _Front, gt_body, net, implicit, cfg, out_dir:
     row["body_copy_front_deg"], row["body_copy_back_deg"] = (_round(e, 2) for e in
         _copy_errors(body_front.normal, body_back.normal, scan_front.normal, scan_back.normal,
                      pixels))
+    row["loop_target_front_deg"], row["loop_target_back_deg"] = (_round(e, 2) for e in
+        _normal_errors(*(_at_size(t, rgb.shape[0]) for t in (refined.result.cloth_front,
+                                                             refined.result.cloth_back)),
+                       scan_front.normal, scan_back.normal, pixels))
 
     # ---- the ground-truth body: exact camera, scan's mask, no alignment
     gt_front, gt_back = predict_from_body(net, rgb, front.scan_mask, gt_body.vertices, faces,
@@ -564,13 +584,20 @@ def _pictures(out_dir: Path, front: _Front, refined, scan_front, scan_back, body
     def enc(n, m=None):
         return encode_normals(n, m)
 
-    tiles = [front.rgb, enc(refined.cloth_front, front.mask), scan_front.normal_rgb(),
+    def target(t):  # the loop's last targets, (3, h, w) at the loop's resolution
+        n = np.moveaxis(t.detach().cpu().numpy(), 0, -1)
+        return enc(n, np.abs(n).sum(-1) > 0)
+
+    tiles = [front.rgb, enc(refined.cloth_front, front.mask),
+             target(refined.result.cloth_front), scan_front.normal_rgb(),
              body_front.normal_rgb(), enc(gt_front, front.scan_mask),
              _mask_picture(front.mask, scan_front.mask), enc(refined.cloth_back, front.mask),
-             scan_back.normal_rgb(), body_back.normal_rgb(), enc(gt_back, front.scan_mask)]
-    labels = [f"crop yaw {front.yaw}", "ours front", "scan front", "body front",
-              "gt-body front", "masks", "ours back", "scan back", "body back", "gt-body back"]
-    contact_sheet(tiles, out_dir / f"view_{front.yaw:03d}_normals.png", columns=5,
+             target(refined.result.cloth_back), scan_back.normal_rgb(), body_back.normal_rgb(),
+             enc(gt_back, front.scan_mask)]
+    labels = [f"crop yaw {front.yaw}", "ours front", "loop target front", "scan front",
+              "body front", "gt-body front", "masks", "ours back", "loop target back",
+              "scan back", "body back", "gt-body back"]
+    contact_sheet(tiles, out_dir / f"view_{front.yaw:03d}_normals.png", columns=6,
                   tile_height=384, labels=labels)
     size = 512
     side = _side_camera(view_camera, gt[0], size)

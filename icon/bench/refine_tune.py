@@ -1,15 +1,23 @@
-"""``python -m icon.bench refine_tune``: choose the refinement loop's silhouette weight on
-the VALIDATION split, so that the ``frame`` benchmark (test splits) is not tuned on itself.
+"""``python -m icon.bench refine_tune``: choose the refinement loop's weights and its target
+networks on the VALIDATION split, so that the ``frame`` benchmark (test splits) is not tuned
+on itself.
 
 ``subjects`` val subjects (training pose families, people never used for training: the
 val stream), one 512^2 view each; the ground-truth body is perturbed at the paper's full
-scale exactly as in :mod:`icon.bench.frame` (same perturbation, its own seed); for every
+scale exactly as in :mod:`icon.bench.frame` (same perturbation, its own seed). For every
 value of ``lambda_silhouette`` the loop (:func:`icon.refine.infer.refine_with_networks`,
 default :class:`~icon.refine.loop.RefineSettings` otherwise) refines the same perturbed
-bodies (``lambda_normal``: the normal terms' weight, default the settings'). Figure: mean
-per-vertex body error to the ground-truth body, cm (the quantity the
-loop improves; the implicit reconstruction follows the body). The last line's
-``best_lambda_silhouette`` is the value with the lowest mean error.
+bodies with the normal terms at every weight of ``lambda_normals`` (default the settings')
+and without them (``lambda_normal`` 0: the silhouette alone). ``loop_normals`` picks the
+networks whose predictions are the loop's targets: ``prior`` (G_front / G_back, which
+read the body they are given) or ``noprior`` (the image-only pair, predicted once).
+Figure: mean per-vertex body error to the ground-truth body, cm (the quantity the loop
+improves; the implicit reconstruction follows the body).
+
+Last line: ``body_err_normals_cm`` / ``body_err_no_normals_cm`` at the default weights
+(``lambda_normal`` the default's when it is among ``lambda_normals``, else the first), the
+error of every pair of weights (``body_err_cm``), and the best pair with normals
+(``best_lambda_silhouette``, ``best_lambda_normal``).
 """
 
 from __future__ import annotations
@@ -19,11 +27,28 @@ import dataclasses
 import numpy as np
 import torch
 
-VALUES = (1.0, 5.0, 10.0, 20.0, 40.0)
+VALUES = (40.0, 160.0)
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--subjects", type=int, default=8, help="val frames")
+    parser.add_argument("--values", type=float, nargs="+", default=list(VALUES),
+                        help="lambda_silhouette values to try")
+    parser.add_argument("--lambda-normals", dest="lambda_normals", type=float, nargs="+",
+                        default=None, help="weights of the normal terms to try (default: "
+                        "RefineSettings')")
+    parser.add_argument("--loop-normals", dest="loop_normals", choices=("prior", "noprior"),
+                        default=None, help="the loop's target networks (default: the "
+                        "workflow's refine.loop_normals)")
+    parser.add_argument("--loop-checkpoint", dest="loop_checkpoint", default=None,
+                        help="the image-only pair for --loop-normals noprior (default: the "
+                        "packaged normals_noprior.pt)")
+    parser.add_argument("--seed", type=int, default=0)
 
 
 def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
-        lambda_normal: float | None = None) -> dict:
+        lambda_normals: tuple[float, ...] | None = None, loop_normals: str | None = None,
+        loop_checkpoint: str | None = None) -> dict:
     from icon.body import load_body_model
     from icon.body.perturb import perturb_params
     from icon.normals.predict import load_normals
@@ -31,11 +56,20 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
     from icon.refine.loop import RefineSettings
     from icon.synth.generate import subject_views
 
+    defaults = RefineSettings()
+    loop_normals = loop_normals or defaults.loop_normals
+    values = tuple(float(v) for v in values)
+    if defaults.lambda_silhouette not in values:
+        values = (*values, defaults.lambda_silhouette)
+    lambda_normals = tuple(float(v) for v in (lambda_normals or (defaults.lambda_normal,)))
+    weights = (*lambda_normals, 0.0)
     body = load_body_model("anny")
     net = load_normals()
+    loop_net = load_normals(loop_checkpoint) if loop_checkpoint and loop_normals == "noprior" \
+        else None  # None: refine_with_networks picks by loop_normals
     rng = np.random.default_rng(seed + 1000)  # not the frame bench's perturbation stream
     before: list[float] = []
-    after: dict[float, list[float]] = {v: [] for v in values}
+    after: dict[tuple[float, float], list[float]] = {}
     for index in range(subjects):
         view, = subject_views(body, "val", index, seed)
         camera, rgb, mask, gt = view.camera, view.rgb, view.mask, view.subject.params
@@ -45,21 +79,35 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
             noisy_v = body(noisy).vertices[0].numpy()
         before.append(100 * float(np.linalg.norm(noisy_v - gt_v, axis=1).mean()))
         for value in values:
-            loop = dataclasses.replace(RefineSettings(), lambda_silhouette=float(value))
-            if lambda_normal is not None:
-                loop = dataclasses.replace(loop, lambda_normal=float(lambda_normal))
-            refined = refine_with_networks(body, noisy, camera, rgb, mask, net, loop)
-            after[value].append(100 * float(np.linalg.norm(refined.vertices - gt_v,
-                                                           axis=1).mean()))
-    means = {str(v): round(float(np.mean(after[v])), 3) for v in values}
-    best = min(values, key=lambda v: float(np.mean(after[v])))
+            for normal in weights:
+                loop = dataclasses.replace(defaults, lambda_silhouette=value,
+                                           lambda_normal=normal, loop_normals=loop_normals)
+                refined = refine_with_networks(body, noisy, camera, rgb, mask, net, loop,
+                                               loop_net=loop_net)
+                after.setdefault((value, normal), []).append(
+                    100 * float(np.linalg.norm(refined.vertices - gt_v, axis=1).mean()))
+        print(f"val frame {index}: before {before[-1]:.2f} cm, after " + ", ".join(
+            f"{k[0]:g}/{k[1]:g} {v[-1]:.2f}" for k, v in after.items()), flush=True)
+
+    def mean(value: float, normal: float) -> float:
+        return round(float(np.mean(after[(value, normal)])), 3)
+
+    best = min(((v, n) for v in values for n in lambda_normals), key=lambda k: mean(*k))
+    default = defaults.lambda_silhouette
+    main = defaults.lambda_normal if defaults.lambda_normal in lambda_normals \
+        else lambda_normals[0]
     return {
         "bench": "refine_tune", "split": "val", "frames": subjects,
-        "lambda_normal": RefineSettings().lambda_normal if lambda_normal is None
-        else lambda_normal,
+        "loop_normals": loop_normals, "loop_checkpoint": loop_checkpoint or "packaged",
+        "lambda_normal": main,
         "body_err_before_cm": round(float(np.mean(before)), 3),
-        "body_err_after_cm_by_lambda_silhouette": means,
-        "per_frame_after_cm": {str(v): [round(x, 2) for x in after[v]] for v in values},
-        "best_lambda_silhouette": best,
-        "default_lambda_silhouette": RefineSettings().lambda_silhouette,
+        "body_err_normals_cm": mean(default, main),
+        "body_err_no_normals_cm": mean(default, 0.0),
+        "body_err_cm": {f"silhouette {v:g}, normal {n:g}": mean(v, n)
+                        for v in values for n in weights},
+        "per_frame_after_cm": {f"silhouette {k[0]:g}, normal {k[1]:g}": [round(x, 2) for x in v]
+                               for k, v in after.items()},
+        "best_lambda_silhouette": best[0], "best_lambda_normal": best[1],
+        "default_lambda_silhouette": default, "default_lambda_normal": defaults.lambda_normal,
+        "targets": {"body_err_normals_cm": "<= 0.9 x body_err_no_normals_cm and <= 7"},
     }

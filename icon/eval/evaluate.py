@@ -231,20 +231,21 @@ def body_perturbed(frame: TestFrame, models: Models):
 
 def fit_split(frames: list[TestFrame], models: Models) -> None:
     """Fit the body to every frame of a split in one batch (as ``python -m icon.bench hps``;
-    frames independent, ``video=False``): ``frame.cache["fit"]``."""
+    frames independent, ``video=False``): ``frame.cache["fit"]``. Frames fitted already
+    (by an earlier row's preparation) are not fitted again."""
     from icon.hps.fit import fit_frames
     from icon.hps.landmarks import detect_landmarks, observation_from
 
     observations, fitted = [], []
-    for frame in frames:
+    for frame in (f for f in frames if "fit" not in f.cache):
         lm = detect_landmarks(frame.rgb, pose=models.pose)
         if lm is None:
             frame.cache["fit"] = Unavailable("MediaPipe found no person")
         else:
             observations.append(observation_from(lm, frame.mask))
             fitted.append(frame)
-    for frame, fit in zip(fitted, fit_frames(models.body, observations, video=False),
-                          strict=True):
+    for frame, fit in zip(fitted, fit_frames(models.body, observations, video=False)
+                          if observations else [], strict=True):
         frame.cache["fit"] = fit
 
 
@@ -309,6 +310,38 @@ def ours_br(frame: TestFrame, models: Models):
                         View(frame.camera, refined.cloth_front, refined.cloth_back))
 
 
+def _fit_refined(frame: TestFrame, models: Models):
+    """(fit, refinement) of the frame: our HPS fit (``fit_split``) refined by the loop with
+    the fit's own camera (cached)."""
+    from icon.refine.infer import refine_with_networks
+    from icon.refine.loop import RefineSettings
+
+    if "fit_br" not in frame.cache:
+        fit = frame.cache["fit"]
+        if isinstance(fit, Unavailable):
+            raise fit
+        if not fit.ok:
+            raise Unavailable(f"fit failed: {fit.reason}")
+        frame.cache["fit_br"] = fit, refine_with_networks(
+            models.body, fit.params, fit.camera, frame.rgb, frame.mask, models.normals,
+            RefineSettings())
+    return frame.cache["fit_br"]
+
+
+def body_fit_br(frame: TestFrame, models: Models):
+    fit, refined = _fit_refined(frame, models)
+    return _icp(frame, frame.camera.from_ndc(fit.camera.to_ndc(refined.vertices))), models.faces
+
+
+def ours_fit_br(frame: TestFrame, models: Models):
+    from icon.implicit.features import View
+
+    fit, refined = _fit_refined(frame, models)
+    v, f = _reconstruct(models, models.implicit, refined.vertices,
+                        View(fit.camera, refined.cloth_front, refined.cloth_back))
+    return _icp(frame, frame.camera.from_ndc(fit.camera.to_ndc(v))), f
+
+
 def global_encoder(frame: TestFrame, models: Models):
     from icon.implicit.global_model import reconstruct_global
 
@@ -361,6 +394,15 @@ ROWS: tuple[RowSpec, ...] = (
             "perturbed body refined by the normal-guided loop (icon.refine."
             "refine_with_networks, default RefineSettings), normals re-predicted from the "
             "refined body, packaged implicit function", ours_br),
+    RowSpec("body_fit_br", "Body only (our fit + BR)",
+            "our HPS fit refined by the normal-guided loop with the fit's camera (default "
+            "RefineSettings); carried into the ground truth's frame through the two cameras, "
+            "then similarity ICP onto the clothed ground truth", body_fit_br, ALIGN_ICP,
+            fit_split),
+    RowSpec("ours_fit_br", "Ours (our fit + BR)",
+            "what a user gets: our HPS fit, the loop, normals re-predicted from the refined "
+            "body, packaged implicit function, in the fit's camera; carried and ICP-aligned "
+            "as the fit's row", ours_fit_br, ALIGN_ICP, fit_split),
     RowSpec("global", "Global encoder (PIFu*-like)",
             "no body: a small U-Net image encoder's pixel-aligned features + the point's "
             "depth, the same MLP (icon/implicit/global_model.py, weights/global.pt), same "
@@ -499,7 +541,8 @@ def summary(table: Table) -> dict:
     names = {"ours": "ours_br", "ours_gtbody": "ours_gt_body", "body_only": "body_gt",
              "body_perturbed": "body_perturbed", "body_fit": "body_fit",
              "ours_nofnb": "ours_no_fnb", "ours_noprior": "ours_noprior",
-             "ours_noloop": "ours_perturbed", "global": "global"}
+             "ours_noloop": "ours_perturbed", "global": "global",
+             "ours_ourfit": "ours_fit_br", "body_only_ourfit": "body_fit_br"}
     for name, key in names.items():
         for split, tag in (("test-fp", "fp"), ("test-nfp", "nfp")):
             out[f"{name}_chamfer_{tag}"] = get(key, split)

@@ -70,6 +70,7 @@ class TrainSettings:
     val_every: int = 100
     val_samples: int = 24
     noprior: bool = True
+    prior: bool = True  # False: train the image-only pair alone (e.g. fine-tune it)
     l1_control_steps: int = 0
     precision: str = "auto"
     max_train_samples: int | None = None
@@ -89,7 +90,11 @@ def lr_at(step: int, s: TrainSettings) -> float:
 
 
 def _variants(s: TrainSettings) -> dict[str, torch.nn.Module]:
-    nets: dict[str, torch.nn.Module] = {"prior": NormalPair(use_body=True)}
+    if not (s.prior or s.noprior):
+        raise ValueError("train_normals: prior and noprior are both false; nothing to train")
+    nets: dict[str, torch.nn.Module] = {}
+    if s.prior:
+        nets["prior"] = NormalPair(use_body=True)
     if s.noprior:
         nets["noprior"] = NormalPair(use_body=False)
     if s.l1_control_steps > 0:
@@ -169,7 +174,8 @@ def _validate(nets, val: _Val, device: str, precision: str) -> tuple[dict, dict]
 
 def _grid(val: _Val, preds: dict, path: Path, n: int = 4) -> None:
     """Rows: validation samples; columns: input | body front | pred front | gt front |
-    body back | pred back | gt back (normals encoded as in icon.render.camera)."""
+    body back | pred back | gt back (normals encoded as in icon.render.camera); the
+    predictions of the first variant trained (the prior pair, when it is trained)."""
     def enc(t):  # (3, H, W) unit -> (H, W, 3) uint8, black background
         n_ = t.permute(1, 2, 0).numpy()
         m = np.abs(n_).sum(-1, keepdims=True) > 0
@@ -180,7 +186,7 @@ def _grid(val: _Val, preds: dict, path: Path, n: int = 4) -> None:
         rgb = np.rint(val.rgb[i].permute(1, 2, 0).numpy() * 255).astype(np.uint8)
         cells = [rgb]
         for side in ("front", "back"):
-            cells += [enc(val.body[side][i]), enc(preds["prior"][side][i]),
+            cells += [enc(val.body[side][i]), enc(next(iter(preds.values()))[side][i]),
                       enc(val.target[side][i])]
         rows.append(np.concatenate(cells, 1))
     grid = np.concatenate(rows, 0)
@@ -246,9 +252,10 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
         done = step + 1
         if done % 10 == 0:
             rate = (time.perf_counter() - t_steps) / (done - start)
-            log.info("step %d/%d  %.2f s/step  eta %.0f min  prior front L1 %.3f", done, s.steps,
-                     rate, rate * (s.steps - done) / 60,
-                     np.mean(running["train_prior_front_l1"][-10:]))
+            first = next(iter(nets))
+            log.info("step %d/%d  %.2f s/step  eta %.0f min  %s front L1 %.3f", done, s.steps,
+                     rate, rate * (s.steps - done) / 60, first,
+                     np.mean(running[f"train_{first}_front_l1"][-10:]))
         if done % s.val_every == 0 or done == s.steps:
             vrow, preds = _validate(nets, val, device, s.precision)
             row = {"step": done, "lr": lr_at(step, s), "seconds": time.perf_counter() - t0,

@@ -11,6 +11,7 @@ normals there (what the implicit reconstruction reads).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 
 import numpy as np
@@ -42,6 +43,14 @@ def network_inputs(rgb: np.ndarray, mask: np.ndarray, size: int
     return t_rgb, torch.from_numpy(m.astype(np.float32))[None, None]
 
 
+@functools.lru_cache(maxsize=2)
+def _packaged(variant: str):
+    """The packaged normal networks of ``variant``, loaded once per process."""
+    from icon.normals.predict import load_normals
+
+    return load_normals(variant=variant)
+
+
 @dataclasses.dataclass
 class FrameRefinement:
     """What :func:`refine_with_networks` returns.
@@ -62,19 +71,33 @@ class FrameRefinement:
 
 
 def refine_with_networks(body, params, camera, rgb: np.ndarray, mask: np.ndarray, net,
-                         settings: RefineSettings) -> FrameRefinement:
+                         settings: RefineSettings, loop_net=None) -> FrameRefinement:
     """Refine ``params`` against the clothed normals that ``net`` (a
     :class:`icon.normals.model.NormalPair`) predicts from ``rgb`` (S, S, 3) uint8 and
     ``mask`` (S, S) bool; ``camera`` maps the body to the image (see the module docstring).
     ``settings.iterations`` counts loop steps; with ``optimize=()`` nothing moves (the
-    no-loop variant: the normals are predicted once, from the given body)."""
+    no-loop variant: the normals are predicted once, from the given body).
+
+    ``loop_net``: the pair whose predictions are the loop's targets; None: as
+    ``settings.loop_normals`` says (``net`` for "prior", the packaged image-only pair for
+    "noprior"). A pair without the body input (``use_body`` False) predicts once: its
+    targets do not depend on the body, so they pull the body towards what the image shows
+    instead of towards the body's own normals. ``net`` still predicts the final normals."""
     from icon.normals.predict import predict_from_body, predict_normals_torch
 
     t0 = time.perf_counter()
     loop_rgb, loop_mask = network_inputs(rgb, mask, int(settings.size))
+    if loop_net is None:
+        loop_net = net if settings.loop_normals == "prior" else _packaged(settings.loop_normals)
+    fixed: list[tuple[torch.Tensor, torch.Tensor]] = []
 
     def predict(body_front: torch.Tensor, body_back: torch.Tensor):
-        front, back = predict_normals_torch(net, loop_rgb, loop_mask,
+        if not loop_net.use_body:
+            if not fixed:
+                front, back = predict_normals_torch(loop_net, loop_rgb, loop_mask, None, None)
+                fixed.append((front[0], back[0]))
+            return fixed[0]
+        front, back = predict_normals_torch(loop_net, loop_rgb, loop_mask,
                                             body_front[None].float(), body_back[None].float())
         return front[0], back[0]
 

@@ -52,6 +52,9 @@ from icon.render.diff import DiffMaps, DiffRenderer
 #: the fields of :class:`BodyParams` the loop can optimise
 PARAM_FIELDS = ("shape", "global_orient", "body_pose", "transl")
 
+#: the networks whose predictions can be the loop's targets (see RefineSettings.loop_normals)
+LOOP_NORMALS = ("prior", "noprior")
+
 #: (3, H, W) body normals front, back -> (3, H, W) predicted clothed normals front, back
 NormalPredictor = Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
 
@@ -62,7 +65,8 @@ class RefineSettings:
 
     Attributes:
         iterations: at most this many loss evaluations (the paper: 50).
-        lambda_normal: weight of the normal terms (the paper: 2.0).
+        lambda_normal: weight of the normal terms (the paper: 2.0; here 6.0 with the
+            image-only targets, see ``loop_normals``).
         lambda_silhouette: weight of the silhouette term (the paper: 1.0; here 160). Our
             silhouette term is a mean over the whole image, mostly exact zeros, so at 1.0
             the normal terms dominate and, with normals predicted from a badly perturbed
@@ -74,7 +78,8 @@ class RefineSettings:
             320 (a plateau from 160); with 160
             and no normal terms at all (lambda_normal 0) 9.06 cm, i.e. on the body the
             normal terms add nothing measurable at this weight: the silhouette does the
-            fitting. The test-split figures are the ``frame`` benchmark's.
+            fitting (generator-1 people). The test-split figures are the ``frame``
+            benchmark's.
         front_weight, back_weight: relative weights of the two normal terms inside
             ``lambda_normal`` (both 1: the paper's loss).
         lr: Adam step size (one for all entries). Adam moves an entry by about ``lr`` per
@@ -109,10 +114,23 @@ class RefineSettings:
         optimize: which :class:`BodyParams` fields move; the others stay fixed.
         snapshot_every: keep the body's vertices every this many iterations (and the
             final ones) for an animation; 0 keeps none.
+        loop_normals: which networks predict the targets (used by
+            :func:`icon.refine.infer.refine_with_networks`; :func:`refine_body` takes any
+            predictor). "prior": G_front / G_back, from the image and the current body, as
+            the paper. "noprior": the image-only pair, predicted once. The prior networks
+            lean on the body they are given, so their targets are close to the body's own
+            normals and pull it little; the image-only targets say what the image shows.
+            Chosen on the VALIDATION split (``python -m icon.bench refine_tune``, 8 val
+            frames of generator-2 people, bodies perturbed at the paper's scale, 10.57 cm
+            before, silhouette weight 160): without normal terms 9.56 cm; prior targets
+            (6 of the frames) 8.04 against 8.10 without; image-only targets (version-1
+            pair) 9.41 / 9.05 / 8.31 cm at lambda_normal 2 / 4 / 6 (6 frames: 7.60 / - /
+            7.06, and 8.40 at 12). So "noprior" at 6.0: the normal terms now take 13 % off
+            the silhouette-only error, where the prior networks' took 1 %.
     """
 
     iterations: int = 50
-    lambda_normal: float = 2.0
+    lambda_normal: float = 6.0
     lambda_silhouette: float = 160.0
     front_weight: float = 1.0
     back_weight: float = 1.0
@@ -123,8 +141,12 @@ class RefineSettings:
     size: int = 256
     optimize: tuple[str, ...] = PARAM_FIELDS
     snapshot_every: int = 0
+    loop_normals: str = "noprior"
 
     def __post_init__(self) -> None:
+        if self.loop_normals not in LOOP_NORMALS:
+            raise ValueError(f"RefineSettings.loop_normals must be one of {LOOP_NORMALS}, "
+                             f"not {self.loop_normals!r}")
         unknown = [f for f in self.optimize if f not in PARAM_FIELDS]
         if unknown:
             raise ValueError(f"RefineSettings.optimize: unknown field(s) {unknown}; "

@@ -109,6 +109,56 @@ class ParamsFileError(ValueError):
 # ---------------------------------------------------------------- stage landmarks
 
 
+@dataclasses.dataclass
+class FrameObservation:
+    """One frame through the ``segment`` and ``landmarks`` stages, in memory.
+
+    ``record`` is the segment stage's record (see :func:`icon.stages.segment.segment_image`);
+    ``rgb`` (size, size, 3) uint8 and ``mask`` (size, size) bool are the crop and MediaPipe's
+    person mask of it (None when the frame was skipped); ``landmarks`` were detected on the
+    crop (None when skipped or not found); ``reason`` says why the frame cannot be fitted
+    (None when it can).
+    """
+
+    record: dict[str, Any]
+    rgb: np.ndarray | None
+    mask: np.ndarray | None
+    landmarks: Landmarks | None
+    reason: str | None
+
+    @property
+    def ok(self) -> bool:
+        return self.reason is None
+
+
+def observe_frame(segment_pose: Any, landmark_pose: Any, rgb: np.ndarray,
+                  segment_settings: Mapping[str, Any] | None = None) -> FrameObservation:
+    """Segment one frame and detect the landmarks on its crop, as the two stages do.
+
+    Args:
+        segment_pose: a MediaPipe Pose with segmentation (see
+            :func:`icon.stages.segment.segment_image`).
+        landmark_pose: a MediaPipe Pose from :func:`icon.hps.landmarks.create_pose`.
+        rgb: (H, W, 3) uint8 frame.
+        segment_settings: the ``segment`` section of the configuration (size, margin,
+            threshold, min_area); None: the stage's defaults.
+
+    Returns:
+        :class:`FrameObservation`; ``reason`` starts with ``"segment: "`` or
+        ``"landmarks: "`` for the stage that dropped the frame.
+    """
+    from icon.hps.landmarks import detect_landmarks, mask_from_alpha
+    from icon.stages.segment import segment_image
+
+    record, rgba = segment_image(segment_pose, rgb, **dict(segment_settings or {}))
+    if rgba is None:
+        return FrameObservation(record, None, None, None, f"segment: {record['reason']}")
+    crop, mask = np.ascontiguousarray(rgba[..., :3]), mask_from_alpha(rgba[..., 3])
+    marks = detect_landmarks(crop, landmark_pose)
+    reason = None if marks is not None else f"landmarks: {REASON_NO_LANDMARKS}"
+    return FrameObservation(record, crop, mask, marks, reason)
+
+
 def detect_subject_landmarks(segment_dir: str | os.PathLike,
                              out_json: str | os.PathLike) -> dict[str, Any]:
     """MediaPipe Pose's landmarks of every crop the segment stage kept.

@@ -71,6 +71,8 @@ _PACKAGE = Path(__file__).resolve().parent.parent
 #: the packaged normal networks (= icon.normals.train.PACKAGED["prior"]; spelled out here
 #: so that the workflow can name the file without importing torch)
 PACKAGED_NORMALS = _PACKAGE / "normals" / "weights" / "normals.pt"
+#: the packaged image-only normal networks (= icon.normals.train.PACKAGED["noprior"])
+PACKAGED_NORMALS_NOPRIOR = _PACKAGE / "normals" / "weights" / "normals_noprior.pt"
 #: the packaged implicit function (= icon.implicit.train.PACKAGED_CHECKPOINT)
 PACKAGED_IMPLICIT = _PACKAGE / "implicit" / "weights" / "implicit.pt"
 
@@ -220,6 +222,7 @@ def refine_frame(crop_path: str | os.PathLike, fit_params_path: str | os.PathLik
                  out_dir: str | os.PathLike,
                  settings: Mapping[str, Any] | None = None,
                  normals_checkpoint: str | os.PathLike | None = None, *,
+                 loop_normals_checkpoint: str | os.PathLike | None = None,
                  body: BodyModel | None = None) -> dict[str, Any]:
     """Refine one frame's fitted body against predicted clothed normals; predict the final
     clothed normal maps of the refined body.
@@ -241,6 +244,9 @@ def refine_frame(crop_path: str | os.PathLike, fit_params_path: str | os.PathLik
         settings: fields of :class:`~icon.refine.loop.RefineSettings` (the workflow's
             ``refine`` section); ``iterations: 0`` keeps the body as fitted.
         normals_checkpoint: the normal networks (None: the packaged ones).
+        loop_normals_checkpoint: the image-only pair that gives the loop its targets when
+            ``settings["loop_normals"]`` is "noprior" (None: the packaged one); unused with
+            "prior".
         body: the body model (default: anny).
 
     Returns:
@@ -263,13 +269,20 @@ def refine_frame(crop_path: str | os.PathLike, fit_params_path: str | os.PathLik
         body = load_body_model("anny")
     params, camera = read_fit_params(fit_params_path, body, image_size=size)
     net = load_normals(normals_checkpoint)
+    loop_net = None
+    if s.loop_normals == "noprior":
+        loop_net = load_normals(loop_normals_checkpoint, variant="noprior")
+        if loop_net.use_body:
+            raise ValueError(f"{loop_normals_checkpoint}: refine.loop_normals is noprior, but "
+                             "these networks take the body's normals; give the image-only "
+                             "pair (normals_noprior.pt) as normals.noprior_checkpoint")
     multiple = net.front.multiple
     _check_size(size, multiple, f"the crop {crop_path}")
     _check_size(int(s.size), multiple, "refine.size")
     faces = body.faces.cpu().numpy()
     t_loaded = time.perf_counter()
 
-    refined = refine_with_networks(body, params, camera, rgb, mask, net, s)
+    refined = refine_with_networks(body, params, camera, rgb, mask, net, s, loop_net=loop_net)
     result, vertices = refined.result, refined.vertices
     cloth_front, cloth_back = refined.cloth_front, refined.cloth_back
     t_loop = t_loaded + refined.seconds["loop"]
@@ -296,6 +309,8 @@ def refine_frame(crop_path: str | os.PathLike, fit_params_path: str | os.PathLik
         "crop": str(crop_path),
         "fit": str(fit_params_path),
         "normals_checkpoint": str(normals_checkpoint) if normals_checkpoint else "packaged",
+        "loop_normals_checkpoint": (None if loop_net is None else str(loop_normals_checkpoint)
+                                    if loop_normals_checkpoint else "packaged"),
         "refined": loop,
         "settings": {**dataclasses.asdict(s), "iterations": s.iterations if loop else 0},
         "size": size,

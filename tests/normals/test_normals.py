@@ -205,3 +205,13 @@ def test_training_resumes_exports_and_loads(body, tmp_path):
                           TrainSettings(**{**s.as_dict(), "steps": 2, "init_from": str(out),
                                            "l1_control_steps": 0}))
     assert tuned["step"] == 2
+    # the image-only pair alone (prior: false), fine-tuned from the same exports
+    alone = train_normals([train], [val], tmp_path / "alone",
+                          TrainSettings(**{**s.as_dict(), "steps": 2, "init_from": str(out),
+                                           "l1_control_steps": 0, "prior": False}))
+    assert np.isfinite(alone["val_noprior_front_deg"]) and "val_prior_front_deg" not in alone
+    assert sorted(p.name for p in (tmp_path / "alone").glob("normals*.pt")) == \
+        ["normals_noprior.pt"]
+    with pytest.raises(ValueError, match="nothing to train"):
+        train_normals([train], [val], tmp_path / "none",
+                      TrainSettings(**{**s.as_dict(), "prior": False, "noprior": False}))

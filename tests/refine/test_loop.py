@@ -104,7 +104,7 @@ def test_back_term_contributes(body, scene):
     # the body's own front map as the front target: only the back term can be non-zero
     own_front = maps.normal_front.detach().permute(2, 0, 1)
     losses = refine_losses(maps, own_front, scene.back, mask,
-                           RefineSettings(size=SIZE, lambda_silhouette=0.0))
+                           RefineSettings(size=SIZE, lambda_silhouette=0.0, lambda_normal=2.0))
     assert losses.normal_front.item() == 0.0
     assert losses.normal_back.item() > 0.05
     assert losses.total.item() == pytest.approx(2.0 * losses.normal_back.item())
@@ -184,3 +184,35 @@ def test_drawings(body, scene, refined, tmp_path):
     back = iio.imread(gif, index=None)
     assert back.shape[0] == len(frames) and back.shape[1:3] == (64, 64)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["loop.gif", "loss.png", "overlay.png"]
+
+
+def test_image_only_loop_networks_predict_once_and_final_normals_come_from_net(body, scene):
+    """With an image-only pair as ``loop_net`` the loop's targets are predicted once (they
+    do not depend on the body) and the final maps come from ``net``, which sees the body."""
+    from icon.normals.model import NormalPair
+    from icon.refine.infer import refine_with_networks
+
+    torch.manual_seed(0)
+    net, loop_net = NormalPair(use_body=True).eval(), NormalPair(use_body=False).eval()
+    seen = {"net": 0, "loop_net": 0}
+
+    def counting(pair, name):
+        forward = pair.forward
+
+        def wrapped(*args, **kwargs):
+            seen[name] += 1
+            return forward(*args, **kwargs)
+        pair.forward = wrapped
+
+    counting(net, "net")
+    counting(loop_net, "loop_net")
+    rgb = np.full((SIZE, SIZE, 3), 128, np.uint8)
+    p = perturb_params(body, scene.params, np.random.default_rng(4))
+    settings = RefineSettings(size=SIZE, iterations=5, repredict_every=1, patience=None)
+    out = refine_with_networks(body, p, scene.camera, rgb, scene.mask, net, settings,
+                               loop_net=loop_net)
+    assert out.result.predictor_calls == 5
+    assert seen == {"net": 1, "loop_net": 1}  # net: the final maps only
+    assert out.cloth_front.shape == (SIZE, SIZE, 3)
+    with pytest.raises(ValueError, match="loop_normals"):
+        RefineSettings(loop_normals="body")

@@ -261,7 +261,21 @@ def test_refine_rejects_unknown_settings_and_bad_sizes(body, frame, normals_chec
     with pytest.raises(ValueError, match="multiple of 32"):
         stage.refine_frame(frame.crop, frame.fit, tmp_path / "b", {**REFINE, "size": 48},
                            normals_checkpoint, body=body)
-    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+    with pytest.raises(ValueError, match="take the body's normals"):
+        stage.refine_frame(frame.crop, frame.fit, tmp_path / "c",
+                           {**REFINE, "loop_normals": "noprior"}, normals_checkpoint,
+                           loop_normals_checkpoint=normals_checkpoint, body=body)
+    assert not any((tmp_path / d).exists() for d in "abc")
+
+
+def test_refine_with_image_only_loop_targets(body, frame, normals_checkpoint,
+                                             tmp_path) -> None:
+    record = stage.refine_frame(frame.crop, frame.fit, tmp_path / "r",
+                                {**REFINE, "loop_normals": "noprior"}, normals_checkpoint,
+                                body=body)
+    assert record["settings"]["loop_normals"] == "noprior"
+    assert record["loop_normals_checkpoint"] == "packaged"
+    assert (tmp_path / "r" / stage.NORMAL_FRONT).is_file()
 
 
 # ---------------------------------------------------------------- reconstruct

@@ -191,3 +191,25 @@ def test_not_a_frames_folder(tmp_path: Path) -> None:
 def test_bad_arguments(tmp_path: Path, kwargs) -> None:
     with pytest.raises(ValueError):
         segment_frames(tmp_path, tmp_path / "segment", **kwargs)
+
+
+def test_observe_frame_is_the_two_stages_on_one_frame() -> None:
+    """``observe_frame`` crops as ``segment_frames`` does and detects on the crop; a frame
+    without a person says which stage dropped it."""
+    import mediapipe as mp
+
+    from icon.hps.landmarks import create_pose
+    from icon.stages.hps import observe_frame
+    from icon.stages.segment import POSE_MODEL_COMPLEXITY
+
+    photo, size = astronaut(), 128
+    with mp.solutions.pose.Pose(static_image_mode=True, model_complexity=POSE_MODEL_COMPLEXITY,
+                                enable_segmentation=True) as seg, create_pose() as marks:
+        seen = observe_frame(seg, marks, photo, {"size": size})
+        blank = observe_frame(seg, marks, np.zeros((96, 128, 3), np.uint8), {"size": size})
+    assert seen.ok and seen.reason is None and seen.record["kept"]
+    np.testing.assert_array_equal(seen.rgb, crop_image(photo, seen.record["crop"], size))
+    assert seen.mask.shape == (size, size) and 0.2 < seen.mask.mean() < 0.9
+    assert seen.landmarks.keypoints_px.shape == (33, 2)
+    assert not blank.ok and blank.reason == f"segment: {REASON_NO_PERSON}"
+    assert blank.rgb is None and blank.landmarks is None

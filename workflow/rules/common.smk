@@ -7,7 +7,8 @@ from icon.config import validate_config
 from icon.stages.frames import FRAME_PATTERN
 from icon.stages.hps import read_fit_index
 from icon.stages.inputs import SUBJECT_PATTERN, discover_subjects
-from icon.stages.reconstruct import PACKAGED_IMPLICIT, PACKAGED_NORMALS
+from icon.stages.reconstruct import (PACKAGED_IMPLICIT, PACKAGED_NORMALS,
+                                     PACKAGED_NORMALS_NOPRIOR)
 from icon.stages.segment import read_segment_index
 
 # Validate at start-up and fill the schema's defaults (in place: rules read `config`).
@@ -114,6 +115,16 @@ def normals_checkpoint():
     the packaged ones (icon/normals/weights/normals.pt) when it is null. A file that does
     not exist stops the run as a missing input."""
     return _weights_file(config["normals"]["checkpoint"], PACKAGED_NORMALS)
+
+
+def loop_normals_checkpoint():
+    """The networks that give the refinement loop its targets (input `loop_normals` of
+    refine): the image-only pair (``normals.noprior_checkpoint``, or the packaged one when
+    null) when ``refine.loop_normals`` is noprior, otherwise the same file as
+    :func:`normals_checkpoint`."""
+    if config["refine"]["loop_normals"] == "noprior":
+        return _weights_file(config["normals"]["noprior_checkpoint"], PACKAGED_NORMALS_NOPRIOR)
+    return normals_checkpoint()
 
 
 def implicit_checkpoint():

@@ -1,11 +1,12 @@
 rule refine:
-    """Refine one frame's fitted body against the clothed normals the normal networks
-    predict from the crop and the body (the paper's Sec. 3.1), then predict the final
-    clothed normal maps of the refined body at the crop's resolution."""
+    """Refine one frame's fitted body against predicted clothed normals (the paper's Sec.
+    3.1; refine.loop_normals: the image-only networks or G_front / G_back), then predict
+    the final clothed normal maps of the refined body at the crop's resolution."""
     input:
         segment="results/{subject}/segment",
         fit="results/{subject}/fit",
         normals=normals_checkpoint(),
+        loop_normals=loop_normals_checkpoint(),
     output:
         body="results/{subject}/refine/{frame}/refined_body.json",
         mesh="results/{subject}/refine/{frame}/body.ply",

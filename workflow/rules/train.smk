@@ -25,7 +25,8 @@ rule train_normals:
         train=synth_split_shards("train"),
         val=synth_split_shards("val"),
     output:
-        weights="results/train/normals/normals.pt",
+        weights=("results/train/normals/normals.pt" if config["train_normals"]["prior"]
+                 else "results/train/normals/normals_noprior.pt"),
         curve=report("results/train/normals/loss.png", category="training"),
         grid=report("results/train/normals/val_grid.png", category="training"),
         history="results/train/normals/history.json",

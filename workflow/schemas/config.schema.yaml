@@ -161,12 +161,21 @@ properties:
         type: [string, "null"]
         minLength: 1
         default: null
+      noprior_checkpoint:
+        description: >
+          The image-only normal networks (no body input; normals_noprior.pt of `snakemake
+          train_normals` with noprior: true) that give the refinement loop its targets when
+          refine.loop_normals is noprior; null = the packaged ones
+          (icon/normals/weights/normals_noprior.pt). An input of rule refine then.
+        type: [string, "null"]
+        minLength: 1
+        default: null
 
   refine:
     description: >
       Normal-guided body refinement (stage `refine`, the paper's Sec. 3.1;
       icon.refine.loop.RefineSettings): the fitted body is moved so that its front and
-      back normal maps match the clothed normals predicted from the crop and the body,
+      back normal maps match predicted clothed normals (loop_normals says which networks)
       and its silhouette the person mask. Afterwards the final clothed normals are
       predicted at the crop's resolution from the refined body.
     type: object
@@ -190,10 +199,13 @@ properties:
         multipleOf: 32
         default: 256
       lambda_normal:
-        description: Weight of the normal terms (front + back; the paper 2.0).
+        description: >
+          Weight of the normal terms (front + back; the paper 2.0, here 6.0 with the
+          image-only targets of loop_normals noprior: chosen on the val split, see
+          icon/refine/loop.py RefineSettings).
         type: number
         minimum: 0
-        default: 2.0
+        default: 6.0
       lambda_silhouette:
         description: >
           Weight of the silhouette term (body versus person mask; the paper 1.0, here 160:
@@ -246,6 +258,17 @@ properties:
         type: integer
         minimum: 0
         default: 5
+      loop_normals:
+        description: >
+          Which normal networks give the loop its targets. prior: G_front / G_back (image +
+          the body's normals; they lean on the body they are given, so their targets pull
+          the body little). noprior: the image-only pair (normals.noprior_checkpoint),
+          predicted once; its targets follow the image, not the body. The final normals
+          always come from normals.checkpoint. Chosen on the val split with
+          `python -m icon.bench refine_tune` (see icon/refine/loop.py RefineSettings).
+        type: string
+        enum: [prior, noprior]
+        default: noprior
 
   reconstruct:
     description: >
@@ -610,7 +633,8 @@ properties:
       seed: {type: integer, minimum: 0, default: 0, description: Seed of initialisation, perturbations and batches.}
       val_every: {type: integer, minimum: 1, default: 100, description: Validate every N steps.}
       val_samples: {type: integer, minimum: 1, default: 24, description: Validation images (whole, 512^2).}
-      noprior: {type: boolean, default: true, description: Also train the ablation without the body normal input (ICON_N-dagger).}
+      noprior: {type: boolean, default: true, description: Also train the ablation without the body normal input (ICON_N-dagger; the refinement loop's targets with refine.loop_normals noprior).}
+      prior: {type: boolean, default: true, description: "Train G_front / G_back (normals.pt); false: the image-only pair alone (noprior must be true), e.g. to fine-tune it."}
       l1_control_steps: {type: integer, minimum: 0, default: 0, description: Also train an L1-only front network for this many steps (the control for the gradient loss).}
       precision: {type: string, enum: [auto, fp32, bf16], default: auto, description: bf16 autocast where the hardware has it (auto), or forced.}
       max_train_samples: {type: [integer, "null"], minimum: 1, default: null, description: Use at most this many training samples.}
@@ -637,7 +661,7 @@ properties:
       normal_size: {type: integer, minimum: 64, default: 512, description: Pixels of the 4 normal-metric views.}
       rows:
         type: [array, "null"]
-        items: {type: string, enum: [body_gt, body_perturbed, body_fit, body_gt_icp, ours_gt_body, ours_no_fnb, ours_7d, ours_noprior, ours_perturbed, ours_br, global]}
+        items: {type: string, enum: [body_gt, body_perturbed, body_fit, body_gt_icp, ours_gt_body, ours_no_fnb, ours_7d, ours_noprior, ours_perturbed, ours_br, body_fit_br, ours_fit_br, global]}
         default: null
         description: The table rows to produce (null = all, in the table's order).
       implicit: {type: [string, "null"], default: null, description: Implicit-function checkpoint (null = the packaged one).}

@@ -16,4 +16,5 @@ with job_log(snakemake.log[0]):
         Path(snakemake.output.body).parent,
         settings=dict(snakemake.params.settings),
         normals_checkpoint=snakemake.input.normals,
+        loop_normals_checkpoint=snakemake.input.loop_normals,
     )
