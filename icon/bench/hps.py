@@ -63,18 +63,18 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
     from icon.bench import data_settings
     from icon.body import BodyParams, load_body_model
     from icon.config import validate_config
-    from icon.hps.fit import FitSettings, fit_frames
+    from icon.hps.fit import fit_frames
     from icon.hps.landmarks import create_pose, observation_from
     from icon.render.camera import OrthoCamera
     from icon.render.raycast import RayCaster
+    from icon.stages.hps import fit_settings as hps_fit_settings
     from icon.stages.hps import observe_frame
-    from icon.stages.segment import POSE_MODEL_COMPLEXITY, crop_camera, crop_image
+    from icon.stages.segment import POSE_MODEL_COMPLEXITY, crop_camera, crop_mask
     from icon.synth.generate import SynthSettings, subject_views
 
     cfg = validate_config({})
     seg = dict(cfg["segment"])
-    fit_settings = FitSettings(**{k: v for k, v in cfg["hps"].items()
-                                  if k not in ("params_dir", "video")})
+    fit_settings = hps_fit_settings(cfg["hps"])
     crop_size = int(seg["size"])
     body = load_body_model("anny")
     faces = body.faces.numpy()
@@ -102,8 +102,7 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                     crop = seen.record["crop"]
                     camera = crop_camera(OrthoCamera.from_dict(view.meta["camera"]), crop,
                                          crop_size)
-                    true_mask = crop_image((view.images["mask"] > 0).astype(np.uint8) * 255,
-                                           crop, crop_size) >= 128
+                    true_mask = crop_mask(view.images["mask"] > 0, crop, crop_size)
                     obs.append(observation_from(seen.landmarks, seen.mask))
                     truth.append((view.subject, camera, true_mask, seen.mask, where))
             t0 = time.perf_counter()

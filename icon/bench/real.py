@@ -282,14 +282,14 @@ def _front_half(body, scan, cfg) -> tuple[dict[int, _Front], dict[int, str]]:
     """Segmentation, landmarks and the body fit of every view, as the stages do them."""
     import mediapipe as mp
 
-    from icon.hps.fit import FitSettings, fit_frames
+    from icon.hps.fit import fit_frames
     from icon.hps.landmarks import create_pose, observation_from
+    from icon.stages.hps import fit_settings as hps_fit_settings
     from icon.stages.hps import observe_frame
-    from icon.stages.segment import POSE_MODEL_COMPLEXITY, crop_camera, crop_image
+    from icon.stages.segment import POSE_MODEL_COMPLEXITY, crop_camera, crop_mask
 
     seg = dict(cfg["segment"])
-    fit_settings = FitSettings(**{k: v for k, v in cfg["hps"].items()
-                                  if k not in ("params_dir", "video")})
+    fit_settings = hps_fit_settings(cfg["hps"])
     fronts, failed = {}, {}
     with mp.solutions.pose.Pose(static_image_mode=True, model_complexity=POSE_MODEL_COMPLEXITY,
                                 enable_segmentation=True) as seg_pose, create_pose() as lm_pose:
@@ -300,8 +300,7 @@ def _front_half(body, scan, cfg) -> tuple[dict[int, _Front], dict[int, str]]:
                 failed[yaw] = seen.reason
                 continue
             rgb, mask, marks, record = seen.rgb, seen.mask, seen.landmarks, seen.record
-            scan_mask = crop_image(view.mask.astype(np.uint8) * 255, record["crop"],
-                                   seg["size"]) >= 128
+            scan_mask = crop_mask(view.mask, record["crop"], seg["size"])
             camera = crop_camera(view.camera, record["crop"], seg["size"])
             t1 = time.perf_counter()
             fit, = fit_frames(body, [observation_from(marks, mask)], video=False,

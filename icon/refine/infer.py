@@ -89,17 +89,18 @@ def refine_with_networks(body, params, camera, rgb: np.ndarray, mask: np.ndarray
     loop_rgb, loop_mask = network_inputs(rgb, mask, int(settings.size))
     if loop_net is None:
         loop_net = net if settings.loop_normals == "prior" else _packaged(settings.loop_normals)
-    fixed: list[tuple[torch.Tensor, torch.Tensor]] = []
+    if loop_net.use_body:
+        def predict(body_front: torch.Tensor, body_back: torch.Tensor):
+            front, back = predict_normals_torch(loop_net, loop_rgb, loop_mask,
+                                                body_front[None].float(),
+                                                body_back[None].float())
+            return front[0], back[0]
+    else:  # the targets do not depend on the body: predicted once
+        front, back = predict_normals_torch(loop_net, loop_rgb, loop_mask, None, None)
+        targets = (front[0], back[0])
 
-    def predict(body_front: torch.Tensor, body_back: torch.Tensor):
-        if not loop_net.use_body:
-            if not fixed:
-                front, back = predict_normals_torch(loop_net, loop_rgb, loop_mask, None, None)
-                fixed.append((front[0], back[0]))
-            return fixed[0]
-        front, back = predict_normals_torch(loop_net, loop_rgb, loop_mask,
-                                            body_front[None].float(), body_back[None].float())
-        return front[0], back[0]
+        def predict(body_front: torch.Tensor, body_back: torch.Tensor):
+            return targets
 
     result = refine_body(body, params, camera, mask, predict, settings)
     with torch.no_grad():

@@ -289,7 +289,7 @@ def fit_subject(
     if size != int(index["size"]) or list(landmarks) != list(index["kept"]):
         raise ValueError(f"{landmarks_json} does not match {segment_dir} (crop size or kept "
                          "frames differ); rerun the landmarks stage")
-    fit_settings = _fit_settings(fit_core.FitSettings, settings)
+    core_settings = _fit_settings(fit_core.FitSettings, settings)
     if params_dir is not None and not Path(params_dir).is_dir():
         raise FileNotFoundError(f"params_dir {params_dir} is not a folder")
     if body is None:
@@ -319,7 +319,7 @@ def fit_subject(
                                          mask_from_alpha(_read_crop(segment_dir, f)[..., 3]))
                         for f in to_fit]
         started = time.perf_counter()
-        results = fit_core.fit_frames(body, observations, video=video, settings=fit_settings)
+        results = fit_core.fit_frames(body, observations, video=video, settings=core_settings)
         log.info("%s: fitted %d frames (video=%s) in %.1f s", segment_dir, len(to_fit), video,
                  time.perf_counter() - started)
         if len(results) != len(to_fit):
@@ -336,7 +336,7 @@ def fit_subject(
     result = {
         "size": size,
         "video": video,
-        "settings": dataclasses.asdict(fit_settings),
+        "settings": dataclasses.asdict(core_settings),
         "params_dir": None if params_dir is None else str(params_dir),
         "n_frames": len(records),
         "n_fitted": len(fitted),
@@ -516,6 +516,19 @@ def _read_crop(segment_dir: Path, frame: str) -> np.ndarray:
     except (FileNotFoundError, ValueError) as exc:
         raise SegmentError(f"{exc}; rerun the segment stage") from exc
     return rgba
+
+
+#: keys of the ``hps`` config section that are the stage's, not the fitting core's
+STAGE_KEYS = ("params_dir", "video")
+
+
+def fit_settings(hps_section: Mapping[str, Any] | None) -> Any:
+    """:class:`icon.hps.fit.FitSettings` of the workflow's ``hps`` section (its stage keys,
+    :data:`STAGE_KEYS`, left out); an unknown key is a ValueError."""
+    from icon.hps.fit import FitSettings
+
+    return _fit_settings(FitSettings, {k: v for k, v in (hps_section or {}).items()
+                                       if k not in STAGE_KEYS})
 
 
 def _fit_settings(settings_cls: type, settings: Mapping[str, Any] | None) -> Any:

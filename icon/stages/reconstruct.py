@@ -309,8 +309,8 @@ def refine_frame(crop_path: str | os.PathLike, fit_params_path: str | os.PathLik
         "crop": str(crop_path),
         "fit": str(fit_params_path),
         "normals_checkpoint": str(normals_checkpoint) if normals_checkpoint else "packaged",
-        "loop_normals_checkpoint": (None if loop_net is None else str(loop_normals_checkpoint)
-                                    if loop_normals_checkpoint else "packaged"),
+        "loop_normals_checkpoint": (None if loop_net is None
+                                    else str(loop_normals_checkpoint or "packaged")),
         "refined": loop,
         "settings": {**dataclasses.asdict(s), "iterations": s.iterations if loop else 0},
         "size": size,

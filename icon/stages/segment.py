@@ -212,6 +212,13 @@ def crop_image(image: np.ndarray, crop: Crop | Mapping[str, Any], size: int) -> 
     return cv2.resize(canvas, (size, size), interpolation=interpolation)
 
 
+def crop_mask(mask: np.ndarray, crop: Crop | Mapping[str, Any], size: int) -> np.ndarray:
+    """(size, size) bool: a (H, W) bool mask cut and resampled as :func:`crop_image` does,
+    a pixel kept where at least half of it is covered (:data:`ALPHA_CUT`)."""
+    return crop_image(np.asarray(mask, bool).astype(np.uint8) * ALPHA_PERSON, crop,
+                      size) >= ALPHA_CUT
+
+
 def largest_component(mask: np.ndarray) -> tuple[np.ndarray, int, tuple[int, int, int, int] | None]:
     """Keep the largest 8-connected component of a boolean mask.
 
@@ -367,8 +374,7 @@ def segment_image(pose: Any, rgb: np.ndarray, *, size: int = 512, margin: float 
         return {**skipped, "reason": reason, "mask_area": area}, None
     crop = square_crop(bbox, margin)
     rgb_crop = crop_image(rgb, crop, size)
-    alpha = crop_image(component.astype(np.uint8) * ALPHA_PERSON, crop, size)
-    alpha = np.where(alpha >= ALPHA_CUT, ALPHA_PERSON, 0).astype(np.uint8)
+    alpha = np.where(crop_mask(component, crop, size), ALPHA_PERSON, 0).astype(np.uint8)
     landmarks = [[lm.x * width, lm.y * height, lm.visibility]
                  for lm in result.pose_landmarks.landmark]
     record = {"kept": True, "reason": None, "bbox": list(bbox), "crop": crop.to_dict(),
