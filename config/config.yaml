@@ -24,11 +24,12 @@ hps:
   iterations: 150      # gradient steps
   silhouette_size: 256 # side of the silhouettes of the mask term (pixels)
   w_keypoints: 1.0     # 2D landmark reprojection
-  w_bones: 4.0         # 3D bone directions (MediaPipe world landmarks)
+  w_bones: 32.0        # 3D bone directions (the 3D landmarks of `lifter`; chosen on val)
   w_silhouette: 1.0    # body versus person mask
   w_pose_prior: 0.005
   w_shape_prior: 0.01
   w_smooth: 0.1        # temporal smoothness (video)
+  lifter: null         # 3D landmarks: null (MediaPipe's), packaged (icon/hps/weights: the lifter) or a lifter.pt
 
 # The clothed-normal networks G_front / G_back (stage refine).
 normals:

@@ -110,6 +110,19 @@ def test_config_errors_stop_the_run_naming_the_key(tmp_path: Path) -> None:
     assert "config key 'frames.strid' is not allowed" in result.stdout + result.stderr
 
 
+def test_the_landmark_lifter_is_an_input_of_the_fit(tmp_path: Path) -> None:
+    workdir, config = workdir_with_config(tmp_path, hps={"lifter": "nowhere/lifter.pt"})
+    write_image(tmp_path / "input" / "still.jpg", np.zeros((8, 8, 3), np.uint8))
+    result = snakemake("-n", "--directory", workdir, "--configfile", config)
+    assert result.returncode != 0
+    assert "nowhere/lifter.pt" in result.stdout + result.stderr  # a missing input, named
+    cfg = yaml.safe_load(config.read_text())
+    cfg["hps"]["lifter"] = None  # MediaPipe's world landmarks: no lifter file needed
+    config.write_text(yaml.safe_dump(cfg))
+    result = snakemake("-n", "--directory", workdir, "--configfile", config)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
 def test_missing_input_folder_is_a_clear_error(tmp_path: Path) -> None:
     workdir, config = workdir_with_config(tmp_path, input_dir=str(tmp_path / "nope"))
     result = snakemake("-n", "--directory", workdir, "--configfile", config)

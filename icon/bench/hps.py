@@ -6,13 +6,17 @@ families), ``subjects`` subjects are generated and rendered from ``views`` yaw a
 ``segment`` and ``landmarks`` stages (:func:`icon.stages.hps.observe_frame`: MediaPipe's
 person mask and crop, landmarks on the crop) and the body fit with the workflow's default
 settings, on MediaPipe's mask (never the true one), frames fitted independently as one
-batch. Ground truth is the subject's own body, seen through the crop's exact camera
-(:func:`icon.stages.segment.crop_camera`).
+batch; the 3D landmarks as the workflow's ``hps.lifter`` says (``--lifter packaged``:
+the landmark lifter's, ``none``: MediaPipe's). Ground truth is the subject's own body,
+seen through the crop's exact camera (:func:`icon.stages.segment.crop_camera`).
 
 Every frame is counted. A frame the segmenter skips, where MediaPipe finds no landmarks or
 whose fit fails is a *failure*: it is listed (split, subject, yaw, reason) and lowers
 ``detect_rate``; it has no joint error, so ``pa_mpjpe_*`` average the fitted frames and
 ``frames_*`` / ``failures_*`` say how many there were.
+
+``--splits val`` fits the val split instead (figures suffixed ``_val``): the split the
+fit's settings are chosen on (``--lifter``, ``--w-bones``).
 
 Figures (last line, JSON):
 - ``pa_mpjpe_mm_fp`` / ``pa_mpjpe_mm_nfp``: mean COCO-17 joint error after a similarity
@@ -29,6 +33,7 @@ Figures (last line, JSON):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -53,11 +58,21 @@ def add_arguments(parser) -> None:
     parser.add_argument("--subjects", type=int, default=6, help="subjects per test split")
     parser.add_argument("--views", type=int, default=2, help="yaws per subject")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--splits", nargs="+", default=["test-fp", "test-nfp"],
+                        help="splits to fit (val: for choosing settings; its figures are "
+                             "suffixed _val)")
+    parser.add_argument("--lifter", default=None,
+                        help="the fit's landmark lifter: packaged, a lifter.pt, or none "
+                             "(MediaPipe's world landmarks); default: the workflow's")
+    parser.add_argument("--w-bones", type=float, default=None,
+                        help="weight of the fit's 3D bones term (default: the workflow's)")
     synthetic_data_arguments(parser)
 
 
 def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
-        cloth: str | None = None, look: str | None = None) -> dict:
+        cloth: str | None = None, look: str | None = None, lifter: str | None = None,
+        splits: tuple[str, ...] | list[str] = ("test-fp", "test-nfp"),
+        w_bones: float | None = None) -> dict:
     import mediapipe as mp
 
     from icon.bench import data_settings
@@ -75,18 +90,25 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
     cfg = validate_config({})
     seg = dict(cfg["segment"])
     fit_settings = hps_fit_settings(cfg["hps"])
+    if w_bones is not None:
+        fit_settings = dataclasses.replace(fit_settings, w_bones=w_bones)
+    if lifter is not None:
+        fit_settings = dataclasses.replace(
+            fit_settings, lifter=None if lifter.lower() == "none" else lifter)
     crop_size = int(seg["size"])
     body = load_body_model("anny")
     faces = body.faces.numpy()
     settings = SynthSettings(size=size, views=views, resolution=128,
                              **data_settings(cloth, look))
     out: dict = {"bench": "hps", "subjects_per_split": subjects, "views": views,
-                 "cloth": settings.cloth, "look": settings.look, "mask": "mediapipe"}
+                 "cloth": settings.cloth, "look": settings.look, "mask": "mediapipe",
+                 "lifter": fit_settings.lifter, "w_bones": fit_settings.w_bones}
     ious, seg_ious, reproj, failures = [], [], [], []
     seconds, frames = 0.0, 0
     with mp.solutions.pose.Pose(static_image_mode=True, model_complexity=POSE_MODEL_COMPLEXITY,
                                 enable_segmentation=True) as seg_pose, create_pose() as lm_pose:
-        for split, key in (("test-fp", "fp"), ("test-nfp", "nfp")):
+        for split in splits:
+            key = split.removeprefix("test-")
             obs, truth = [], []
             for index in range(subjects):
                 for view in subject_views(body, split, index, seed, settings):

@@ -122,6 +122,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="implicit-function checkpoint (default: the packaged one)")
     parser.add_argument("--out", dest="out_dir", default=str(DEFAULT_OUT),
                         help=f"output folder of the pictures (default {DEFAULT_OUT})")
+    parser.add_argument("--lifter", default=None,
+                        help="the fit's landmark lifter: packaged, a lifter.pt, or none "
+                             "(MediaPipe's world landmarks); default: the workflow's")
     parser.add_argument("--shared", dest="shared", default=None,
                         help="the shared data folder (default $ICON_SHARED_DIR or ../shared)")
 
@@ -152,7 +155,7 @@ class _Front:
 def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
         implicit_checkpoint: str | None = None, out_dir: str | Path = DEFAULT_OUT,
         shared: str | Path | None = None, *, resolution: int | None = None,
-        scan_fit_iterations: int | None = None) -> dict:
+        scan_fit_iterations: int | None = None, lifter: str | None = None) -> dict:
     """Run the bench (see the module docstring); returns the JSON dict.
 
     Args:
@@ -164,6 +167,8 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
             checks only.
         scan_fit_iterations: the scan fit's iterations (default
             :class:`~icon.hps.scan_fit.ScanFitSettings`'); for quick checks only.
+        lifter: the fit's ``hps.lifter`` ("none": MediaPipe's world landmarks; default:
+            the workflow's).
     """
     from icon.paths import shared_dir
 
@@ -175,11 +180,12 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
         print(reason, file=sys.stderr, flush=True)
         return {"bench": "real", "skipped": True, "reason": reason}
     return _run(folder, views, normals_checkpoint, implicit_checkpoint, Path(out_dir), started,
-                resolution, scan_fit_iterations)
+                resolution, scan_fit_iterations, lifter)
 
 
 def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: Path,
-         started: float, resolution: int | None, scan_fit_iterations: int | None) -> dict:
+         started: float, resolution: int | None, scan_fit_iterations: int | None,
+         lifter: str | None = None) -> dict:
     from icon.body import load_body_model
     from icon.config import validate_config
     from icon.eval.scan import read_scan
@@ -194,6 +200,8 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
     cfg = validate_config({})
     if resolution is not None:
         cfg["reconstruct"]["resolution"] = int(resolution)
+    if lifter is not None:
+        cfg["hps"]["lifter"] = None if lifter.lower() == "none" else lifter
     out_dir.mkdir(parents=True, exist_ok=True)
     gt = (scan.vertices, scan.faces)
 
@@ -218,7 +226,8 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
               "failed_views": {str(k): v for k, v in sorted(failed.items())},
               "normals_checkpoint": normals_checkpoint or "packaged",
               "implicit_checkpoint": implicit_checkpoint or "packaged",
-              "loop_normals": RefineSettings().loop_normals,
+              "loop_normals": RefineSettings().loop_normals, "lifter": cfg["hps"]["lifter"],
+              "w_bones": cfg["hps"]["w_bones"],
               "lambda_normal": RefineSettings().lambda_normal,
               "out_dir": str(out_dir)}
     keys = ("real_chamfer_cm", "real_p2s_cm", "real_body_chamfer_cm", "real_body_p2s_cm",

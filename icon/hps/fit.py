@@ -7,13 +7,20 @@ weak-perspective camera, by gradient descent on
 
     w_keypoints * robust 2D reprojection of the body's MediaPipe-33 keypoints (weighted by
                   visibility and by how well each landmark corresponds to a body point)
-  + w_bones     * (1 - cos) between the body's bone directions and MediaPipe's 3D ones
+  + w_bones     * (1 - cos) between the body's bone directions and the 3D landmarks' ones
   + w_silhouette* |S_body - S_mask| / area(S_mask) (about 1 - IoU), body-outside-mask
                   counted fully, mask-not-covered at SILHOUETTE_INSIDE_WEIGHT
   + w_pose_prior* |body_pose|^2 (towards anny's rest pose) + joint limits (projection
                   onto the range-of-motion box after each step)
   + w_shape_prior*|shape - default|^2 (+ projection onto the phenotype box)
   + w_smooth    * robust (Charbonnier) acceleration of the 3D keypoints over time (video)
+
+The "3D landmarks" are MediaPipe's world landmarks, or, with ``FitSettings.lifter`` set,
+those corrected by the landmark lifter (:mod:`icon.hps.lifter`, trained on the project's
+synthetic people). 3D landmarks that contradict the 2D ones in the image plane are not
+used (:func:`icon.hps.lifter.lift_observations`: the lifted fall back to MediaPipe's, those
+to none, when the fit takes the orientation from the 2D landmarks);
+``FitResult.losses["landmarks_3d"]`` says which each frame got.
 
 Initialisation from the 3D landmarks: the global orientation comes from the torso frame
 (hips and shoulders) of MediaPipe's world landmarks, the camera scale and offset from the
@@ -37,6 +44,7 @@ import numpy as np
 import torch
 
 from icon.body.keypoints import MEDIAPIPE33
+from icon.hps.lifter import lift_observations, lifter_of
 from icon.render.camera import FRONT_VIEW, OrthoCamera
 
 #: MediaPipe world (x right, y down, z away) -> camera frame (x right, y up, z to viewer)
@@ -98,7 +106,7 @@ class FitSettings:
     iterations: int = 150
     silhouette_size: int = 256
     w_keypoints: float = 1.0
-    w_bones: float = 4.0
+    w_bones: float = 32.0
     w_silhouette: float = 1.0
     w_pose_prior: float = 0.005
     w_shape_prior: float = 0.01
@@ -107,6 +115,10 @@ class FitSettings:
     #: fractions of the iterations: 3D-bones-only phase, then silhouette phase start
     bones_phase: float = 0.2
     silhouette_phase: float = 0.5
+    #: the landmark lifter whose keypoints replace MediaPipe's world landmarks in the
+    #: bones term and the initial orientation (:mod:`icon.hps.lifter`): None (MediaPipe's
+    #: world landmarks as they are), "packaged" or a checkpoint path
+    lifter: str | None = None
 
 
 @dataclasses.dataclass
@@ -197,6 +209,7 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
     if len(sizes) != 1:
         raise ValueError(f"observations must share one crop size, got {sorted(sizes)}")
     size = sizes.pop()
+    observations, sources = lift_observations(lifter_of(s.lifter), observations)
     n = len(observations)
     dt = body.dtype
     kp_obs = torch.tensor(np.stack([o.keypoints_px for o in observations]), dtype=dt)
@@ -273,7 +286,7 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
             pose.copy_(torch.maximum(torch.minimum(pose, pose_hi), pose_lo))
 
     return _results(body, observations, shape, orient, pose, log_scale, offset, rotation,
-                    {k: float(v.detach()) for k, v in losses.items()}, size, video)
+                    {k: float(v.detach()) for k, v in losses.items()}, size, video, sources)
 
 
 def _resize_mask(mask: np.ndarray, size: int) -> np.ndarray:
@@ -299,7 +312,7 @@ def _initial_camera(kp_body: torch.Tensor, kp_obs: torch.Tensor, w: torch.Tensor
 
 
 def _results(body, observations, shape, orient, pose, log_scale, offset, rotation, losses,
-             size, video) -> list[FitResult]:
+             size, video, sources) -> list[FitResult]:
     from icon.body import BodyParams
 
     n = len(observations)
@@ -326,6 +339,7 @@ def _results(body, observations, shape, orient, pose, log_scale, offset, rotatio
         params_i = BodyParams(shape=p.shape[one].clone(), global_orient=p.global_orient[one],
                               body_pose=p.body_pose[one], transl=p.transl[one])
         results.append(FitResult(params=params_i, camera=camera,
-                                 losses=dict(losses, keypoint_median_px=median, video=video),
+                                 losses=dict(losses, keypoint_median_px=median, video=video,
+                                             landmarks_3d=sources[i]),
                                  ok=ok, reason=reason))
     return results

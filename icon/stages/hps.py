@@ -58,6 +58,9 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
+#: The packaged landmark lifter (= icon.hps.lifter.PACKAGED; spelled out here so that the
+#: workflow can name the file without importing torch).
+PACKAGED_LIFTER = Path(__file__).resolve().parent.parent / "hps" / "weights" / "lifter.pt"
 #: Name of the per-subject index inside a fit folder.
 FIT_INDEX = "index.json"
 #: Name of the per-subject shape file inside a fit folder.

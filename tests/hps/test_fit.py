@@ -24,7 +24,8 @@ SIZE = 256
 
 
 def _observe(body, params: BodyParams, camera: OrthoCamera) -> tuple[Observation, np.ndarray]:
-    """An exact observation of a body: its own keypoints, 3D landmarks and mask."""
+    """An exact observation of a body: its own keypoints, 3D landmarks and mask (the
+    fits of exact observations run without the lifter, which corrects MediaPipe's)."""
     with torch.no_grad():
         out = body(params)
     kp = body.keypoints(out, "mediapipe33")[0].numpy().astype(np.float64)
@@ -70,7 +71,7 @@ def test_fit_converges_on_a_rendered_body(body):
     camera = _camera_for(body, truth)
     obs, coco_true = _observe(body, truth, camera)
     (res,) = fit_frames(body, [obs], video=False,
-                        settings=FitSettings(iterations=100, silhouette_size=128))
+                        settings=FitSettings(iterations=100, silhouette_size=128, lifter=None))
     assert res.ok, res.reason
     with torch.no_grad():
         out = body(res.params)
@@ -97,7 +98,7 @@ def test_video_fit_shares_one_shape(body):
         p.body_pose[0, body.joint_names.index("upperarm01.L"), 1] = arm
         observations.append(_observe(body, p, _camera_for(body, p))[0])
     results = fit_frames(body, observations, video=True,
-                         settings=FitSettings(iterations=150, silhouette_size=128))
+                         settings=FitSettings(iterations=150, silhouette_size=128, lifter=None))
     shapes = torch.cat([r.params.shape for r in results])
     assert torch.equal(shapes, shapes[:1].expand_as(shapes))
     # the heavy, tall body's weight is recovered better than the default guess

@@ -5,7 +5,7 @@ from pathlib import Path
 
 from icon.config import validate_config
 from icon.stages.frames import FRAME_PATTERN
-from icon.stages.hps import read_fit_index
+from icon.stages.hps import PACKAGED_LIFTER, STAGE_KEYS, read_fit_index
 from icon.stages.inputs import SUBJECT_PATTERN, discover_subjects
 from icon.stages.reconstruct import (PACKAGED_IMPLICIT, PACKAGED_NORMALS,
                                      PACKAGED_NORMALS_NOPRIOR)
@@ -85,12 +85,11 @@ def fitted_frame_files(pattern):
 
 
 # The fit settings of config["hps"] (the fields of icon.hps.fit.FitSettings).
-HPS_NOT_SETTINGS = ("params_dir", "video")
 
 
 def fit_settings():
     """config["hps"] without the keys that are not fit settings (a plain dict)."""
-    return {k: v for k, v in config["hps"].items() if k not in HPS_NOT_SETTINGS}
+    return {k: v for k, v in config["hps"].items() if k not in STAGE_KEYS}
 
 
 def user_params_dir(wildcards):
@@ -108,6 +107,15 @@ def user_params_dir(wildcards):
 def _weights_file(value, packaged):
     """A checkpoint's path: the config value, or the packaged file where it is null."""
     return str(Path(value) if value is not None else packaged)
+
+
+def lifter_checkpoint():
+    """The landmark lifter's weights (input `lifter` of fit_body): none when ``hps.lifter``
+    is null, the packaged file when it is "packaged", else the configured path."""
+    value = config["hps"]["lifter"]
+    if value is None:
+        return []
+    return str(PACKAGED_LIFTER) if value == "packaged" else value
 
 
 def normals_checkpoint():

@@ -5,6 +5,7 @@ checkpoint fit_body:
     input:
         segment="results/{subject}/segment",
         landmarks="results/{subject}/landmarks.json",
+        lifter=lifter_checkpoint(),
     output:
         directory("results/{subject}/fit"),
     params:

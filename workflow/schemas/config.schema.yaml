@@ -121,10 +121,12 @@ properties:
         minimum: 0
         default: 1.0
       w_bones:
-        description: Weight of the 3D bone-direction term (MediaPipe's world landmarks).
+        description: >
+          Weight of the 3D bone-direction term (the 3D landmarks of `lifter`); 32 chosen
+          on the val split (`python -m icon.bench hps --splits val`).
         type: number
         minimum: 0
-        default: 4.0
+        default: 32.0
       w_silhouette:
         description: Weight of the silhouette term (body versus person mask).
         type: number
@@ -145,6 +147,19 @@ properties:
         type: number
         minimum: 0
         default: 0.1
+      lifter:
+        description: >
+          The 3D landmarks the fit uses for depth: null = MediaPipe's world landmarks as
+          detected; "packaged" = those corrected by the landmark lifter
+          (icon/hps/weights/lifter.pt, icon.hps.lifter, trained on the project's synthetic
+          people); or a lifter.pt of `python -m icon.hps.lifter train`, relative to the
+          working directory. The lifter halves the joint error on poses like its training
+          families but does not carry over to unseen poses or to the real scan (see
+          icon/hps/weights/README.md), hence off by default. Its file is an input of rule
+          fit_body. 3D landmarks that contradict the 2D ones are not used either way.
+        type: [string, "null"]
+        minLength: 1
+        default: null
 
   normals:
     description: The clothed-normal networks G_front / G_back used by stage `refine`.
