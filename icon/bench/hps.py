@@ -42,14 +42,11 @@ import torch
 
 
 def procrustes_align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a`` (N, 3) aligned to ``b`` (N, 3) by the best similarity transform (Umeyama)."""
-    ma, mb = a.mean(0), b.mean(0)
-    a0, b0 = a - ma, b - mb
-    u, sing, vt = np.linalg.svd(a0.T @ b0)
-    d = np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))])
-    r = (u @ d @ vt).T
-    scale = (sing * np.diag(d)).sum() / max((a0**2).sum(), 1e-12)
-    return scale * a0 @ r.T + mb
+    """``a`` (N, 3) aligned to ``b`` (N, 3) by the best similarity transform (Umeyama:
+    :func:`icon.metrics.align.similarity_align`)."""
+    from icon.metrics.align import similarity_align
+
+    return similarity_align(a, b).apply(a)
 
 
 def add_arguments(parser) -> None:

@@ -124,7 +124,7 @@ class Landmarks:
 
 
 #: landmark index of each landmark's mirror image (left <-> right)
-_MIRROR_INDEX = np.array([MEDIAPIPE33.index(mirror_name(n)) for n in MEDIAPIPE33])
+MIRROR_INDEX = np.array([MEDIAPIPE33.index(mirror_name(n)) for n in MEDIAPIPE33])
 #: mirroring the image negates MediaPipe's world x
 _MIRROR_X = np.array([-1.0, 1.0, 1.0])
 
@@ -182,7 +182,7 @@ def detect_landmarks(rgb: np.ndarray, pose: Any = None, *,
             mirrored = pose.process(np.ascontiguousarray(rgb[:, ::-1]))
             if mirrored.pose_world_landmarks is not None:
                 m = np.array([[w.x, w.y, w.z] for w in mirrored.pose_world_landmarks.landmark])
-                world = 0.5 * (world + m[_MIRROR_INDEX] * _MIRROR_X)
+                world = 0.5 * (world + m[MIRROR_INDEX] * _MIRROR_X)
     return Landmarks(
         keypoints_px=[[m.x * width, m.y * height] for m in marks],
         visibility=[m.visibility for m in marks],

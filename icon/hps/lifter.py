@@ -47,7 +47,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from icon.body.keypoints import MEDIAPIPE33, mirror_name
+from icon.body.keypoints import MEDIAPIPE33
+from icon.hps.landmarks import MIRROR_INDEX
 
 if TYPE_CHECKING:
     from icon.hps.fit import Observation
@@ -59,8 +60,6 @@ NUM = len(MEDIAPIPE33)
 #: features per landmark: 2D (2), visibility (1), world (3)
 PER_LANDMARK = 6
 _I = {name: i for i, name in enumerate(MEDIAPIPE33)}
-#: index of every landmark's mirror image (left <-> right)
-MIRROR_INDEX = np.array([_I[mirror_name(n)] for n in MEDIAPIPE33])
 #: the packaged lifter
 PACKAGED = Path(__file__).parent / "weights" / "lifter.pt"
 
@@ -201,15 +200,15 @@ def lift_observations(net: LandmarkLifter | None, observations: list[Observation
     """
     out, sources = [], []
     for o in observations:
-        choice, source = None, NONE
-        candidates = [] if o.world is None else [(MEDIAPIPE, o.world)]
-        if net is not None and o.world is not None:
-            candidates.insert(0, (LIFTED, lift(net, o.keypoints_px, o.visibility, o.world,
-                                               o.size)))
-        for name, points in candidates:
-            if image_agreement(o.keypoints_px, o.visibility, points) >= MIN_AGREEMENT:
-                choice, source = points, name
-                break
+        candidates = []
+        if o.world is not None:
+            if net is not None:
+                candidates.append((LIFTED, lift(net, o.keypoints_px, o.visibility, o.world,
+                                                o.size)))
+            candidates.append((MEDIAPIPE, o.world))
+        source, choice = next(((name, points) for name, points in candidates
+                               if image_agreement(o.keypoints_px, o.visibility, points)
+                               >= MIN_AGREEMENT), (NONE, None))
         out.append(dataclasses.replace(o, world=choice))
         sources.append(source)
     return out, sources
@@ -243,8 +242,8 @@ def landmark_samples(split: str, indices: Iterable[int], seed: int = 0,
     Returns:
         ``keypoints_px`` (N, 33, 2), ``visibility`` (N, 33), ``world`` (N, 33, 3) as
         MediaPipe gave them; ``truth`` (N, 33, 3) the body's keypoints in MediaPipe's world
-        frame (metres, hip-centred); ``coco17`` (N, 17, 3) the body's COCO-17 keypoints,
-        same frame and centre; ``size`` (N,) crop side; ``subject`` (N,), ``mirrored`` (N,).
+        frame (metres, hip-centred); ``size`` (N,) crop side; ``subject`` (N,),
+        ``mirrored`` (N,).
     """
     import mediapipe as mp
 
@@ -260,7 +259,7 @@ def landmark_samples(split: str, indices: Iterable[int], seed: int = 0,
     settings = SynthSettings(size=512, views=views, resolution=128,
                              **data_settings(cloth, look))
     rows: dict[str, list] = {k: [] for k in ("keypoints_px", "visibility", "world", "truth",
-                                             "coco17", "size", "subject", "mirrored")}
+                                             "size", "subject", "mirrored")}
     with mp.solutions.pose.Pose(static_image_mode=True, model_complexity=POSE_MODEL_COMPLEXITY,
                                 enable_segmentation=True) as seg_pose, create_pose() as lm_pose:
         for index in indices:
@@ -268,14 +267,11 @@ def landmark_samples(split: str, indices: Iterable[int], seed: int = 0,
                 gt = BodyParams.from_numpy({k: np.asarray(v) for k, v in
                                             view.subject.meta["body_params"].items()})
                 with torch.no_grad():
-                    out = body(gt)
-                    mp33 = body.keypoints(out, "mediapipe33")[0].numpy().astype(np.float64)
-                    coco = body.keypoints(out, "coco17")[0].numpy().astype(np.float64)
+                    mp33 = body.keypoints(body(gt), "mediapipe33")[0].numpy().astype(np.float64)
                 rot = np.asarray(view.camera.rotation, np.float64)
                 to_world = MP_WORLD_TO_CAMERA @ rot  # body frame -> MediaPipe's world axes
-                truth, coco = mp33 @ to_world.T, coco @ to_world.T
-                centre = _hip_mid(truth)
-                truth, coco = truth - centre, coco - centre
+                truth = mp33 @ to_world.T
+                truth = truth - _hip_mid(truth)
                 for mirrored in (False, True):
                     rgb = view.images["rgb"][:, ::-1] if mirrored else view.images["rgb"]
                     seen = observe_frame(seg_pose, lm_pose, np.ascontiguousarray(rgb),
@@ -284,12 +280,10 @@ def landmark_samples(split: str, indices: Iterable[int], seed: int = 0,
                         continue
                     marks = seen.landmarks
                     t = mirror_truth(truth) if mirrored else truth
-                    c = _mirror_coco(coco) if mirrored else coco
                     rows["keypoints_px"].append(marks.keypoints_px)
                     rows["visibility"].append(marks.visibility)
                     rows["world"].append(marks.world)
                     rows["truth"].append(t)
-                    rows["coco17"].append(c)
                     rows["size"].append(seen.mask.shape[0])
                     rows["subject"].append(index)
                     rows["mirrored"].append(mirrored)
@@ -297,15 +291,6 @@ def landmark_samples(split: str, indices: Iterable[int], seed: int = 0,
             if progress is not None:
                 progress({k: np.asarray(v) for k, v in rows.items()})
     return {k: np.asarray(v) for k, v in rows.items()}
-
-
-def _mirror_coco(points: np.ndarray) -> np.ndarray:
-    from icon.body.keypoints import COCO17
-
-    index = [COCO17.index(mirror_name(n)) for n in COCO17]
-    p = np.array(points, dtype=np.float64)[..., index, :]
-    p[..., 0] *= -1.0
-    return p
 
 
 # ---------------------------------------------------------------- training
@@ -340,8 +325,8 @@ def evaluate(net: LandmarkLifter | None, data: Mapping[str, np.ndarray]) -> dict
     hip-centred) against the truth: ``mpjpe_mm`` (hip-centred), ``pa_mpjpe_mm`` (after a
     similarity alignment per sample), ``depth_mm`` (mean |z| error, hip-centred), over the
     17 landmarks that are COCO-17 keypoints."""
-    from icon.bench.hps import procrustes_align
     from icon.body.keypoints import MEDIAPIPE_TO_COCO
+    from icon.metrics.align import similarity_align
 
     idx = [_I[n] for n in MEDIAPIPE_TO_COCO]
     if net is None:
@@ -352,7 +337,7 @@ def evaluate(net: LandmarkLifter | None, data: Mapping[str, np.ndarray]) -> dict
                     int(np.max(data["size"])))
     truth = np.asarray(data["truth"], np.float64)
     p, t = pred[:, idx], truth[:, idx]
-    pa = np.stack([procrustes_align(a, b) for a, b in zip(p, t, strict=True)])
+    pa = np.stack([similarity_align(a, b).apply(a) for a, b in zip(p, t, strict=True)])
     return {"mpjpe_mm": float(np.linalg.norm(p - t, axis=-1).mean() * 1e3),
             "pa_mpjpe_mm": float(np.linalg.norm(pa - t, axis=-1).mean() * 1e3),
             "depth_mm": float(np.abs(p - t)[..., 2].mean() * 1e3)}
