@@ -12,6 +12,9 @@ ground-truth clothed normals inside the ground-truth mask, averaged over images:
 - ``noprior_*``: the same design trained without the body input (ICON_N-dagger);
 - ``*_perturbed``: the same with the body perturbed at the paper's full scale
   (:func:`icon.body.perturb.perturb_params`), as a fit would give;
+- ``*_filled``: that perturbed body also fattened into its clothes
+  (:func:`icon.body.perturb.fill_clothes` at fraction 1): a fit to the clothed silhouette
+  fills loose clothes, which the body under them does not;
 - ``infer_ms``: G_front + G_back on one 512^2 image (median of ``repeats``), float32;
   ``infer_ms_bf16`` with bfloat16 autocast where the CPU supports it (else null).
 """
@@ -23,14 +26,20 @@ import time
 import numpy as np
 import torch
 
-from icon.bench import data_settings
-from icon.bench import synthetic_data_arguments as add_arguments  # noqa: F401  (the CLI's)
+from icon.bench import data_settings, synthetic_data_arguments
+
+
+def add_arguments(parser) -> None:
+    synthetic_data_arguments(parser)
+    parser.add_argument("--normals", dest="normals_checkpoint", default=None,
+                        help="G_front / G_back checkpoint (default: the packaged one)")
 
 
 def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
-        cloth: str | None = None, look: str | None = None) -> dict:
+        cloth: str | None = None, look: str | None = None,
+        normals_checkpoint: str | None = None) -> dict:
     from icon.body import BodyParams, load_body_model
-    from icon.body.perturb import perturb_params
+    from icon.body.perturb import clothes_gap, fill_clothes, perturb_params
     from icon.normals.data import decode_maps
     from icon.normals.losses import angular_error_deg
     from icon.normals.predict import load_normals, predict_normals_torch
@@ -41,7 +50,8 @@ def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
 
     body = load_body_model("anny")
     faces = body.faces.numpy()
-    nets = {"prior": load_normals(variant="prior"), "noprior": load_normals(variant="noprior")}
+    nets = {"prior": load_normals(normals_checkpoint, variant="prior"),
+            "noprior": load_normals(variant="noprior")}
     settings = SynthSettings(views=views, **data_settings(cloth, look))
     rng = np.random.default_rng(seed)
     errs: dict[str, list[float]] = {}
@@ -60,9 +70,13 @@ def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
             noisy = perturb_params(body, params, rng, scale=1.0)
             with torch.no_grad():
                 noisy_verts = body(noisy).vertices[0].numpy()
+            subject = rendered[0].subject
+            filled_verts = fill_clothes(noisy_verts, faces, clothes_gap(
+                subject.body_vertices, faces, subject.mesh_vertices, subject.mesh_faces), 1.0)
             for view in rendered:
                 images, camera = view.images, view.camera
                 nf, nb = RayCaster(noisy_verts, faces, size=camera.image_size).render_pair(camera)
+                ff, fb = RayCaster(filled_verts, faces, size=camera.image_size).render_pair(camera)
                 t = torch.from_numpy
                 rgb = t(np.moveaxis(images["rgb"].astype(np.float32) / 255.0, -1, 0))[None]
                 mask = t((images["mask"] > 127).astype(np.float32))[None, None]
@@ -70,7 +84,9 @@ def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
                 bodies = {"": {s: t(decode_maps(images[f"body_normal_{s}"]))[None]
                                for s in ("front", "back")},
                           "_perturbed": {"front": t(decode_maps(nf.normal_rgb()))[None],
-                                         "back": t(decode_maps(nb.normal_rgb()))[None]}}
+                                         "back": t(decode_maps(nb.normal_rgb()))[None]},
+                          "_filled": {"front": t(decode_maps(ff.normal_rgb()))[None],
+                                      "back": t(decode_maps(fb.normal_rgb()))[None]}}
                 for suffix, b in bodies.items():
                     for side in ("front", "back"):
                         add(f"baseline_{side}_deg{suffix}", split, float(angular_error_deg(
@@ -109,6 +125,11 @@ def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
             out[f"{key}_{split.split('-')[1]}"] = round(float(np.mean(d[key])), 2)
     out["ratio_front"] = round(out["err_front_deg"] / out["baseline_front_deg"], 3)
     out["ratio_back"] = round(out["err_back_deg"] / out["baseline_back_deg"], 3)
+    for suffix in ("_perturbed", "_filled"):
+        for side in ("front", "back"):
+            out[f"ratio_{side}{suffix}"] = round(out[f"err_{side}_deg{suffix}"]
+                                                / out[f"baseline_{side}_deg{suffix}"], 3)
+    out["normals_checkpoint"] = normals_checkpoint or "packaged"
     out["infer_ms"] = infer["fp32"]
     out["infer_ms_bf16"] = infer["bf16"]
     out["targets"] = {"ratio_front": 0.7, "ratio_back": 0.8, "infer_ms": 500}

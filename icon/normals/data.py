@@ -5,7 +5,15 @@ back: the targets) and the ground-truth body's normal maps. At inference the bod
 from a fit, not from ground truth, so :func:`load_samples` also renders, for every sample,
 the normal maps of a *perturbed* body (:func:`icon.body.perturb.perturb_params` at a
 random fraction of the paper's perturbation scale) with the sample's own camera; training
-draws the perturbed maps with probability ``perturb_prob``.
+draws the perturbed maps with probability ``perturb_prob``. With ``fill_prob`` > 0, that
+perturbed body is, with this probability, also fattened by a random fraction of the room
+inside its clothes (:func:`icon.body.perturb.fill_clothes`): a fit to a photo matches the
+*clothed* silhouette, so the body the networks get at inference fills loose clothes, while
+the ground-truth body sits inside them. Closer still to inference, ``fitted_paths`` gives
+every sample the body the pipeline itself fits to it (:mod:`icon.normals.fitted`), which
+:class:`Batches` uses with probability ``fitted_prob`` in place of the perturbed one.
+Trained on the true body alone, the networks learn "where the body is, the cloth is the
+body plus a thin layer" and copy a fitted body's anatomy.
 
 :class:`Batches` draws random ``crop`` x ``crop`` windows (the networks are fully
 convolutional and see the same pixel scale as at 512^2 inference) that contain part of the
@@ -39,6 +47,8 @@ log = logging.getLogger(__name__)
 
 MAP_KEYS = ("normal_front", "normal_back", "body_normal_front", "body_normal_back",
             "pert_normal_front", "pert_normal_back")
+#: the maps of the body the pipeline fits to the sample (:mod:`icon.normals.fitted`)
+FIT_KEYS = ("fit_normal_front", "fit_normal_back")
 
 
 @dataclasses.dataclass
@@ -47,18 +57,30 @@ class Samples:
 
     rgb: np.ndarray
     mask: np.ndarray
-    maps: dict[str, np.ndarray]  # MAP_KEYS -> (N, H, W, 3) uint8
+    maps: dict[str, np.ndarray]  # MAP_KEYS (and FIT_KEYS) -> (N, H, W, 3) uint8
     meta: list[dict]
+    fitted: np.ndarray | None = None  # (N,) bool: the sample has fitted-body maps
 
     def __len__(self) -> int:
         return len(self.rgb)
 
 
 def load_samples(shard_paths, *, perturb_seed: int = 0, max_samples: int | None = None,
-                 body=None) -> Samples:
-    """Read the shards' samples and render a perturbed body's normal maps for each."""
+                 body=None, fill_prob: float = 0.0, fitted_paths=None) -> Samples:
+    """Read the shards' samples and render a perturbed body's normal maps for each.
+
+    ``fill_prob``: the probability that a sample's perturbed body is also fattened into its
+    clothes by a fraction ~ U(0, 1) of :func:`icon.body.perturb.clothes_gap` (see the module
+    docstring). Those draws come from their own random stream, so 0 gives the maps of
+    earlier versions unchanged.
+
+    ``fitted_paths``: one :mod:`icon.normals.fitted` file per shard (same order): the body
+    the pipeline fits to each sample, as ``maps["fit_normal_*"]`` and ``fitted`` (False
+    where the fit failed; those samples' fitted maps are the perturbed ones).
+    """
     from icon.body import BodyParams, load_body_model
-    from icon.body.perturb import perturb_params
+    from icon.body.perturb import clothes_gap, fill_clothes, perturb_params
+    from icon.normals.fitted import read_fitted
     from icon.render.camera import OrthoCamera
     from icon.render.raycast import RayCaster
     from icon.synth.shards import Shard
@@ -66,11 +88,17 @@ def load_samples(shard_paths, *, perturb_seed: int = 0, max_samples: int | None 
     body = body if body is not None else load_body_model("anny")
     faces = body.faces.numpy()
     rng = np.random.default_rng(perturb_seed)
-    rgb, mask, meta = [], [], []
-    maps: dict[str, list] = {k: [] for k in MAP_KEYS}
+    fill_rng = np.random.default_rng([perturb_seed, 1])
+    rgb, mask, meta, fitted = [], [], [], []
+    maps: dict[str, list] = {k: [] for k in MAP_KEYS + (FIT_KEYS if fitted_paths else ())}
+    shard_paths = list(shard_paths)
+    if fitted_paths is not None and len(fitted_paths) != len(shard_paths):
+        raise ValueError(f"{len(fitted_paths)} fitted-body files for {len(shard_paths)} shards")
     t0 = time.perf_counter()
-    for path in shard_paths:
+    for j, path in enumerate(shard_paths):
         shard = Shard(path)
+        gaps: dict[int, np.ndarray] = {}  # subject -> clothes_gap, per shard
+        fit = read_fitted(fitted_paths[j], len(shard)) if fitted_paths else None
         for i in range(len(shard)):
             if max_samples is not None and len(rgb) >= max_samples:
                 break
@@ -78,9 +106,18 @@ def load_samples(shard_paths, *, perturb_seed: int = 0, max_samples: int | None 
             subject = shard.manifest["subjects"][s["meta"]["subject"]]
             params = BodyParams.from_numpy({k: np.asarray(v) for k, v in
                                             subject["body_params"].items()}, dtype=body.dtype)
-            params = perturb_params(body, params, rng, scale=float(rng.uniform(0.0, 1.0)))
+            noisy = perturb_params(body, params, rng, scale=float(rng.uniform(0.0, 1.0)))
             with torch.no_grad():
-                verts = body(params).vertices[0].numpy()
+                verts = body(noisy).vertices[0].numpy()
+            if fill_prob > 0 and fill_rng.random() < fill_prob:
+                who = s["meta"]["subject"]
+                if who not in gaps:
+                    with torch.no_grad():
+                        true_verts = body(params).vertices[0].numpy()
+                    cloth = shard.subject(who)
+                    gaps[who] = clothes_gap(true_verts, faces, cloth["mesh_vertices"],
+                                            cloth["mesh_faces"])
+                verts = fill_clothes(verts, faces, gaps[who], float(fill_rng.uniform()))
             camera = OrthoCamera.from_dict(s["meta"]["camera"])
             front, back = RayCaster(verts, faces, size=camera.image_size).render_pair(camera)
             rgb.append(s["rgb"])
@@ -89,6 +126,12 @@ def load_samples(shard_paths, *, perturb_seed: int = 0, max_samples: int | None 
                 maps[key].append(s[key])
             maps["pert_normal_front"].append(front.normal_rgb())
             maps["pert_normal_back"].append(back.normal_rgb())
+            if fit is not None:
+                good = bool(fit["ok"][i])
+                fitted.append(good)
+                for side in ("front", "back"):
+                    maps[f"fit_normal_{side}"].append(fit[f"normal_{side}"][i] if good
+                                                      else maps[f"pert_normal_{side}"][-1])
             meta.append(dict(s["meta"], shard=str(path), pose_family=subject["pose_family"]))
         shard.close()
     if not rgb:
@@ -96,8 +139,11 @@ def load_samples(shard_paths, *, perturb_seed: int = 0, max_samples: int | None 
                          "`snakemake synth`")
     log.info("loaded %d samples from %d shards in %.1f s", len(rgb), len(list(shard_paths)),
              time.perf_counter() - t0)
+    if fitted_paths:
+        log.info("%d of %d samples have a fitted body", sum(fitted), len(fitted))
     return Samples(rgb=np.stack(rgb), mask=np.stack(mask),
-                   maps={k: np.stack(v) for k, v in maps.items()}, meta=meta)
+                   maps={k: np.stack(v) for k, v in maps.items()}, meta=meta,
+                   fitted=np.array(fitted, bool) if fitted_paths else None)
 
 
 def decode_maps(encoded: np.ndarray) -> np.ndarray:
@@ -143,9 +189,13 @@ class Batches:
     """Random augmented crops of :class:`Samples` (see the module docstring)."""
 
     def __init__(self, samples: Samples, *, batch_size: int = 8, crop: int = 256,
-                 perturb_prob: float = 0.75, augment: Augment | None = None, seed: int = 0):
+                 perturb_prob: float = 0.75, augment: Augment | None = None, seed: int = 0,
+                 fitted_prob: float = 0.0):
         self.samples, self.batch_size, self.crop = samples, batch_size, crop
-        self.perturb_prob = perturb_prob
+        self.perturb_prob, self.fitted_prob = perturb_prob, fitted_prob
+        if fitted_prob > 0 and samples.fitted is None:
+            raise ValueError("fitted_prob > 0 needs samples loaded with fitted bodies "
+                             "(load_samples(fitted_paths=...))")
         self.augment = augment if augment is not None else Augment()
         self.rng = np.random.default_rng(seed)
         size = samples.rgb.shape[1]
@@ -179,6 +229,9 @@ class Batches:
         rgb = s.rgb[i][win].astype(np.float32) / 255.0
         mask = s.mask[i][win].copy()
         prefix = "pert_" if rng.random() < self.perturb_prob else "body_"
+        if self.fitted_prob > 0 and prefix == "pert_" and s.fitted[i] \
+                and rng.random() < self.fitted_prob:
+            prefix = "fit_"
         body_f = decode_maps(s.maps[prefix + "normal_front"][i][win])
         body_b = decode_maps(s.maps[prefix + "normal_back"][i][win])
         tgt_f = decode_maps(s.maps["normal_front"][i][win])

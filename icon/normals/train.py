@@ -66,6 +66,8 @@ class TrainSettings:
     lr_final: float = 5e-5
     detail_weight: float = 2.0
     perturb_prob: float = 0.75
+    fill_prob: float = 0.0  # perturbed bodies also fattened into their clothes (data.py)
+    fitted_prob: float = 0.0  # of the perturbed inputs, this share the pipeline's fitted body
     seed: int = 0
     val_every: int = 100
     val_samples: int = 24
@@ -118,15 +120,16 @@ def _pair_loss(net, batch, detail_weight: float) -> tuple[torch.Tensor, dict[str
 
 
 class _Val:
-    """Whole validation images with perturbed bodies, as tensors (1, C, H, W) each."""
+    """Whole validation images with perturbed (or fitted: ``body_key`` "fit_") bodies, as
+    tensors (1, C, H, W) each."""
 
-    def __init__(self, samples: Samples, n: int, seed: int):
+    def __init__(self, samples: Samples, n: int, seed: int, body_key: str = "pert_"):
         idx = np.random.default_rng(seed).permutation(len(samples))[:n]
         self.idx = idx
         t = torch.from_numpy
         self.rgb = t(np.moveaxis(samples.rgb[idx].astype(np.float32) / 255.0, -1, 1).copy())
         self.mask = t(samples.mask[idx][:, None].astype(np.float32))
-        self.body = {side: t(decode_maps(samples.maps[f"pert_normal_{side}"][idx]))
+        self.body = {side: t(decode_maps(samples.maps[f"{body_key}normal_{side}"][idx]))
                      for side in ("front", "back")}
         self.target = {side: t(decode_maps(samples.maps[f"normal_{side}"][idx]))
                        for side in ("front", "back")}
@@ -198,18 +201,30 @@ def _grid(val: _Val, preds: dict, path: Path, n: int = 4) -> None:
 
 
 def train_normals(train_shards, val_shards, out_dir: str | Path,
-                  settings: TrainSettings | None = None, device: str | None = None) -> dict:
+                  settings: TrainSettings | None = None, device: str | None = None, *,
+                  fitted_train=None, fitted_val=None) -> dict:
     """Train (or resume) and write into ``out_dir``: ``normals.pt`` (and
     ``normals_noprior.pt``, ``normals_l1.pt``), ``checkpoint.pt``, ``history.json``,
-    ``loss.png``, ``val_grid.png``. Returns the last validation row."""
+    ``loss.png``, ``val_grid.png``. Returns the last validation row.
+
+    ``fitted_train`` / ``fitted_val``: one :mod:`icon.normals.fitted` file per shard, needed
+    when ``fitted_prob`` > 0; validation then gives the networks the fitted bodies (what
+    inference sees; a failed fit: the perturbed body) instead of the perturbed ones."""
     s = settings or TrainSettings()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     device = pick_device(device)
     torch.manual_seed(s.seed)
     t0 = time.perf_counter()
-    train = load_samples(train_shards, perturb_seed=s.seed, max_samples=s.max_train_samples)
-    val = _Val(load_samples(val_shards, perturb_seed=s.seed + 1), s.val_samples, s.seed)
+    if s.fitted_prob > 0 and not (fitted_train and fitted_val):
+        raise ValueError("train_normals: fitted_prob > 0 needs the fitted bodies of the train "
+                         "and val shards (rule fitted_bodies)")
+    fitted = s.fitted_prob > 0
+    train = load_samples(train_shards, perturb_seed=s.seed, max_samples=s.max_train_samples,
+                         fill_prob=s.fill_prob, fitted_paths=fitted_train if fitted else None)
+    val = _Val(load_samples(val_shards, perturb_seed=s.seed + 1, fill_prob=s.fill_prob,
+                            fitted_paths=fitted_val if fitted else None),
+               s.val_samples, s.seed, body_key="fit_" if fitted else "pert_")
     log.info("%d training samples, %d validation images (%.0f s)", len(train), len(val.rgb),
              time.perf_counter() - t0)
     nets = {k: v.to(device) for k, v in _variants(s).items()}
@@ -228,10 +243,17 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
         start, history = ckpt["step"], ckpt["history"]
         log.info("resumed at step %d", start)
     batches = Batches(train, batch_size=s.batch_size, crop=s.crop, perturb_prob=s.perturb_prob,
+                      fitted_prob=s.fitted_prob,
                       augment=Augment(), seed=s.seed * 1000 + start)
     baseline = val.baseline()
-    log.info("validation baseline (copy the perturbed body): front %.2f deg, back %.2f deg",
+    log.info("validation baseline (copy the input body): front %.2f deg, back %.2f deg",
              baseline["front"], baseline["back"])
+    if s.init_from and start == 0:  # a fine-tune's starting point, on the same validation
+        vrow, _ = _validate(nets, val, device, s.precision)
+        history.append({"step": 0, "lr": 0.0, "seconds": time.perf_counter() - t0,
+                        **{f"val_baseline_{k}_deg": v for k, v in baseline.items()}, **vrow})
+        log.info("validation of init_from: %s", ", ".join(
+            f"{k[4:]} {v:.2f}" for k, v in vrow.items() if k.endswith("_deg")))
     running: dict[str, list[float]] = {}
     t_steps = time.perf_counter()
     for step in range(start, s.steps):

@@ -184,6 +184,25 @@ def crop_camera(camera: OrthoCamera, crop: Crop | Mapping[str, Any], size: int) 
                        image_size=int(size))
 
 
+def uncrop_camera(camera: OrthoCamera, crop: Crop | Mapping[str, Any],
+                  frame_size: int) -> OrthoCamera:
+    """The inverse of :func:`crop_camera`: a camera to a crop's NDC (e.g. a body fit's)
+    carried back to the NDC of the square source frame of ``frame_size`` pixels it was cut
+    from, so that ``crop_camera(uncrop_camera(c, crop, w), crop, c.image_size) == c``.
+    """
+    from icon.render.camera import OrthoCamera
+
+    c = Crop.from_any(crop)
+    w = float(frame_size)
+    k = w / c.side
+    offset = np.array([(w - 2.0 * c.x0) / c.side - 1.0, 1.0 - (w - 2.0 * c.y0) / c.side, 0.0])
+    return OrthoCamera(rotation=np.array(camera.rotation, dtype=np.float64),
+                       scale=float(camera.scale) / k,
+                       translation=(np.asarray(camera.translation, dtype=np.float64)
+                                    - offset) / k,
+                       image_size=int(frame_size))
+
+
 def crop_image(image: np.ndarray, crop: Crop | Mapping[str, Any], size: int) -> np.ndarray:
     """Cut ``crop`` out of ``image`` (zeros where it leaves the image), resample to ``size``.
 

@@ -76,3 +76,43 @@ def test_reproducible_for_a_given_generator(body):
     assert torch.equal(body.pack(a), body.pack(b))
     assert not torch.equal(body.pack(a), body.pack(c))
     assert torch.equal(body.pack(p), body.pack(_batch(body, 4)))  # input untouched
+
+
+def _icosphere(radius: float, subdivisions: int = 3):
+    import trimesh
+
+    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    return np.asarray(m.vertices, np.float32), np.asarray(m.faces)
+
+
+def test_clothes_gap_measures_the_room_inside_the_clothes_and_caps_it():
+    from icon.body.perturb import clothes_gap, fill_clothes
+
+    v, f = _icosphere(0.20)
+    near, near_f = _icosphere(0.23, subdivisions=5)  # 3 cm of room everywhere
+    gap = clothes_gap(v, f, near, near_f, max_gap=0.06, smooth_iterations=5)
+    np.testing.assert_allclose(gap, 0.03, atol=2e-3)
+    far, far_f = _icosphere(0.40, subdivisions=5)  # 20 cm: a fit cannot take all that
+    np.testing.assert_allclose(clothes_gap(v, f, far, far_f, max_gap=0.06), 0.06, atol=1e-6)
+    tight, tight_f = _icosphere(0.15)  # the body pokes through: no room
+    assert clothes_gap(v, f, tight, tight_f).max() == 0
+
+    filled = fill_clothes(v, f, gap, 1.0)  # fraction 1 reaches the clothes
+    np.testing.assert_allclose(np.linalg.norm(filled, axis=1), 0.23, atol=2e-3)
+    np.testing.assert_allclose(fill_clothes(v, f, gap, 0.0), v, atol=1e-7)
+    half = np.linalg.norm(fill_clothes(v, f, gap, 0.5), axis=1)
+    np.testing.assert_allclose(half, 0.215, atol=2e-3)
+
+
+def test_clothes_gap_is_smooth_over_the_body():
+    """A single pocket of room is spread over its neighbours (a build, not a fold)."""
+    from icon.body.perturb import clothes_gap
+
+    v, f = _icosphere(0.20)
+    cloth = v * 1.0001  # skin tight ...
+    top = int(np.argmax(v[:, 2]))
+    cloth[top] *= 1.25  # ... but for one spike of 5 cm
+    raw = clothes_gap(v, f, cloth, f, smooth_iterations=0)
+    smooth = clothes_gap(v, f, cloth, f, smooth_iterations=20)
+    assert smooth.max() < 0.5 * raw.max()
+    assert (smooth > 1e-4).sum() > (raw > 1e-4).sum()

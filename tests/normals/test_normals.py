@@ -145,6 +145,27 @@ def test_batches_without_augmentation_reproduce_the_data():
     assert any(torch.allclose(a.rgb[0], r) for r in ref)
 
 
+def test_filled_bodies_come_from_their_own_stream(body, tmp_path):
+    """fill_prob 0 gives the earlier maps exactly; > 0 fattens some perturbed bodies only."""
+    from icon.normals.data import load_samples
+    from icon.render.camera import decode_normals
+    from icon.synth.generate import SynthSettings, generate_shard
+
+    tiny = SynthSettings(size=64, views=4, resolution=64, occ_near=100, occ_uniform=100)
+    shard = generate_shard(tmp_path / "s.zip", split="train", shard=0, subjects_per_shard=1,
+                           seed=2, settings=tiny, body=body)
+    plain = load_samples([shard], perturb_seed=5, body=body)
+    again = load_samples([shard], perturb_seed=5, body=body, fill_prob=0.0)
+    filled = load_samples([shard], perturb_seed=5, body=body, fill_prob=1.0)
+    for key in ("pert_normal_front", "pert_normal_back"):
+        np.testing.assert_array_equal(plain.maps[key], again.maps[key])
+    np.testing.assert_array_equal(plain.maps["normal_front"], filled.maps["normal_front"])
+    # a fattened body covers at least the pixels the thinner one does
+    _, thin = decode_normals(plain.maps["pert_normal_front"])
+    _, fat = decode_normals(filled.maps["pert_normal_front"])
+    assert (fat | ~thin).all() and fat.sum() > thin.sum()
+
+
 def test_training_resumes_exports_and_loads(body, tmp_path):
     from icon.normals.predict import load_normals, predict_normals
     from icon.normals.train import TrainSettings, train_normals

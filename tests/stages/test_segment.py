@@ -93,6 +93,22 @@ def test_crop_camera_projects_like_frame_to_crop(crop: Crop) -> None:
     np.testing.assert_allclose(dz, dz0 * 512 / crop.side, atol=1e-9)
 
 
+@pytest.mark.parametrize("crop", [Crop(x0=-14, y0=-14, side=540), Crop(x0=100, y0=37, side=211)])
+def test_uncrop_camera_inverts_crop_camera(crop: Crop) -> None:
+    from icon.render.camera import OrthoCamera, yaw_view
+    from icon.stages.segment import uncrop_camera
+
+    fit = OrthoCamera(rotation=yaw_view(-0.4), scale=0.9, translation=np.array([0.05, 0.1, 0.2]),
+                      image_size=256)  # a camera to the crop, e.g. a body fit's
+    back = uncrop_camera(fit, crop, 512)
+    assert back.image_size == 512
+    again = crop_camera(back, crop, 256)
+    points = np.random.default_rng(1).uniform(-0.8, 0.8, size=(20, 3))
+    np.testing.assert_allclose(again.to_ndc(points), fit.to_ndc(points), atol=1e-12)
+    np.testing.assert_allclose(frame_to_crop(back.to_pixels(points), crop, 256),
+                               fit.to_pixels(points), atol=1e-9)
+
+
 def test_largest_component_keeps_the_biggest_blob() -> None:
     mask = np.zeros((40, 50), dtype=bool)
     mask[2:6, 3:8] = True      # 20 px

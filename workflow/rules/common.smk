@@ -210,3 +210,11 @@ def synth_split_shards(split):
     """All shard files of a synth split, as configured (input of the training rules)."""
     return expand("results/synth/{split}/shard_{shard}.zip", split=split,
                   shard=_synth_shard_ids(split))
+
+
+def fitted_split_files(split):
+    """The fitted bodies of every shard of a split when train_normals uses them, else []."""
+    if config["train_normals"].get("fitted_prob", 0) <= 0:
+        return []
+    return expand("results/synth/{split}/fitted_{shard}.npz", split=split,
+                  shard=_synth_shard_ids(split))

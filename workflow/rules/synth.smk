@@ -55,3 +55,27 @@ rule synth:
     """Build the synthetic dataset of every split configured under `synth.shards`."""
     input:
         synth_targets,
+
+
+rule fitted_bodies:
+    """The body the pipeline fits to each sample of one shard (segment, landmarks, fit with
+    the workflow's hps settings), as normal maps in the sample's frame: the normal
+    networks' training input when train_normals.fitted_prob > 0 (icon.normals.fitted)."""
+    input:
+        shard="results/synth/{split}/shard_{shard}.zip",
+        lifter=lifter_checkpoint(),
+    output:
+        "results/synth/{split}/fitted_{shard}.npz",
+    params:
+        hps=config["hps"],
+        segment=config["segment"],
+    log:
+        "logs/fitted_bodies/{split}_{shard}.log",
+    benchmark:
+        "benchmarks/fitted_bodies/{split}_{shard}.tsv"
+    resources:
+        mem_mb=4000,
+    conda:
+        "../envs/icon.yaml"
+    script:
+        "../scripts/fitted_bodies.py"

@@ -24,6 +24,8 @@ rule train_normals:
     input:
         train=synth_split_shards("train"),
         val=synth_split_shards("val"),
+        fitted_train=fitted_split_files("train"),
+        fitted_val=fitted_split_files("val"),
     output:
         weights=("results/train/normals/normals.pt" if config["train_normals"]["prior"]
                  else "results/train/normals/normals_noprior.pt"),

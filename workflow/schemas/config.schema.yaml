@@ -645,6 +645,8 @@ properties:
       lr_final: {type: number, exclusiveMinimum: 0, default: 0.00005, description: Learning rate at the last step.}
       detail_weight: {type: number, minimum: 0, default: 2.0, description: Weight of the multi-scale gradient loss (the perceptual-loss substitute).}
       perturb_prob: {type: number, minimum: 0, maximum: 1, default: 0.75, description: Probability of a perturbed body's normal maps as input.}
+      fitted_prob: {type: number, minimum: 0, maximum: 1, default: 0.0, description: "Of the perturbed-body inputs, the share replaced by the body the pipeline fits to the sample (rule fitted_bodies, icon.normals.fitted; validation then uses the fitted bodies)."}
+      fill_prob: {type: number, minimum: 0, maximum: 1, default: 0.0, description: "Probability that a perturbed body is also fattened into its clothes by a random fraction of the room there (icon.body.perturb.fill_clothes): the body a silhouette fit gives."}
       seed: {type: integer, minimum: 0, default: 0, description: Seed of initialisation, perturbations and batches.}
       val_every: {type: integer, minimum: 1, default: 100, description: Validate every N steps.}
       val_samples: {type: integer, minimum: 1, default: 24, description: Validation images (whole, 512^2).}
