@@ -47,12 +47,11 @@ def add_arguments(parser) -> None:
 
 def run(subjects: int = 3, seed: int = 0, loop_normals: str | None = None,
         lambda_normal: float | None = None) -> dict:
-    import mediapipe as mp
 
     from icon.body import load_body_model
     from icon.body.perturb import perturb_params
     from icon.hps.fit import fit_frames
-    from icon.hps.landmarks import detect_landmarks, observation_from
+    from icon.hps.landmarks import create_pose, detect_landmarks, observation_from
     from icon.implicit.features import View
     from icon.implicit.reconstruct import reconstruct
     from icon.implicit.train import load_implicit
@@ -63,6 +62,7 @@ def run(subjects: int = 3, seed: int = 0, loop_normals: str | None = None,
     from icon.post.colour import vertex_colours
     from icon.refine.infer import refine_with_networks
     from icon.refine.loop import RefineSettings
+    from icon.stages.segment import create_segmenter
     from icon.synth.generate import subject_views
 
     body = load_body_model("anny")
@@ -75,10 +75,8 @@ def run(subjects: int = 3, seed: int = 0, loop_normals: str | None = None,
         loop_settings = dataclasses.replace(loop_settings, lambda_normal=float(lambda_normal))
     noloop_settings = RefineSettings(iterations=1, optimize=(), patience=None)
     rng = np.random.default_rng(seed)
-    pose = mp.solutions.pose.Pose(static_image_mode=True, model_complexity=1,
-                                  enable_segmentation=True)
-    lm_pose = mp.solutions.pose.Pose(static_image_mode=True, model_complexity=1,
-                                     enable_segmentation=False)
+    pose = create_segmenter()
+    lm_pose = create_pose()
     rows: dict[str, list[float]] = {}
 
     def add(key: str, value: float) -> None:

@@ -70,7 +70,6 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
         cloth: str | None = None, look: str | None = None, lifter: str | None = None,
         splits: tuple[str, ...] | list[str] = ("test-fp", "test-nfp"),
         w_bones: float | None = None) -> dict:
-    import mediapipe as mp
 
     from icon.bench import data_settings
     from icon.body import BodyParams, load_body_model
@@ -81,7 +80,7 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
     from icon.render.raycast import RayCaster
     from icon.stages.hps import fit_settings as hps_fit_settings
     from icon.stages.hps import observe_frame
-    from icon.stages.segment import POSE_MODEL_COMPLEXITY, crop_camera, crop_mask
+    from icon.stages.segment import create_segmenter, crop_camera, crop_mask
     from icon.synth.generate import SynthSettings, subject_views
 
     cfg = validate_config({})
@@ -102,8 +101,7 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                  "lifter": fit_settings.lifter, "w_bones": fit_settings.w_bones}
     ious, seg_ious, reproj, failures = [], [], [], []
     seconds, frames = 0.0, 0
-    with mp.solutions.pose.Pose(static_image_mode=True, model_complexity=POSE_MODEL_COMPLEXITY,
-                                enable_segmentation=True) as seg_pose, create_pose() as lm_pose:
+    with create_segmenter() as seg_pose, create_pose() as lm_pose:
         for split in splits:
             key = split.removeprefix("test-")
             obs, truth = [], []

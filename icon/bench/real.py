@@ -289,19 +289,17 @@ class _ViewFailed(RuntimeError):
 
 def _front_half(body, scan, cfg) -> tuple[dict[int, _Front], dict[int, str]]:
     """Segmentation, landmarks and the body fit of every view, as the stages do them."""
-    import mediapipe as mp
 
     from icon.hps.fit import fit_frames
     from icon.hps.landmarks import create_pose, observation_from
     from icon.stages.hps import fit_settings as hps_fit_settings
     from icon.stages.hps import observe_frame
-    from icon.stages.segment import POSE_MODEL_COMPLEXITY, crop_camera, crop_mask
+    from icon.stages.segment import create_segmenter, crop_camera, crop_mask
 
     seg = dict(cfg["segment"])
     fit_settings = hps_fit_settings(cfg["hps"])
     fronts, failed = {}, {}
-    with mp.solutions.pose.Pose(static_image_mode=True, model_complexity=POSE_MODEL_COMPLEXITY,
-                                enable_segmentation=True) as seg_pose, create_pose() as lm_pose:
+    with create_segmenter() as seg_pose, create_pose() as lm_pose:
         for yaw, view in scan.views.items():
             t0 = time.perf_counter()
             seen = observe_frame(seg_pose, lm_pose, view.rgb, seg)

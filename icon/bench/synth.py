@@ -22,10 +22,10 @@ import numpy as np
 
 
 def run(subjects: int = 6, views: int = 12, seed: int = 0) -> dict:
-    import mediapipe as mp
     import trimesh
 
     from icon.body import load_body_model
+    from icon.stages.segment import create_segmenter
     from icon.synth.generate import SynthSettings, generate_shard
     from icon.synth.shards import Shard
 
@@ -40,8 +40,7 @@ def run(subjects: int = 6, views: int = 12, seed: int = 0) -> dict:
         seconds = time.perf_counter() - t0
         n_samples, watertight, kinds = 0, [], set()
         detected, ious = 0, []
-        pose = mp.solutions.pose.Pose(static_image_mode=True, model_complexity=1,
-                                      enable_segmentation=True)
+        pose = create_segmenter()
         for path in paths:
             shard = Shard(path)
             for s, meta in enumerate(shard.manifest["subjects"]):

@@ -245,14 +245,13 @@ def landmark_samples(split: str, indices: Iterable[int], seed: int = 0,
         frame (metres, hip-centred); ``size`` (N,) crop side; ``subject`` (N,),
         ``mirrored`` (N,).
     """
-    import mediapipe as mp
 
     from icon.bench import data_settings
     from icon.body import BodyParams, load_body_model
     from icon.hps.fit import MP_WORLD_TO_CAMERA
     from icon.hps.landmarks import create_pose
     from icon.stages.hps import observe_frame
-    from icon.stages.segment import POSE_MODEL_COMPLEXITY
+    from icon.stages.segment import create_segmenter
     from icon.synth.generate import SynthSettings, subject_views
 
     body = load_body_model("anny")
@@ -260,8 +259,7 @@ def landmark_samples(split: str, indices: Iterable[int], seed: int = 0,
                              **data_settings(cloth, look))
     rows: dict[str, list] = {k: [] for k in ("keypoints_px", "visibility", "world", "truth",
                                              "size", "subject", "mirrored")}
-    with mp.solutions.pose.Pose(static_image_mode=True, model_complexity=POSE_MODEL_COMPLEXITY,
-                                enable_segmentation=True) as seg_pose, create_pose() as lm_pose:
+    with create_segmenter() as seg_pose, create_pose() as lm_pose:
         for index in indices:
             for view in subject_views(body, split, index, seed, settings):
                 gt = BodyParams.from_numpy({k: np.asarray(v) for k, v in

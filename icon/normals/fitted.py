@@ -54,7 +54,6 @@ def fitted_maps(shard_path: str | os.PathLike, *, hps: Mapping[str, Any] | None 
         ``{"normal_front", "normal_back": (N, H, W, 3) uint8, "ok": (N,) bool,
         "reason": (N,) str}`` in sample order (see the module docstring).
     """
-    import mediapipe as mp
     import torch
 
     from icon.body import load_body_model
@@ -64,7 +63,7 @@ def fitted_maps(shard_path: str | os.PathLike, *, hps: Mapping[str, Any] | None 
     from icon.render.camera import OrthoCamera
     from icon.render.raycast import RayCaster
     from icon.stages.hps import fit_settings, observe_frame
-    from icon.stages.segment import POSE_MODEL_COMPLEXITY, uncrop_camera
+    from icon.stages.segment import create_segmenter, uncrop_camera
     from icon.synth.shards import Shard
 
     cfg = validate_config({k: dict(v) for k, v in (("hps", hps), ("segment", segment))
@@ -82,10 +81,7 @@ def fitted_maps(shard_path: str | os.PathLike, *, hps: Mapping[str, Any] | None 
         ok = np.zeros(n, bool)
         reason = np.full(n, "", dtype=object)
         obs, where = [], []
-        with mp.solutions.pose.Pose(static_image_mode=True,
-                                    model_complexity=POSE_MODEL_COMPLEXITY,
-                                    enable_segmentation=True) as seg_pose, \
-                create_pose() as lm_pose:
+        with create_segmenter() as seg_pose, create_pose() as lm_pose:
             for i in range(n):
                 sample = shard.sample(i)
                 seen = observe_frame(seg_pose, lm_pose, sample["rgb"], seg)

@@ -160,6 +160,25 @@ def crop_to_frame(points_px: Any, crop: Crop | Mapping[str, Any], size: int) -> 
     return _as_points(points_px) / c.scale(size) + origin
 
 
+def create_segmenter() -> Any:
+    """A MediaPipe Pose with segmentation for still images (:data:`POSE_MODEL_COMPLEXITY`),
+    the segment stage's; use it as a context manager, or call ``close()``."""
+    import mediapipe as mp
+
+    return mp.solutions.pose.Pose(static_image_mode=True, model_complexity=POSE_MODEL_COMPLEXITY,
+                                  enable_segmentation=True)
+
+
+def _crop_ndc(crop: Crop | Mapping[str, Any], frame_size: int) -> tuple[float, np.ndarray]:
+    """``(k, offset)``: crop NDC = ``k`` * source NDC + ``offset`` (x, y; depth is
+    scaled by ``k`` alone), for a square source frame of ``frame_size`` pixels."""
+    c = Crop.from_any(crop)
+    w = float(frame_size)
+    # x_c = 2 (u - x0) / side - 1 with u = (x + 1) w / 2; y_c = 1 - 2 (v - y0) / side
+    offset = np.array([(w - 2.0 * c.x0) / c.side - 1.0, 1.0 - (w - 2.0 * c.y0) / c.side, 0.0])
+    return w / c.side, offset
+
+
 def crop_camera(camera: OrthoCamera, crop: Crop | Mapping[str, Any], size: int) -> OrthoCamera:
     """The camera of a crop: ``camera`` (body frame -> NDC of the source frame, a square
     frame of ``camera.image_size`` pixels) followed by the crop, as a camera to the NDC of
@@ -173,11 +192,7 @@ def crop_camera(camera: OrthoCamera, crop: Crop | Mapping[str, Any], size: int) 
     """
     from icon.render.camera import OrthoCamera  # here: it imports torch, the stage does not
 
-    c = Crop.from_any(crop)
-    w = float(camera.image_size)
-    k = w / c.side  # crop NDC per source NDC
-    # x_c = 2 (u - x0) / side - 1 with u = (x + 1) w / 2; y_c = 1 - 2 (v - y0) / side
-    offset = np.array([(w - 2.0 * c.x0) / c.side - 1.0, 1.0 - (w - 2.0 * c.y0) / c.side, 0.0])
+    k, offset = _crop_ndc(crop, camera.image_size)
     return OrthoCamera(rotation=np.array(camera.rotation, dtype=np.float64),
                        scale=float(camera.scale) * k,
                        translation=k * np.asarray(camera.translation, dtype=np.float64) + offset,
@@ -192,10 +207,7 @@ def uncrop_camera(camera: OrthoCamera, crop: Crop | Mapping[str, Any],
     """
     from icon.render.camera import OrthoCamera
 
-    c = Crop.from_any(crop)
-    w = float(frame_size)
-    k = w / c.side
-    offset = np.array([(w - 2.0 * c.x0) / c.side - 1.0, 1.0 - (w - 2.0 * c.y0) / c.side, 0.0])
+    k, offset = _crop_ndc(crop, frame_size)
     return OrthoCamera(rotation=np.array(camera.rotation, dtype=np.float64),
                        scale=float(camera.scale) / k,
                        translation=(np.asarray(camera.translation, dtype=np.float64)
@@ -317,15 +329,9 @@ def segment_frames(
     _check_args(size=size, margin=margin, threshold=threshold, min_area=min_area)
     frames_dir = Path(frames_dir)
     frames = read_frames_index(frames_dir)["frames"]
-    import mediapipe as mp
-
     records: list[dict[str, Any]] = []
     started = time.perf_counter()
-    with atomic_directory(out_dir) as tmp, mp.solutions.pose.Pose(
-        static_image_mode=True,
-        model_complexity=POSE_MODEL_COMPLEXITY,
-        enable_segmentation=True,
-    ) as pose:
+    with atomic_directory(out_dir) as tmp, create_segmenter() as pose:
         for entry in frames:
             path = frames_dir / entry.get("file", f"{entry['frame']}{FRAME_EXT}")
             try:
