@@ -23,6 +23,7 @@ EXPECTED_DEFAULTS = {
               "cloth": "drape", "look": "photo"},
     "train_implicit": {"steps": 3000, "batch_size": 8192, "lr": 0.001, "lr_final": 0.0001,
                        "seed": 0, "use_body_normal": True, "robust_fraction": 0.0,
+                       "fitted_fraction": 0.0,
                        "view_stride": 1, "silhouette": True, "domain_samples": 4096,
                        "init_from": None},
     "train_normals": {"steps": 1500, "batch_size": 8, "crop": 256, "lr": 0.001,

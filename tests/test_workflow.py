@@ -123,15 +123,17 @@ def test_the_landmark_lifter_is_an_input_of_the_fit(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-def test_fitted_bodies_are_inputs_of_train_normals_only_when_used(tmp_path: Path) -> None:
+def test_fitted_bodies_are_inputs_of_the_trainings_only_when_used(tmp_path: Path) -> None:
     synth = {"shards": {"train": 2, "val": 1, "test-fp": 0, "test-nfp": 0}}
-    for prob, expected in ((0.0, None), (0.5, 3)):  # one per train and val shard
-        (tmp_path / str(prob)).mkdir()
-        workdir, config = workdir_with_config(tmp_path / str(prob), synth=synth,
-                                              train_normals={"fitted_prob": prob})
-        result = snakemake("-n", "train_normals", "--directory", workdir, "--configfile", config)
-        assert result.returncode == 0, result.stdout + result.stderr
-        assert job_counts(result.stdout).get("fitted_bodies") == expected
+    for target, option in (("train_normals", "fitted_prob"),
+                           ("train_implicit", "fitted_fraction")):
+        for prob, expected in ((0.0, None), (0.5, 3)):  # one per train and val shard
+            where = tmp_path / f"{target}_{prob}"
+            where.mkdir()
+            workdir, config = workdir_with_config(where, synth=synth, **{target: {option: prob}})
+            result = snakemake("-n", target, "--directory", workdir, "--configfile", config)
+            assert result.returncode == 0, result.stdout + result.stderr
+            assert job_counts(result.stdout).get("fitted_bodies") == expected, (target, prob)
 
 
 def test_missing_input_folder_is_a_clear_error(tmp_path: Path) -> None:

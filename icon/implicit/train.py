@@ -55,6 +55,7 @@ class TrainSettings:
     val_every: int = 250
     use_body_normal: bool = True  # False: the paper's "w/o F_n^b" ablation
     robust_fraction: float = 0.0  # views with perturbed bodies + predicted normals
+    fitted_fraction: float = 0.0  # views with the pipeline's fitted body + predicted normals
     view_stride: int = 1  # use every view_stride-th view of each subject (8 views, 2 -> 4)
     silhouette: bool = True  # the two silhouette channels (False: ICON's 7-d feature alone)
     domain_samples: int = 4096  # extra points per view where reconstruction queries (0: none)
@@ -67,8 +68,9 @@ class TrainSettings:
 def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
                    max_views: int | None = None, robust_fraction: float = 0.0,
                    normals=None, seed: int = 0, view_stride: int = 1,
-                   silhouette: bool = False,
-                   domain_samples: int = 0) -> tuple[np.ndarray, np.ndarray]:
+                   silhouette: bool = False, domain_samples: int = 0,
+                   fitted_paths=None, fitted_fraction: float = 0.0
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """(M, 7) float32 features ((M, 9) with ``silhouette``) and (M,) float32 labels of
     every sample in the shards.
 
@@ -77,7 +79,13 @@ def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
     (:func:`icon.body.perturb.perturb_params`, a random fraction of the paper's scale) and
     the clothed normals that ``normals`` (a :class:`icon.normals.model.NormalPair`,
     default: the packaged one) predicts from the image and that body: what the function
-    meets at inference. Labels always come from the ground-truth clothed mesh.
+    meets at inference. With probability ``fitted_fraction`` (of the views left), they come
+    instead from the body the pipeline itself fitted to that view's image
+    (``fitted_paths``: one :mod:`icon.normals.fitted` file per shard, same order; views whose
+    fit failed keep the ground truth) and the normals predicted from it: a body that matches
+    the clothed silhouette rather than the body under the clothes, with the fit's own
+    errors of depth and pose, so the function learns how far to trust it. Labels always
+    come from the ground-truth clothed mesh.
     ``view_stride`` keeps every k-th view of a subject (views are evenly spaced yaws from a
     per-subject offset, so views 0, 2, 4, 6 of an 8-view shard are the 4-view shard's yaws).
 
@@ -96,13 +104,21 @@ def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
     body = body if body is not None else load_body_model("anny")
     faces = body.faces.numpy()
     rng = np.random.default_rng(seed)
-    if robust_fraction > 0 and normals is None:
+    if fitted_fraction > 0 and (fitted_paths is None or len(fitted_paths) != len(shard_paths)):
+        raise ValueError(f"fitted_fraction {fitted_fraction} needs one fitted-bodies file per "
+                         f"shard ({len(shard_paths)}), got {fitted_paths and len(fitted_paths)}")
+    if (robust_fraction > 0 or fitted_fraction > 0) and normals is None:
         from icon.normals.predict import load_normals
 
         normals = load_normals()
     feats, labels = [], []
-    for path in shard_paths:
+    for k, path in enumerate(shard_paths):
         shard = Shard(path)
+        fitted = None
+        if fitted_fraction > 0:
+            from icon.normals.fitted import read_fitted
+
+            fitted = read_fitted(fitted_paths[k], samples=len(shard))
         by_subject: dict[int, list[int]] = {}
         for i, meta in enumerate(shard.manifest["samples"]):
             by_subject.setdefault(meta["subject"], []).append(i)
@@ -121,7 +137,14 @@ def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
             for i in samples[::view_stride][:max_views]:
                 sample = shard.sample(i)
                 camera = OrthoCamera.from_dict(sample["meta"]["camera"])
-                if rng.random() < robust_fraction:
+                draw = rng.random()
+                if fitted is not None and fitted["ok"][i] and \
+                        draw >= 1 - fitted_fraction * (1 - robust_fraction):
+                    ex = BodyFeatures(fitted["vertices"][i], faces)
+                    ex_cp = ex.query.closest(sub["occ_points"], sign=True)
+                    view = predicted_view(normals, sample["rgb"], sample["mask"], ex.vertices,
+                                          faces, camera)
+                elif draw < robust_fraction:
                     if robust is None:  # one perturbed body per subject
                         noisy = perturb_params(body, params, rng, scale=float(rng.uniform()))
                         with torch.no_grad():
@@ -199,8 +222,11 @@ def occupancy_metrics(pred: torch.Tensor, labels: torch.Tensor) -> dict[str, flo
 
 
 def train_implicit(train_shards, val_shards, out_dir: str | Path,
-                   settings: TrainSettings | None = None, device: str | None = None) -> Path:
-    """Train (or resume) and write ``out_dir/implicit.pt``, ``log.jsonl``, ``loss.png``."""
+                   settings: TrainSettings | None = None, device: str | None = None, *,
+                   fitted_train=None, fitted_val=None) -> Path:
+    """Train (or resume) and write ``out_dir/implicit.pt``, ``log.jsonl``, ``loss.png``.
+    ``fitted_train`` / ``fitted_val``: the shards' fitted bodies (:mod:`icon.normals.fitted`),
+    needed when ``settings.fitted_fraction`` > 0."""
     s = settings or TrainSettings()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -211,11 +237,13 @@ def train_implicit(train_shards, val_shards, out_dir: str | Path,
     x, y = shard_features(train_shards, use_body_normal=s.use_body_normal,
                           robust_fraction=s.robust_fraction, seed=s.seed,
                           view_stride=s.view_stride, silhouette=s.silhouette,
-                          domain_samples=s.domain_samples)
+                          domain_samples=s.domain_samples, fitted_paths=fitted_train,
+                          fitted_fraction=s.fitted_fraction)
     xv, yv = shard_features(val_shards, use_body_normal=s.use_body_normal,
                             robust_fraction=s.robust_fraction, seed=s.seed + 1,
                             view_stride=s.view_stride, silhouette=s.silhouette,
-                            domain_samples=s.domain_samples)
+                            domain_samples=s.domain_samples, fitted_paths=fitted_val,
+                            fitted_fraction=s.fitted_fraction)
     log.info("features: %d train rows, %d val rows (%.1f s)", len(x), len(xv),
              time.perf_counter() - t0)
     x, y = torch.from_numpy(x).to(device), torch.from_numpy(y).to(device)

@@ -40,6 +40,61 @@ def test_the_fitted_body_lies_on_the_person_in_the_sample_frame(shard, fitted):
             assert np.sign(n[body_mask][:, 2].mean()) == (1 if side == "front" else -1)
     for i in np.nonzero(~maps["ok"])[0]:
         assert maps["reason"][i] and not maps["normal_front"][i].any()
+        assert not maps["vertices"][i].any()
+
+
+def test_the_fitted_body_is_kept_in_the_sample_frame_beside_the_true_body(body, shard, fitted):
+    """The stored vertices, seen by the sample's own camera, give the stored maps, and lie
+    near the true body (same frame; centroids agree in depth)."""
+    import torch
+
+    from icon.body import BodyParams
+    from icon.render.camera import OrthoCamera
+    from icon.render.raycast import RayCaster
+    from icon.synth.shards import Shard
+
+    maps, _ = fitted
+    s = Shard(shard)
+    faces = body.faces.numpy()
+    for i in np.nonzero(maps["ok"])[0]:
+        meta = s.sample(int(i))["meta"]
+        camera = OrthoCamera.from_dict(meta["camera"])
+        v = maps["vertices"][i]
+        front = RayCaster(v, faces, size=camera.image_size).render("front", camera)
+        np.testing.assert_allclose(front.normal_rgb().astype(float),
+                                   maps["normal_front"][i].astype(float), atol=2)
+        params = BodyParams.from_numpy({k: np.asarray(x) for k, x in s.manifest["subjects"][
+            meta["subject"]]["body_params"].items()}, dtype=body.dtype)
+        with torch.no_grad():
+            true = body(params).vertices[0].numpy()
+        axis = camera.rotation[2]
+        assert abs(axis @ (v.mean(0) - true.mean(0))) < 1e-4
+        assert np.median(np.linalg.norm(v - true, axis=1)) < 0.12  # a fit, not a copy
+
+
+def test_into_sample_frame_undoes_a_change_of_camera() -> None:
+    """A body moved by a similarity and seen by the camera that moves with it comes back."""
+    from icon.metrics.align import SimilarityTransform
+    from icon.normals.fitted import into_sample_frame
+    from icon.render.camera import OrthoCamera
+
+    rng = np.random.default_rng(0)
+    true = rng.normal(size=(50, 3)) * 0.3
+    c, s = np.cos(0.7), np.sin(0.7)
+    yaw = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    sample = OrthoCamera(rotation=np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]) @ yaw,
+                         scale=1.1, translation=np.array([0.1, -0.2, 0.3]), image_size=64)
+    move = SimilarityTransform(1.3, yaw.T, np.array([0.5, -1.0, 2.0]))
+    fitted = move.apply(true)
+    # the fit's camera sees the moved body where the sample's camera sees the true one
+    inv = np.linalg.inv(move.rotation)
+    fit = OrthoCamera(rotation=sample.rotation @ inv, scale=sample.scale / move.scale,
+                      translation=sample.translation - sample.scale * sample.rotation @ inv
+                      @ move.translation / move.scale, image_size=64)
+    np.testing.assert_allclose(fit.to_ndc(fitted)[:, :2], sample.to_ndc(true)[:, :2],
+                               atol=1e-9)
+    back = into_sample_frame(fitted, fit, sample, true)
+    np.testing.assert_allclose(back, true, atol=1e-9)
 
 
 def test_fitted_bodies_are_stored_checked_and_used_in_training(body, shard, fitted, tmp_path):
@@ -80,3 +135,35 @@ def test_fitted_bodies_are_stored_checked_and_used_in_training(body, shard, fitt
                          augment=off, seed=0))
     fits = torch.from_numpy(decode_maps(only.maps["fit_normal_front"]))
     assert all(any(torch.equal(b, f) for f in fits) for b in batch.body_front)
+
+
+def test_the_implicit_function_trains_on_fitted_bodies_with_true_labels(body, shard, fitted):
+    """``fitted_fraction`` 1: every fitted view's distance channel is the fitted body's;
+    labels, and views whose fit failed, are unchanged; 0 reproduces the ground truth."""
+    from icon.geometry.query import MeshQuery
+    from icon.implicit.features import SDF_SCALE
+    from icon.implicit.train import shard_features
+    from icon.synth.shards import Shard
+
+    maps, path = fitted
+    kw = {"body": body, "silhouette": True, "seed": 0}
+    x_gt, y_gt = shard_features([shard], **kw)
+    x0, y0 = shard_features([shard], fitted_paths=[path], fitted_fraction=0.0, **kw)
+    np.testing.assert_array_equal(x0, x_gt)
+    x_fit, y_fit = shard_features([shard], fitted_paths=[path], fitted_fraction=1.0, **kw)
+    np.testing.assert_array_equal(y_fit, y_gt)
+    s = Shard(shard)
+    points = s.subject(0)["occ_points"]
+    n = len(points)
+    faces = body.faces.numpy()
+    for i, ok in enumerate(maps["ok"]):
+        rows = slice(i * n, (i + 1) * n)  # one subject: views in order, no domain points
+        if ok:
+            sdf = MeshQuery(maps["vertices"][i].astype(np.float64), faces).closest(
+                points, sign=True).signed_distance * SDF_SCALE
+            np.testing.assert_allclose(x_fit[rows, 0], sdf, atol=1e-5)
+            assert not np.allclose(x_fit[rows, 0], x_gt[rows, 0], atol=1e-3)
+        else:
+            np.testing.assert_array_equal(x_fit[rows], x_gt[rows])
+    with pytest.raises(ValueError, match="one fitted-bodies file per shard"):
+        shard_features([shard], fitted_fraction=0.5, **kw)

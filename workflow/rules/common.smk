@@ -212,9 +212,14 @@ def synth_split_shards(split):
                   shard=_synth_shard_ids(split))
 
 
-def fitted_split_files(split):
-    """The fitted bodies of every shard of a split when train_normals uses them, else []."""
-    if config["train_normals"].get("fitted_prob", 0) <= 0:
+#: the option of each training section that makes it read the fitted bodies
+FITTED_OPTIONS = {"train_normals": "fitted_prob", "train_implicit": "fitted_fraction"}
+
+
+def fitted_split_files(split, section="train_normals"):
+    """The fitted bodies of every shard of a split when the training ``section`` uses them
+    (its FITTED_OPTIONS option > 0), else []."""
+    if config[section].get(FITTED_OPTIONS[section], 0) <= 0:
         return []
     return expand("results/synth/{split}/fitted_{shard}.npz", split=split,
                   shard=_synth_shard_ids(split))

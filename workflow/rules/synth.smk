@@ -59,8 +59,9 @@ rule synth:
 
 rule fitted_bodies:
     """The body the pipeline fits to each sample of one shard (segment, landmarks, fit with
-    the workflow's hps settings), as normal maps in the sample's frame: the normal
-    networks' training input when train_normals.fitted_prob > 0 (icon.normals.fitted)."""
+    the workflow's hps settings), as vertices and normal maps in the sample's frame: a
+    training input of the normal networks when train_normals.fitted_prob > 0 and of the
+    implicit function when train_implicit.fitted_fraction > 0 (icon.normals.fitted)."""
     input:
         shard="results/synth/{split}/shard_{shard}.zip",
         lifter=lifter_checkpoint(),

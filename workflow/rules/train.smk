@@ -3,6 +3,8 @@ rule train_implicit:
     input:
         train=synth_split_shards("train"),
         val=synth_split_shards("val"),
+        fitted_train=fitted_split_files("train", "train_implicit"),
+        fitted_val=fitted_split_files("val", "train_implicit"),
     output:
         checkpoint="results/train/implicit/implicit.pt",
         curve=report("results/train/implicit/loss.png", category="training"),

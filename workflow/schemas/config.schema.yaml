@@ -597,6 +597,17 @@ properties:
           Fraction of training views whose features come from a perturbed body and the
           normals the packaged normal networks predict from it (robustness), instead of the
           ground-truth body and normals.
+      fitted_fraction:
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.0
+        description: >
+          Of the training views not given a perturbed body, the fraction whose features
+          come from the body the pipeline fits to the view's image (rule fitted_bodies,
+          icon.normals.fitted; carried into the view's frame) and the normals the packaged
+          normal networks predict from it; validation likewise. Views whose fit failed
+          keep the ground truth.
       view_stride:
         type: integer
         minimum: 1

@@ -10,4 +10,6 @@ from icon.stages.joblog import job_log
 with job_log(snakemake.log[0]):
     train_implicit(snakemake.input.train, snakemake.input.val,
                    Path(snakemake.output.checkpoint).parent,
-                   TrainSettings(**snakemake.params.settings))
+                   TrainSettings(**snakemake.params.settings),
+                   fitted_train=list(snakemake.input.fitted_train),
+                   fitted_val=list(snakemake.input.fitted_val))
