@@ -131,8 +131,7 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                 if not res.ok:
                     failures.append({**where, "reason": f"fit: {res.reason}"})
                     continue
-                gt = BodyParams.from_numpy({k: np.asarray(v) for k, v in
-                                            subject.meta["body_params"].items()})
+                gt = BodyParams.from_numpy(subject.meta["body_params"])
                 with torch.no_grad():
                     gt_kp = body.keypoints(body(gt), "coco17")[0].numpy()
                     fit_out = body(res.params)

@@ -65,8 +65,7 @@ def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
     for split in ("test-fp", "test-nfp"):
         for index in range(subjects):
             rendered = subject_views(body, split, index, seed, settings)
-            params = BodyParams.from_numpy({k: np.asarray(v) for k, v in
-                                            rendered[0].subject.meta["body_params"].items()})
+            params = BodyParams.from_numpy(rendered[0].subject.meta["body_params"])
             noisy = perturb_params(body, params, rng, scale=1.0)
             with torch.no_grad():
                 noisy_verts = body(noisy).vertices[0].numpy()

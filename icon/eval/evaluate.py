@@ -113,7 +113,7 @@ def make_test_frame(body, split: str, index: int, seed: int = 0) -> TestFrame:
 
     view, = subject_views(body, split, index, seed)
     subject = view.subject
-    gt = BodyParams.from_numpy({k: np.asarray(v) for k, v in subject.meta["body_params"].items()})
+    gt = BodyParams.from_numpy(subject.meta["body_params"])
     rng = np.random.default_rng(np.random.SeedSequence([seed, TEST_SPLITS.index(split), index]))
     noisy = perturb_params(body, gt, rng, scale=1.0)
     with torch.no_grad():

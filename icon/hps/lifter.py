@@ -262,8 +262,7 @@ def landmark_samples(split: str, indices: Iterable[int], seed: int = 0,
     with create_segmenter() as seg_pose, create_pose() as lm_pose:
         for index in indices:
             for view in subject_views(body, split, index, seed, settings):
-                gt = BodyParams.from_numpy({k: np.asarray(v) for k, v in
-                                            view.subject.meta["body_params"].items()})
+                gt = BodyParams.from_numpy(view.subject.meta["body_params"])
                 with torch.no_grad():
                     mp33 = body.keypoints(body(gt), "mediapipe33")[0].numpy().astype(np.float64)
                 rot = np.asarray(view.camera.rotation, np.float64)

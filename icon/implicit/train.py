@@ -124,8 +124,7 @@ def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
             by_subject.setdefault(meta["subject"], []).append(i)
         for s, samples in by_subject.items():
             meta = shard.manifest["subjects"][s]
-            params = BodyParams.from_numpy({k: np.asarray(v) for k, v in
-                                            meta["body_params"].items()}, dtype=body.dtype)
+            params = BodyParams.from_numpy(meta["body_params"], dtype=body.dtype)
             with torch.no_grad():
                 verts = body(params).vertices[0].numpy()
             sub = shard.subject(s)

@@ -104,8 +104,7 @@ def load_samples(shard_paths, *, perturb_seed: int = 0, max_samples: int | None 
                 break
             s = shard.sample(i)
             subject = shard.manifest["subjects"][s["meta"]["subject"]]
-            params = BodyParams.from_numpy({k: np.asarray(v) for k, v in
-                                            subject["body_params"].items()}, dtype=body.dtype)
+            params = BodyParams.from_numpy(subject["body_params"], dtype=body.dtype)
             noisy = perturb_params(body, params, rng, scale=float(rng.uniform(0.0, 1.0)))
             with torch.no_grad():
                 verts = body(noisy).vertices[0].numpy()

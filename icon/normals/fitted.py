@@ -165,8 +165,8 @@ def fitted_maps(shard_path: str | os.PathLike, *, hps: Mapping[str, Any] | None 
         for x in samples:
             s = x["meta"]["subject"]
             if s not in true:
-                params = BodyParams.from_numpy({k: np.asarray(v) for k, v in shard.manifest[
-                    "subjects"][s]["body_params"].items()}, dtype=body.dtype)
+                params = BodyParams.from_numpy(shard.manifest["subjects"][s]["body_params"],
+                                               dtype=body.dtype)
                 with torch.no_grad():
                     true[s] = body(params).vertices[0].numpy()
         fits = fit_views([x["rgb"] for x in samples], cameras,
@@ -204,8 +204,8 @@ def read_fitted(path: str | os.PathLike, samples: int | None = None) -> dict[str
     """Read a fitted-maps file; ``samples``: the shard's sample count, checked."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no fitted bodies; build them with "
-                                "`snakemake train_normals` (rule fitted_bodies)")
+        raise FileNotFoundError(f"{path}: no fitted bodies; the workflow's rule fitted_bodies "
+                                f"builds them (`snakemake {path}`)")
     with np.load(path, allow_pickle=False) as z:
         missing = [k for k in (*KEYS, "version") if k not in z.files]
         if missing or int(z["version"]) != FORMAT:
