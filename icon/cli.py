@@ -44,15 +44,14 @@ def _import(module: str, name: str) -> Any:
         raise MissingComponentError(f"{module}.{name} is not available ({exc})") from exc
 
 
-def _user_errors() -> tuple[type[Exception], ...]:
-    """Exceptions that mean "fix your input", reported without a traceback."""
-    from icon.config import ConfigError
-    from icon.stages.frames import FrameError
-    from icon.stages.inputs import InputError
-    from icon.stages.segment import SegmentError
+def _user_message(exc: BaseException) -> str | None:
+    """The one-line report of an error in the user's input (:func:`icon.errors.user_message`,
+    plus a missing file or component), or None for a bug."""
+    from icon.errors import user_message
 
-    return (ConfigError, FrameError, InputError, SegmentError, FileNotFoundError,
-            MissingComponentError)
+    if isinstance(exc, (FileNotFoundError, MissingComponentError)):
+        return str(exc)
+    return user_message(exc)
 
 
 def _cmd_frames(args: argparse.Namespace) -> int:
@@ -250,8 +249,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                         format="%(levelname)s %(name)s: %(message)s")
     try:
         return args.func(args)
-    except _user_errors() as exc:
-        message = str(exc).replace("\n", "\n  ")
+    except Exception as exc:
+        message = _user_message(exc)
+        if message is None:
+            raise
+        message = message.replace("\n", "\n  ")
         print(f"icon {args.command}: error: {message}", file=sys.stderr)
         return EXIT_USER_ERROR
 

@@ -20,6 +20,8 @@ from typing import Any
 
 import yaml
 
+from icon.errors import UserError
+
 #: The schema shipped with the workflow (the package is installed from the checkout).
 DEFAULT_SCHEMA_PATH = (
     Path(__file__).resolve().parent.parent / "workflow" / "schemas" / "config.schema.yaml"
@@ -45,7 +47,7 @@ _BOUND_WORDS = {
 }
 
 
-class ConfigError(ValueError):
+class ConfigError(UserError):
     """The configuration is missing, unreadable or does not match the schema."""
 
 

@@ -8,6 +8,7 @@ half-written output that a later run would mistake for a finished one.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import shutil
@@ -17,6 +18,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from icon.errors import UserError
+
+
+class CheckpointError(UserError):
+    """A checkpoint file is missing, truncated or not a checkpoint."""
 
 
 def _umask() -> int:
@@ -130,6 +137,8 @@ def write_image(path: str | os.PathLike, image: np.ndarray) -> None:
     path = Path(path)
     with atomic_path(path) as tmp:
         if not cv2.imwrite(str(tmp), image):
+            if shutil.disk_usage(path.parent).free < image.nbytes:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
             raise OSError(f"{path}: OpenCV could not encode an image of shape {image.shape}")
 
 
@@ -158,3 +167,39 @@ def read_image(path: str | os.PathLike, *, keep_alpha: bool = False) -> np.ndarr
     else:
         image = cv2.cvtColor(image, cv2.COLOR_BGR2RGBA if keep_alpha else cv2.COLOR_BGR2RGB)
     return image
+
+
+def check_checkpoint(path: str | os.PathLike, what: str) -> Path:
+    """Check that ``path`` is a whole checkpoint (``torch.save``'s zip archive, every
+    member's CRC verified) without importing torch, so that the workflow can refuse a
+    missing, truncated or foreign file before any job runs.
+
+    Args:
+        path: the file.
+        what: what it is, for the message (e.g. "config key 'normals.checkpoint'").
+
+    Returns:
+        ``path`` as a Path.
+
+    Raises:
+        CheckpointError: naming the file, what is wrong and what to do.
+    """
+    import zipfile
+
+    path = Path(path)
+    fix = ("point it at a checkpoint written by the project's training (or null for the "
+           "packaged one), or rebuild it with its training command")
+    if not path.is_file():
+        raise CheckpointError(f"{what}: {path} does not exist; {fix}")
+    if path.stat().st_size == 0:
+        raise CheckpointError(f"{what}: {path} is empty (0 bytes); {fix}")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            bad = archive.testzip()
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise CheckpointError(f"{what}: {path} is not a whole checkpoint (truncated or not "
+                              f"a torch.save file: {exc}); {fix}") from None
+    if bad is not None:
+        raise CheckpointError(f"{what}: {path} is corrupt (member {bad} fails its "
+                              f"checksum); {fix}")
+    return path

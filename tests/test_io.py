@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import os
+import re
 import stat
+from pathlib import Path
 
 import pytest
 
@@ -30,3 +32,29 @@ def test_failed_write_leaves_nothing(tmp_path):
         raise RuntimeError("interrupted")
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+
+
+def test_check_checkpoint_refuses_missing_empty_truncated_and_corrupt(tmp_path: Path) -> None:
+    import torch
+
+    from icon.io import CheckpointError, check_checkpoint
+
+    good = tmp_path / "good.pt"
+    torch.save({"weights": torch.arange(1000.0)}, good)
+    assert check_checkpoint(good, "key") == good
+    data = good.read_bytes()
+    cases = {"missing.pt": None, "empty.pt": b"", "truncated.pt": data[: len(data) // 2],
+             "text.pt": b"hello\n"}
+    flipped = bytearray(data)
+    flipped[len(data) // 2] ^= 0xFF  # inside the tensor's bytes: the CRC check catches it
+    cases["corrupt.pt"] = bytes(flipped)
+    expected = {"missing.pt": "does not exist", "empty.pt": "is empty (0 bytes)",
+                "truncated.pt": "is not a whole checkpoint", "text.pt": "is not a whole checkpoint",
+                "corrupt.pt": "is corrupt"}
+    for name, content in cases.items():
+        path = tmp_path / name
+        if content is not None:
+            path.write_bytes(content)
+        with pytest.raises(CheckpointError,
+                           match=re.escape(f"config key 'x': {path} {expected[name]}")):
+            check_checkpoint(path, "config key 'x'")

@@ -123,6 +123,30 @@ def test_the_landmark_lifter_is_an_input_of_the_fit(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stdout + result.stderr
 
 
+def test_bad_checkpoints_and_params_files_stop_the_run_before_any_job(tmp_path: Path) -> None:
+    """Refused when the DAG is built, so that no finished output is redone and lost."""
+    packaged = REPO / "icon" / "normals" / "weights" / "normals.pt"
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(packaged.read_bytes()[:100_000])
+    params = tmp_path / "params" / "still"
+    params.mkdir(parents=True)
+    (params / "000000.json").write_text('{"betas": [0, 0]}')
+    for name, overrides, message in (
+            ("normals", {"normals": {"checkpoint": str(truncated)}},
+             f"config key 'normals.checkpoint': {truncated} is not a whole checkpoint"),
+            ("implicit", {"reconstruct": {"checkpoint": str(truncated)}},
+             f"config key 'reconstruct.checkpoint': {truncated} is not a whole checkpoint"),
+            ("params", {"hps": {"params_dir": str(tmp_path / "params")}},
+             f"{params / '000000.json'}: missing key 'shape'")):
+        where = tmp_path / f"run_{name}"
+        where.mkdir()
+        workdir, config = workdir_with_config(where, **overrides)
+        write_image(where / "input" / "still.jpg", np.zeros((8, 8, 3), np.uint8))
+        result = snakemake("-n", "--directory", workdir, "--configfile", config)
+        assert result.returncode != 0
+        assert message in result.stdout + result.stderr, result.stdout + result.stderr
+
+
 def test_fitted_bodies_are_inputs_of_the_trainings_only_when_used(tmp_path: Path) -> None:
     synth = {"shards": {"train": 2, "val": 1, "test-fp": 0, "test-nfp": 0}}
     for target, option in (("train_normals", "fitted_prob"),

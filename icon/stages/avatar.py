@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from icon.errors import UserError
 from icon.io import atomic_directory, write_json
 
 log = logging.getLogger(__name__)
@@ -54,7 +55,7 @@ AVATAR_FILES = (AVATAR_GLB, CANONICAL_PLY, AVATAR_PT, MOTION_GIF, MOTION_TURNTAB
                 CANONICAL_TURNTABLE, LOSS_CURVE, AVATAR_RECORD)
 
 
-class AvatarInputError(ValueError):
+class AvatarInputError(UserError):
     """The subject's frames cannot make an avatar (too few, or unreadable)."""
 
 

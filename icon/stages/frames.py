@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from icon.errors import UserError
 from icon.io import atomic_directory, read_image, write_image, write_json
 from icon.stages.inputs import IMAGE_EXTENSIONS, VIDEO_EXTENSIONS, list_images, subject_kind
 
@@ -40,12 +41,18 @@ FRAME_EXT = ".png"
 #: Tolerance (in frame-rate buckets) when deciding which frames an ``fps`` rate keeps.
 _FPS_BUCKET_EPS = 1e-6
 _MS_PER_S = 1000.0
+#: bytes read from the start of an unreadable file to tell what it is
+_SNIFF_BYTES = 4096
+#: a video claiming more frames per second than this has a lying header (frames/s)
+MAX_PLAUSIBLE_FPS = 1000.0
+#: frames a container's frame count may overstate without a note (headers round)
+_FRAME_COUNT_SLACK = 1
 
 _HOW_TO_FIX_VIDEO = ("re-encode it (for example with ffmpeg to H.264 .mp4) or remove it from "
                      "the input folder")
 
 
-class FrameError(ValueError):
+class FrameError(UserError):
     """A subject's video or images cannot be read."""
 
 
@@ -92,10 +99,15 @@ def extract_frames(
         ``file`` (PNG name), ``source`` (video or image path), ``source_index``,
         ``timestamp`` (seconds from the start of the video; None for images),
         ``original_width``/``original_height`` and ``width``/``height`` (pixels),
-        ``scale`` (written pixels per source pixel, <= 1).
+        ``scale`` (written pixels per source pixel, <= 1). ``frames.json`` also holds
+        ``skipped`` (images of a folder that cannot be read: ``file``,
+        ``source_index``, ``reason``; the others go on) and ``notes`` (e.g. a video that
+        decodes to fewer frames than its header claims).
 
     Raises:
-        FrameError: the source is missing, unreadable, corrupt or yields no frame.
+        FrameError: the source is missing, unreadable, corrupt or yields no frame (a
+            lone image or a video that cannot be read, a folder none of whose images
+            can); the message names the file, says what is wrong and what to do.
         ValueError: an argument is out of range.
     """
     _check_args(stride=stride, fps=fps, max_frames=max_frames, max_side=max_side)
@@ -104,10 +116,12 @@ def extract_frames(
     if kind is None:
         raise FrameError(_not_a_subject(subject_path))
     source_fps: float | None = None
+    skipped: list[dict[str, Any]] = []
+    notes: list[str] = []
     if kind == "video":
-        source_fps, frames = _open_video(subject_path)
+        source_fps, frames = _open_video(subject_path, notes)
     else:
-        frames = _iter_images(subject_path, kind)
+        frames = _iter_images(subject_path, kind, skipped)
     keep = _FrameSelector(stride=stride, fps=fps if kind == "video" else None)
     if fps is not None and kind != "video":
         log.info("%s: fps=%s ignored for images (no timestamps); using stride=%d",
@@ -136,6 +150,10 @@ def extract_frames(
             if max_frames is not None and len(records) >= max_frames:
                 break
         if not records:
+            if skipped:
+                raise FrameError(f"{subject_path}: none of its {len(skipped)} images can be "
+                                 f"read (first: {skipped[0]['file']}: {skipped[0]['reason']});"
+                                 " replace them or remove the folder")
             raise FrameError(f"{subject_path}: no frame could be decoded (empty, corrupt or "
                              f"unsupported file); {_HOW_TO_FIX_VIDEO}")
         write_json(tmp / FRAMES_JSON, {
@@ -147,6 +165,8 @@ def extract_frames(
             "max_frames": max_frames,
             "max_side": max_side,
             "frames": records,
+            "skipped": skipped,
+            "notes": notes,
         })
     log.info("%s: wrote %d frames to %s", subject_path, len(records), out_dir)
     return records
@@ -232,22 +252,57 @@ def _not_a_subject(path: Path) -> str:
             f"({' '.join(sorted(IMAGE_EXTENSIONS))}); convert or remove it")
 
 
-def _iter_images(path: Path, kind: str) -> Generator[_SourceFrame]:
+def why_unreadable(path: str | os.PathLike, what: str) -> str:
+    """Why a file OpenCV cannot decode is unreadable, in words: empty, a text file, or
+    (otherwise) corrupt, truncated or of an unsupported format. ``what``: "video" or
+    "image"."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        with path.open("rb") as f:
+            head = f.read(_SNIFF_BYTES)
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc})"
+    if size == 0:
+        return "the file is empty (0 bytes)"
+    if b"\0" not in head:
+        try:
+            head.decode("utf-8")
+        except UnicodeDecodeError:
+            pass
+        else:
+            return f"it is a text file, not a{'n' if what[0] in 'aeiou' else ''} {what}"
+    return f"not a readable {what} (corrupt, truncated or unsupported format)"
+
+
+def _iter_images(path: Path, kind: str, skipped: list[dict[str, Any]]
+                 ) -> Generator[_SourceFrame]:
+    """Decode the images of a subject; in a folder, an unreadable image is left out and
+    recorded in ``skipped`` (``file``, ``source_index``, ``reason``), a lone image that
+    cannot be read is a :class:`FrameError`."""
     files = list_images(path) if kind == "images" else [path]
     for index, file in enumerate(files):
         try:
             rgb = read_image(file)
         except (ValueError, OSError) as exc:
-            raise FrameError(f"{file}: not a readable image (corrupt or unsupported "
-                             "format); replace it or remove it from the input") from exc
+            reason = why_unreadable(file, "image")
+            if kind == "image":
+                raise FrameError(f"{file}: {reason}; replace it or remove it from the "
+                                 "input") from exc
+            log.warning("%s: %s; frame %s left out (replace or remove the file)", file,
+                        reason, frame_id(index))
+            skipped.append({"file": str(file), "source_index": index, "reason": reason})
+            continue
         yield _SourceFrame(index=index, timestamp=None, file=file, rgb=rgb)
 
 
-def _open_video(path: Path) -> tuple[float | None, Generator[_SourceFrame]]:
+def _open_video(path: Path, notes: list[str]) -> tuple[float | None, Generator[_SourceFrame]]:
     """Open a video; return its nominal frame rate (frames/s or None) and a frame iterator.
 
     The iterator decodes lazily. Timestamps are the container's presentation times
-    (OpenCV ``CAP_PROP_POS_MSEC``) when they increase, else ``index / fps``.
+    (OpenCV ``CAP_PROP_POS_MSEC``) when they increase, else ``index / fps``. The frame
+    count the container claims is never relied on: the video is decoded to its end, and
+    a shortfall (truncated file, or a header that lies) is appended to ``notes``.
     """
     import cv2
 
@@ -256,18 +311,23 @@ def _open_video(path: Path) -> tuple[float | None, Generator[_SourceFrame]]:
         cap.release()
         if path.suffix.lower() == ".gif":
             return _open_gif_pillow(path)
-        raise FrameError(f"{path}: OpenCV cannot open this video (corrupt, truncated or "
-                         f"unsupported codec); {_HOW_TO_FIX_VIDEO}")
+        raise FrameError(f"{path}: OpenCV cannot open this video: "
+                         f"{why_unreadable(path, 'video')}; {_HOW_TO_FIX_VIDEO}")
     nominal = cap.get(cv2.CAP_PROP_FPS)
-    fps = float(nominal) if math.isfinite(nominal) and nominal > 0 else None
-    return fps, _iter_capture(cap, fps, path)
+    fps = float(nominal) if math.isfinite(nominal) and 0 < nominal <= MAX_PLAUSIBLE_FPS else None
+    if fps is None and math.isfinite(nominal) and nominal > MAX_PLAUSIBLE_FPS:
+        log.warning("%s: the file claims %.1f frames/s, not plausible; timestamps from the "
+                    "container only", path, nominal)
+    return fps, _iter_capture(cap, fps, path, notes)
 
 
-def _iter_capture(cap: Any, fps: float | None, path: Path) -> Generator[_SourceFrame]:
+def _iter_capture(cap: Any, fps: float | None, path: Path, notes: list[str]
+                  ) -> Generator[_SourceFrame]:
     import cv2
 
     index = 0
     last_ts = -math.inf
+    claimed = cap.get(cv2.CAP_PROP_FRAME_COUNT)
     try:
         while cap.grab():
             ms = cap.get(cv2.CAP_PROP_POS_MSEC)
@@ -282,6 +342,11 @@ def _iter_capture(cap: Any, fps: float | None, path: Path) -> Generator[_SourceF
             rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
             yield _SourceFrame(index=index, timestamp=ts, file=path, rgb=rgb)
             index += 1
+        if math.isfinite(claimed) and index + _FRAME_COUNT_SLACK < claimed:
+            note = (f"decoded {index} of the {int(claimed)} frames the file claims "
+                    "(truncated, or its header is wrong)")
+            log.warning("%s: %s", path, note)
+            notes.append(note)
     finally:
         cap.release()
 

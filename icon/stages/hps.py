@@ -36,6 +36,7 @@ Output folder of ``fit_body`` (written atomically)::
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 import math
@@ -47,6 +48,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from icon.errors import UserError
 from icon.io import atomic_directory, read_image, read_json, write_image, write_json
 from icon.stages.segment import read_segment_index
 
@@ -101,11 +103,11 @@ DRAW_SHIFT = 4
 OVERLAY_LEGEND = "dots: MediaPipe  crosses: fitted body  green: left  orange: right"
 
 
-class FitError(ValueError):
+class FitError(UserError):
     """No frame of a subject could be fitted (no landmarks anywhere, or every fit diverged)."""
 
 
-class ParamsFileError(ValueError):
+class ParamsFileError(UserError):
     """A user-supplied parameter file is unreadable or has the wrong keys or shapes."""
 
 
@@ -399,24 +401,7 @@ def read_fit_params(path: str | os.PathLike, body: BodyModel, *,
     from icon.render.camera import OrthoCamera
 
     path = Path(path)
-    arrays = _load_param_arrays(path)
-    dims = {"S": body.num_shape, "J": body.num_joints}
-    checked: dict[str, np.ndarray] = {}
-    for key, spec in PARAM_SHAPES.items():
-        if key not in arrays:
-            raise ParamsFileError(f"{path}: missing key {key!r} (a parameter file needs "
-                                  f"{', '.join(PARAM_SHAPES)})")
-        try:
-            value = np.asarray(arrays[key], dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ParamsFileError(f"{path}: {key!r} is not an array of numbers") from None
-        expected = tuple(dims.get(d, d) if isinstance(d, str) else d for d in spec)
-        if value.shape != expected and value.shape != (1, *expected):  # B = 1 allowed
-            raise ParamsFileError(f"{path}: {key!r} has shape {value.shape}, expected "
-                                  f"{expected}")
-        if not np.all(np.isfinite(value)):
-            raise ParamsFileError(f"{path}: {key!r} holds non-finite values")
-        checked[key] = value.reshape(expected)
+    checked = _checked_param_arrays(path, {"S": body.num_shape, "J": body.num_joints})
     rotation = checked["camera_rotation"]
     if (np.abs(rotation.T @ rotation - np.eye(3)).max() > ROTATION_TOLERANCE
             or abs(np.linalg.det(rotation) - 1.0) > ROTATION_TOLERANCE):
@@ -543,6 +528,49 @@ def _fit_settings(settings_cls: type, settings: Mapping[str, Any] | None) -> Any
     return settings_cls(**dict(settings or {}))
 
 
+def _checked_param_arrays(path: Path, dims: Mapping[str, int] | None) -> dict[str, np.ndarray]:
+    """The :data:`PARAM_SHAPES` arrays of a parameter file, keys, numbers and shapes
+    checked; ``dims`` (``S``, ``J``) None checks the body-independent dimensions only."""
+    arrays = _load_param_arrays(path)
+    checked: dict[str, np.ndarray] = {}
+    for key, spec in PARAM_SHAPES.items():
+        if key not in arrays:
+            raise ParamsFileError(f"{path}: missing key {key!r} (a parameter file needs "
+                                  f"{', '.join(PARAM_SHAPES)})")
+        try:
+            value = np.asarray(arrays[key], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ParamsFileError(f"{path}: {key!r} is not an array of numbers") from None
+        if not np.all(np.isfinite(value)):
+            raise ParamsFileError(f"{path}: {key!r} holds non-finite values")
+        if dims is None:
+            if value.ndim not in (len(spec), len(spec) + 1):
+                raise ParamsFileError(f"{path}: {key!r} has shape {value.shape}, expected "
+                                      f"{len(spec)} dimensions")
+            checked[key] = value
+            continue
+        expected = tuple(dims.get(d, d) if isinstance(d, str) else d for d in spec)
+        if value.shape != expected and value.shape != (1, *expected):  # B = 1 allowed
+            raise ParamsFileError(f"{path}: {key!r} has shape {value.shape}, expected "
+                                  f"{expected}")
+        checked[key] = value.reshape(expected)
+    return checked
+
+
+def check_params_dir(folder: str | os.PathLike) -> None:
+    """Check every parameter file of a subject's ``hps.params_dir`` folder (keys, numbers,
+    dimensions; the body-dependent sizes are checked when the fit reads them), so that a
+    bad file stops the workflow before any job runs (and before Snakemake removes the
+    outputs of a fit it would redo).
+
+    Raises:
+        ParamsFileError: naming the file and the offending key.
+    """
+    for path in sorted(Path(folder).iterdir()):
+        if path.suffix in (".json", ".npz") and not path.name.startswith("."):
+            _checked_param_arrays(path, None)
+
+
 def _user_params_file(params_dir: str | os.PathLike | None, frame: str) -> Path | None:
     """The user's parameter file of ``frame``: ``{frame}.json``, else ``{frame}.npz``."""
     if params_dir is None:
@@ -575,8 +603,15 @@ def _load_param_arrays(path: Path) -> Mapping[str, Any]:
 def _no_frame_message(segment_dir: Path, n_kept: int) -> str:
     where = f"subject folder {segment_dir.parent} ({segment_dir})"
     if n_kept == 0:
-        return (f"{where}: no frame to fit: the segment stage kept no frame (no person "
-                "found in any frame)")
+        reasons: list[str] = []
+        with contextlib.suppress(OSError, ValueError, KeyError):
+            from icon.stages.segment import read_segment_index
+
+            reasons = sorted({f["reason"] for f in read_segment_index(segment_dir)["frames"]
+                              if f.get("reason")})
+        why = f": {'; '.join(reasons)}" if reasons else " (no person found in any frame)"
+        return (f"{where}: no frame to fit: the segment stage kept no frame{why}; see "
+                f"{segment_dir.parent / 'segment_sheet.png'}")
     return (f"{where}: no frame to fit: MediaPipe found no landmarks in any of its "
             f"{n_kept} kept frames (and no user parameters were given for them)")
 

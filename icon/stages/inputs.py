@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+from icon.errors import UserError
+
 log = logging.getLogger(__name__)
 
 #: File extensions (lower case) read as videos; GIFs count as videos.
@@ -39,7 +41,7 @@ _EXPECTED = (
 ).format(videos=" ".join(sorted(VIDEO_EXTENSIONS)), images=" ".join(sorted(IMAGE_EXTENSIONS)))
 
 
-class InputError(ValueError):
+class InputError(UserError):
     """The input folder is missing, empty, or holds clashing subjects."""
 
 

@@ -4,6 +4,11 @@ Snakemake gives each job a ``log:`` file; the rule scripts wrap their one librar
 in :func:`job_log`, so that the file receives the library's ``logging`` records, the
 native stderr/stdout of OpenCV, FFmpeg and MediaPipe (written by C++ code, which Python
 cannot intercept otherwise), and the error that made the job fail.
+
+An error in the user's input (:func:`icon.errors.user_message`: a
+:class:`icon.errors.UserError`, a full disk, a read-only folder) is written as one line,
+to the log and to the console, and the job exits with status 1 without a traceback; any
+other exception is a bug and keeps its traceback in both.
 """
 
 from __future__ import annotations
@@ -15,6 +20,8 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
+from icon.errors import user_message
+
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 _STDOUT_FD = 1
 _STDERR_FD = 2
@@ -24,9 +31,10 @@ _STDERR_FD = 2
 def job_log(path: str | os.PathLike | None, level: int = logging.INFO) -> Iterator[None]:
     """Within the block, append logging and the process's stdout/stderr to ``path``.
 
-    An exception escaping the block is logged (with its traceback) and re-raised, so the
-    job fails and its log says why. ``path`` None leaves output where it is (logging to
-    stderr).
+    An exception escaping the block fails the job and its log says why: an error in the
+    user's input as one line (also printed to the console, then ``SystemExit(1)``), any
+    other exception with its traceback (re-raised). ``path`` None leaves output where it
+    is (logging to stderr).
     """
     if path is None:
         logging.basicConfig(level=level, format=LOG_FORMAT)
@@ -46,10 +54,17 @@ def job_log(path: str | os.PathLike | None, level: int = logging.INFO) -> Iterat
     root.addHandler(handler)
     old_level = root.level
     root.setLevel(level)
+    message = None
     try:
         yield
+    except Exception as exc:
+        message = user_message(exc)
+        if message is None:
+            logging.getLogger(__name__).error("job failed: %s", exc, exc_info=True)
+            raise
+        logging.getLogger(__name__).error("job failed: %s", message)
     except BaseException as exc:
-        logging.getLogger(__name__).error("job failed: %s", exc, exc_info=True)
+        logging.getLogger(__name__).error("job failed: %r", exc, exc_info=True)
         raise
     finally:
         handler.flush()
@@ -61,3 +76,6 @@ def job_log(path: str | os.PathLike | None, level: int = logging.INFO) -> Iterat
             os.dup2(copy, fd)
             os.close(copy)
         os.close(log_fd)
+    if message is not None:
+        print(f"error: {message} (log: {path})", file=sys.stderr)
+        raise SystemExit(1)

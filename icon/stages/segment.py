@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from icon.errors import UserError
 from icon.io import atomic_directory, read_image, write_image, write_json
 from icon.stages.frames import FRAME_EXT, read_frames_index
 
@@ -58,10 +59,12 @@ ALPHA_CUT = 128
 PIXEL_CONVENTION = ("x right, y down, pixels; pixel (u, v) covers [u, u+1) x [v, v+1), "
                     "centre (u+0.5, v+0.5); frame_px = crop_px * side / size + (x0, y0)")
 
-REASON_NO_PERSON = "no person detected (MediaPipe Pose found no landmarks)"
+REASON_NO_PERSON = ("no person detected (MediaPipe Pose found no landmarks; a person "
+                    "smaller than about a third of the frame's longer side is often "
+                    "missed: crop the frame closer)")
 
 
-class SegmentError(ValueError):
+class SegmentError(UserError):
     """The frames folder given to the segment stage is missing or inconsistent."""
 
 
@@ -369,10 +372,50 @@ def segment_frames(
     return index
 
 
+@dataclass(frozen=True)
+class _Person:
+    """One person MediaPipe found: mask component, its area and bbox, landmarks."""
+
+    component: np.ndarray
+    area: float  # fraction of the frame
+    bbox: tuple[int, int, int, int]
+    landmarks: list[list[float]]  # 33 x [x, y, visibility], frame pixels
+
+
+def _find_person(pose: Any, rgb: np.ndarray, threshold: float) -> _Person | None:
+    height, width = rgb.shape[:2]
+    result = pose.process(rgb)
+    if result.pose_landmarks is None or result.segmentation_mask is None:
+        return None
+    component, area_px, bbox = largest_component(result.segmentation_mask >= threshold)
+    if bbox is None:
+        return None
+    landmarks = [[lm.x * width, lm.y * height, lm.visibility]
+                 for lm in result.pose_landmarks.landmark]
+    return _Person(component, area_px / float(height * width), bbox, landmarks)
+
+
+def _hide(rgb: np.ndarray, bbox: tuple[int, int, int, int], margin: float) -> np.ndarray:
+    """``rgb`` with ``bbox`` (grown by ``margin`` of its longer side) filled with the
+    frame's mean colour, so that a second search finds someone else."""
+    x0, y0, x1, y1 = bbox
+    grow = round(margin * max(x1 - x0, y1 - y0))
+    hidden = rgb.copy()
+    hidden[max(y0 - grow, 0):y1 + grow, max(x0 - grow, 0):x1 + grow] = (
+        rgb.reshape(-1, rgb.shape[-1]).mean(0).astype(rgb.dtype))
+    return hidden
+
+
 def segment_image(pose: Any, rgb: np.ndarray, *, size: int = 512, margin: float = 0.1,
                   threshold: float = 0.5, min_area: float = 0.005
                   ) -> tuple[dict[str, Any], np.ndarray | None]:
     """Segment one frame as the stage does (:func:`segment_frames`, one frame).
+
+    MediaPipe Pose follows one person. To take the largest person of a frame with
+    several, a second search runs with the first person hidden (their box filled with
+    the frame's mean colour); the larger of the two is kept and the choice recorded
+    (``people``: how many were found, 1 or 2; ``people_areas``: their mask areas,
+    fractions of the frame, the kept one first).
 
     Args:
         pose: a MediaPipe Pose with segmentation on (``static_image_mode``, complexity
@@ -382,28 +425,35 @@ def segment_image(pose: Any, rgb: np.ndarray, *, size: int = 512, margin: float 
 
     Returns:
         ``(record, rgba)``: the frame's ``index.json`` record without ``frame`` (``kept``,
-        ``reason``, ``bbox``, ``crop``, ``scale``, ``mask_area``, ``landmarks``) and the
-        (size, size, 4) uint8 RGBA crop, or None when the frame is skipped.
+        ``reason``, ``bbox``, ``crop``, ``scale``, ``mask_area``, ``landmarks``,
+        ``people``, ``people_areas``) and the (size, size, 4) uint8 RGBA crop, or None
+        when the frame is skipped.
     """
-    height, width = rgb.shape[:2]
     skipped: dict[str, Any] = {"kept": False, "reason": REASON_NO_PERSON, "bbox": None,
                                "crop": None, "scale": None, "mask_area": None,
-                               "landmarks": None}
-    result = pose.process(rgb)
-    if result.pose_landmarks is None or result.segmentation_mask is None:
+                               "landmarks": None, "people": 0, "people_areas": []}
+    person = _find_person(pose, rgb, threshold)
+    if person is None:
         return skipped, None
-    component, area_px, bbox = largest_component(result.segmentation_mask >= threshold)
-    area = area_px / float(height * width)
-    if bbox is None or area < min_area:
-        reason = (f"person mask covers {area:.4f} of the frame, below min_area {min_area}")
-        return {**skipped, "reason": reason, "mask_area": area}, None
-    crop = square_crop(bbox, margin)
+    people = [person]
+    other = _find_person(pose, _hide(rgb, person.bbox, margin), threshold)
+    if other is not None and other.area >= min_area:
+        people = sorted([person, other], key=lambda p: -p.area)
+        log.info("two people in the frame (mask areas %.4f and %.4f): the larger is kept",
+                 people[0].area, people[1].area)
+    person = people[0]
+    areas = [p.area for p in people]
+    if person.area < min_area:
+        reason = (f"person mask covers {person.area:.4f} of the frame, below min_area "
+                  f"{min_area}")
+        return {**skipped, "reason": reason, "mask_area": person.area, "people": 1,
+                "people_areas": areas}, None
+    crop = square_crop(person.bbox, margin)
     rgb_crop = crop_image(rgb, crop, size)
-    alpha = np.where(crop_mask(component, crop, size), ALPHA_PERSON, 0).astype(np.uint8)
-    landmarks = [[lm.x * width, lm.y * height, lm.visibility]
-                 for lm in result.pose_landmarks.landmark]
-    record = {"kept": True, "reason": None, "bbox": list(bbox), "crop": crop.to_dict(),
-              "scale": crop.scale(size), "mask_area": area, "landmarks": landmarks}
+    alpha = np.where(crop_mask(person.component, crop, size), ALPHA_PERSON, 0).astype(np.uint8)
+    record = {"kept": True, "reason": None, "bbox": list(person.bbox), "crop": crop.to_dict(),
+              "scale": crop.scale(size), "mask_area": person.area,
+              "landmarks": person.landmarks, "people": len(people), "people_areas": areas}
     return record, np.dstack([rgb_crop, alpha])
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -149,15 +150,62 @@ def test_video_without_frames_is_an_error(synth, tmp_path: Path) -> None:
     assert not out.exists() and leftovers(tmp_path) == []
 
 
-def test_corrupt_image_midway_leaves_no_half_folder(synth, tmp_path: Path) -> None:
+def test_unreadable_image_in_a_folder_is_left_out_and_recorded(synth, tmp_path: Path) -> None:
     synth.image("seq/0.png", 0)
     bad = synth.corrupt("seq/1.png")
     synth.image("seq/2.png", 2)
     out = tmp_path / "frames"
-    with pytest.raises(FrameError) as info:
+    records = extract_frames(synth.root / "seq", out)
+    assert [r["frame"] for r in records] == ["000000", "000002"]  # ids keep the position
+    skipped = read_json(out / FRAMES_JSON)["skipped"]
+    assert skipped == [{"file": str(bad), "source_index": 1,
+                        "reason": "it is a text file, not an image"}]
+
+
+def test_folder_of_unreadable_images_is_an_error(synth, tmp_path: Path) -> None:
+    synth.corrupt("seq/0.png")
+    (synth.root / "seq" / "1.jpg").write_bytes(b"")
+    out = tmp_path / "frames"
+    with pytest.raises(FrameError, match=r"seq: none of its 2 images can be read"):
         extract_frames(synth.root / "seq", out)
-    assert str(bad) in str(info.value) and "replace it or remove it" in str(info.value)
     assert not out.exists() and leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize(("content", "reason"), [
+    (b"", "the file is empty (0 bytes)"),
+    (b"just some notes\n", "it is a text file, not a video"),
+    (bytes(range(256)) * 8, "not a readable video (corrupt, truncated or unsupported format)"),
+])
+def test_unreadable_video_says_what_it_is(tmp_path: Path, content: bytes, reason: str) -> None:
+    bad = tmp_path / "clip.mp4"
+    bad.write_bytes(content)
+    with pytest.raises(FrameError, match=re.escape(f"{bad}: OpenCV cannot open this video: "
+                                                   f"{reason}; re-encode it")):
+        extract_frames(bad, tmp_path / "frames")
+
+
+def test_truncated_video_is_a_clear_error(synth, tmp_path: Path) -> None:
+    video = synth.video("long.mp4", n_frames=12)
+    data = video.read_bytes()
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(data[: len(data) // 2])  # the index OpenCV's writer puts last is gone
+    with pytest.raises(FrameError, match=re.escape(
+            f"{cut}: OpenCV cannot open this video: not a readable video (corrupt, truncated "
+            "or unsupported format)")):
+        extract_frames(cut, tmp_path / "frames")
+    assert not (tmp_path / "frames").exists()
+
+
+def test_a_header_that_lies_is_not_believed(synth, tmp_path: Path) -> None:
+    from icon.bench.robust import lie_about_avi
+
+    video = lie_about_avi(synth.video("liar.avi", n_frames=4, fourcc="MJPG"), frames=500,
+                          fps=100_000)
+    records = extract_frames(video, tmp_path / "frames", fps=5.0)
+    index = read_json(tmp_path / "frames" / FRAMES_JSON)
+    assert index["source_fps"] is None  # 100000 frames/s is not plausible
+    assert len(records) >= 1 and index["notes"] == [
+        "decoded 4 of the 500 frames the file claims (truncated, or its header is wrong)"]
 
 
 def test_existing_output_replaced_on_success_kept_on_failure(synth, tmp_path: Path) -> None:

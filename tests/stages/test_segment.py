@@ -229,3 +229,30 @@ def test_observe_frame_is_the_two_stages_on_one_frame() -> None:
     assert seen.landmarks.keypoints_px.shape == (33, 2)
     assert not blank.ok and blank.reason == f"segment: {REASON_NO_PERSON}"
     assert blank.rgb is None and blank.landmarks is None
+
+
+def test_of_two_people_the_larger_is_kept_and_the_choice_recorded(tmp_path: Path) -> None:
+    import cv2
+
+    photo = astronaut()
+    small = cv2.resize(photo, (410, 410), interpolation=cv2.INTER_AREA)
+    for larger_on_the_right in (True, False):
+        canvas = np.full((512, 512 + 410 + 32, 3), 255, np.uint8)
+        big_x = 410 + 32 if larger_on_the_right else 0
+        small_x = 0 if larger_on_the_right else 512 + 32
+        canvas[:, big_x:big_x + 512] = photo
+        canvas[51:461, small_x:small_x + 410] = small
+        index = segment_frames(frames_from_images(tmp_path / str(big_x), [canvas]),
+                               tmp_path / f"s{big_x}", size=64)
+        record = index["frames"][0]
+        assert record["kept"] and record["people"] == 2
+        kept, other = record["people_areas"]
+        assert kept > other > 0
+        x0, _, x1, _ = record["bbox"]
+        assert big_x < (x0 + x1) / 2 < big_x + 512  # the larger astronaut's box
+
+
+def test_one_person_is_recorded_as_one(tmp_path: Path) -> None:
+    index = segment_frames(frames_from_images(tmp_path, [astronaut()]), tmp_path / "s", size=64)
+    record = index["frames"][0]
+    assert record["people"] == 1 and record["people_areas"] == [record["mask_area"]]

@@ -3,9 +3,10 @@
 from functools import cache
 from pathlib import Path
 
-from icon.config import validate_config
+from icon.config import ConfigError, validate_config
+from icon.io import check_checkpoint
 from icon.stages.frames import FRAME_PATTERN
-from icon.stages.hps import PACKAGED_LIFTER, STAGE_KEYS, read_fit_index
+from icon.stages.hps import PACKAGED_LIFTER, STAGE_KEYS, check_params_dir, read_fit_index
 from icon.stages.inputs import SUBJECT_PATTERN, discover_subjects
 from icon.stages.reconstruct import (PACKAGED_IMPLICIT, PACKAGED_NORMALS,
                                      PACKAGED_NORMALS_NOPRIOR)
@@ -94,35 +95,54 @@ def fit_settings():
 
 def user_params_dir(wildcards):
     """``{hps.params_dir}/{subject}`` if the user gave parameters for this subject, else
-    None (a params_dir that does not exist stops the run)."""
+    None. A params_dir that does not exist, or a parameter file with wrong keys, stops the
+    run before any job (icon.stages.hps.check_params_dir), so that no fit is redone and
+    lost over a bad file."""
     root = config["hps"]["params_dir"]
     if root is None:
         return None
     if not Path(root).is_dir():
-        raise ValueError(f"config key 'hps.params_dir' = {root!r}: no such folder")
-    subject_dir = Path(root) / wildcards.subject
-    return str(subject_dir) if subject_dir.is_dir() else None
+        raise ConfigError(f"config key 'hps.params_dir' = {root!r}: no such folder")
+    return _checked_params_dir(str(Path(root) / wildcards.subject))
 
 
-def _weights_file(value, packaged):
-    """A checkpoint's path: the config value, or the packaged file where it is null."""
-    return str(Path(value) if value is not None else packaged)
+@cache
+def _checked_params_dir(subject_dir):
+    if not Path(subject_dir).is_dir():
+        return None
+    check_params_dir(subject_dir)
+    return subject_dir
+
+
+@cache
+def _weights_file(key, packaged):
+    """The checkpoint of config key ``key`` (dotted): its value, or the packaged file where
+    it is null. A truncated or foreign file stops the run before any job
+    (icon.io.check_checkpoint); one that does not exist yet is left to Snakemake (a rule
+    such as train_implicit may make it, else it is a missing input)."""
+    section, name = key.split(".")
+    value = config[section][name]
+    path = Path(value) if value is not None else Path(packaged)
+    if not path.exists():
+        return str(path)
+    return str(check_checkpoint(path, f"config key {key!r}"))
 
 
 def lifter_checkpoint():
     """The landmark lifter's weights (input `lifter` of fit_body): none when ``hps.lifter``
     is null, the packaged file when it is "packaged", else the configured path."""
-    value = config["hps"]["lifter"]
-    if value is None:
+    if config["hps"]["lifter"] is None:
         return []
-    return str(PACKAGED_LIFTER) if value == "packaged" else value
+    if config["hps"]["lifter"] == "packaged":
+        return str(check_checkpoint(PACKAGED_LIFTER, "config key 'hps.lifter'"))
+    return _weights_file("hps.lifter", PACKAGED_LIFTER)
 
 
 def normals_checkpoint():
     """The normal networks' weights (input `normals` of refine): ``normals.checkpoint``, or
     the packaged ones (icon/normals/weights/normals.pt) when it is null. A file that does
     not exist stops the run as a missing input."""
-    return _weights_file(config["normals"]["checkpoint"], PACKAGED_NORMALS)
+    return _weights_file("normals.checkpoint", PACKAGED_NORMALS)
 
 
 def loop_normals_checkpoint():
@@ -131,14 +151,14 @@ def loop_normals_checkpoint():
     null) when ``refine.loop_normals`` is noprior, otherwise the same file as
     :func:`normals_checkpoint`."""
     if config["refine"]["loop_normals"] == "noprior":
-        return _weights_file(config["normals"]["noprior_checkpoint"], PACKAGED_NORMALS_NOPRIOR)
+        return _weights_file("normals.noprior_checkpoint", PACKAGED_NORMALS_NOPRIOR)
     return normals_checkpoint()
 
 
 def implicit_checkpoint():
     """The implicit function's weights (input `implicit` of reconstruct):
     ``reconstruct.checkpoint``, or the packaged one when it is null."""
-    return _weights_file(config["reconstruct"]["checkpoint"], PACKAGED_IMPLICIT)
+    return _weights_file("reconstruct.checkpoint", PACKAGED_IMPLICIT)
 
 
 def reconstruct_settings():
