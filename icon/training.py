@@ -1,15 +1,39 @@
 """What every training loop of the project shares: device choice, atomic checkpoints,
-loss-curve pictures, mixed precision on CPUs that support it."""
+resumption (random states, data fingerprints), loss-curve pictures, mixed precision on
+CPUs that support it.
+
+Resumption, the same for every training of the workflow (``train_implicit``,
+``train_normals``, ``avatar``): the resumable state is ``checkpoint.pt`` in the
+training's *train folder* (the rule's ``params.train_dir``, ``<stage>_train/`` beside the
+stage's outputs), which is never a declared output, so Snakemake does not delete it before
+it reruns a killed job. It is written atomically (:func:`save_checkpoint`) every
+``checkpoint_every`` steps, with the model, the optimiser, the step, the random states
+(:func:`rng_state`) and the position of the data stream, so that a resumed run ends with
+the same weights, bit for bit at a fixed thread count, as an uninterrupted one. It is
+read on start when its settings (:func:`check_resumable`) and its data
+(:func:`fingerprint_arrays`) match the run's; in the workflow a mismatch starts afresh.
+It is kept once the final outputs are written: a job killed after its training but
+before its outputs were complete resumes at the end, and a longer run (more ``steps``)
+continues it.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import logging
+import random
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from icon.io import atomic_path, write_image
+
+log = logging.getLogger(__name__)
+
+#: the name of the resumable state in a train folder
+CHECKPOINT_NAME = "checkpoint.pt"
 
 #: line colours (BGR) of :func:`curve_png`, in order
 _COLOURS = ((200, 90, 40), (40, 80, 220), (60, 160, 60), (160, 60, 160), (30, 160, 200),
@@ -57,8 +81,88 @@ def adam_exponential(model, lr: float, lr_final: float, steps: int):
     return opt, torch.optim.lr_scheduler.ExponentialLR(opt, gamma)
 
 
+def rng_state() -> dict:
+    """The global random states (torch CPU and CUDA, numpy, Python) of this process, to
+    store in a checkpoint and give back to :func:`set_rng_state`."""
+    return {"torch": torch.get_rng_state(),
+            "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
+            "numpy": np.random.get_state(), "python": random.getstate()}
+
+
+def set_rng_state(state: dict | None) -> None:
+    """Restore what :func:`rng_state` saved (None, or a missing part: left as it is)."""
+    if not state:
+        return
+    if state.get("torch") is not None:
+        torch.set_rng_state(state["torch"].cpu())
+    if state.get("cuda") is not None and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+    if state.get("numpy") is not None:
+        np.random.set_state(state["numpy"])
+    if state.get("python") is not None:
+        random.setstate(state["python"])
+
+
+def generator_from_state(state: dict) -> np.random.Generator:
+    """A numpy Generator continuing from ``Generator.bit_generator.state`` ``state``."""
+    rng = np.random.default_rng()
+    rng.bit_generator.state = state
+    return rng
+
+
+def fingerprint_arrays(*arrays) -> str:
+    """A short hash of the arrays' dtypes, shapes and bytes (the data a training saw), to
+    tell a checkpoint of other data from one of this run's."""
+    h = hashlib.blake2b(digest_size=8)
+    for a in arrays:
+        a = a.detach().cpu().numpy() if isinstance(a, torch.Tensor) else np.asarray(a)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(np.ascontiguousarray(a).data)
+    return h.hexdigest()
+
+
+def state_dict_digest(state: dict) -> str:
+    """A hash of a ``state_dict``'s names, dtypes, shapes and values: two trainings that
+    end with this same digest have bit-identical weights."""
+    h = hashlib.sha256()
+    for name, t in state.items():
+        t = t.detach().cpu().contiguous() if isinstance(t, torch.Tensor) else torch.as_tensor(t)
+        h.update(f"{name}{t.dtype}{tuple(t.shape)}".encode())
+        h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
+def load_resumable(path: str | Path, settings: dict, device: str = "cpu", *,
+                   fingerprint: str | None = None, restart_on_mismatch: bool = False
+                   ) -> dict | None:
+    """The checkpoint at ``path`` if it exists and may resume this run, else None.
+
+    It may when its settings differ from ``settings`` in nothing but
+    :data:`RESUMABLE_CHANGES` and, where both have one, its data fingerprint is
+    ``fingerprint``. Otherwise: with ``restart_on_mismatch`` (the workflow's choice, whose
+    stale state is that of an older input or config) it is ignored (logged) and the run
+    starts afresh; without, a ValueError names the file.
+    """
+    path = Path(path)
+    if not path.exists():
+        return None
+    ckpt = torch.load(path, map_location=device, weights_only=False)
+    try:
+        check_resumable(path, ckpt.get("settings", {}), settings)
+        saved = ckpt.get("fingerprint")
+        if fingerprint is not None and saved is not None and saved != fingerprint:
+            raise ValueError(f"{path}: written for other data (fingerprint {saved}, this run's "
+                             f"{fingerprint}); delete it to start afresh")
+    except ValueError as exc:
+        if not restart_on_mismatch:
+            raise
+        log.info("%s; training afresh", exc)
+        return None
+    return ckpt
+
+
 #: settings a run may change when it resumes
-RESUMABLE_CHANGES = ("steps", "val_every")
+RESUMABLE_CHANGES = ("steps", "val_every", "checkpoint_every")
 
 
 def resume_key(settings: dict) -> dict:

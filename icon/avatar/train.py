@@ -468,6 +468,7 @@ def train_avatar(meshes, params, visibility, out_dir: str | Path,
     def save() -> None:
         save_checkpoint(ckpt, run.payload(fingerprint))
         write_text(out_dir / "history.jsonl", "".join(json.dumps(r) + "\n" for r in run.history))
+        log.info("checkpoint at stage %s step %d: %s", run.stage, run.step, ckpt)
 
     def record(row: dict, offset: int) -> None:
         row = dict(row, stage=run.stage, step=run.step + offset, seconds=round(run.seconds, 1))

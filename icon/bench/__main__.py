@@ -1,5 +1,5 @@
 """``python -m icon.bench NAME`` (render, synth, hps, implicit, normals, frame, refine_tune,
-avatar, eval, real): the last line is JSON. A bench with options of its own (an
+avatar, eval, real, resume): the last line is JSON. A bench with options of its own (an
 ``add_arguments(parser)`` function) takes them after its name (``python -m icon.bench
 real --help``)."""
 
@@ -15,7 +15,7 @@ BENCHES = {"render": "icon.bench.render", "synth": "icon.bench.synth", "hps": "i
            "implicit": "icon.bench.implicit", "normals": "icon.bench.normals",
            "frame": "icon.bench.frame", "refine_tune": "icon.bench.refine_tune",
            "avatar": "icon.bench.avatar", "eval": "icon.bench.eval",
-           "real": "icon.bench.real"}
+           "real": "icon.bench.real", "resume": "icon.bench.resume"}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -8,6 +8,12 @@ query the function (:func:`domain_points`). The loss is the paper's: mean square
 between the predicted occupancy and the label. Adam, fixed seeds, progress and
 validation in the log, a loss-curve PNG, resumable checkpoints (written atomically); CPU
 by default, CUDA when present.
+
+Resumption (:mod:`icon.training`): the checkpoint holds the batch stream's random state
+(one numpy Generator drawn once per step), so a run resumed from step k draws the batches
+an uninterrupted run draws from k on and ends with the same weights, bit for bit at a fixed
+thread count. With ``train_dir`` (the workflow) the checkpoint is ``train_dir/checkpoint.pt``
+and ``implicit.pt`` is written once, at the end; without, ``out_dir/implicit.pt`` is both.
 """
 
 from __future__ import annotations
@@ -25,13 +31,18 @@ from icon.geometry.query import MeshQuery
 from icon.implicit.features import BodyFeatures, View, feature_names
 from icon.implicit.model import WIDTHS, ImplicitMLP
 from icon.implicit.reconstruct import DEFAULT_MARGIN_M, extraction_box, in_silhouette
-from icon.io import write_json
+from icon.io import atomic_path, write_json
 from icon.training import (
+    CHECKPOINT_NAME,
     adam_exponential,
     curve_png,
+    fingerprint_arrays,
+    generator_from_state,
+    load_resumable,
     pick_device,
-    resume_checkpoint,
+    rng_state,
     save_checkpoint,
+    set_rng_state,
 )
 
 log = logging.getLogger(__name__)
@@ -53,6 +64,7 @@ class TrainSettings:
     lr_final: float = 1e-4
     seed: int = 0
     val_every: int = 250
+    checkpoint_every: int | None = None  # also checkpoint every k steps (None: at validations)
     use_body_normal: bool = True  # False: the paper's "w/o F_n^b" ablation
     robust_fraction: float = 0.0  # views with perturbed bodies + predicted normals
     fitted_fraction: float = 0.0  # views with the pipeline's fitted body + predicted normals
@@ -222,10 +234,25 @@ def occupancy_metrics(pred: torch.Tensor, labels: torch.Tensor) -> dict[str, flo
 
 def train_implicit(train_shards, val_shards, out_dir: str | Path,
                    settings: TrainSettings | None = None, device: str | None = None, *,
-                   fitted_train=None, fitted_val=None) -> Path:
-    """Train (or resume) and write ``out_dir/implicit.pt``, ``log.jsonl``, ``loss.png``.
-    ``fitted_train`` / ``fitted_val``: the shards' fitted bodies (:mod:`icon.normals.fitted`),
-    needed when ``settings.fitted_fraction`` > 0."""
+                   fitted_train=None, fitted_val=None, train_dir: str | Path | None = None,
+                   restart_on_mismatch: bool = False, stop_after: int | None = None
+                   ) -> Path | None:
+    """Train (or resume) and write ``out_dir/implicit.pt``, ``history.json``, ``loss.png``.
+
+    Args:
+        fitted_train, fitted_val: the shards' fitted bodies (:mod:`icon.normals.fitted`),
+            needed when ``settings.fitted_fraction`` > 0.
+        train_dir: where the resumable ``checkpoint.pt`` lives (the workflow's
+            ``results/train/implicit_train``, not a declared output); None: the checkpoint
+            is ``out_dir/implicit.pt`` itself.
+        restart_on_mismatch: a checkpoint of other settings or data is ignored and the run
+            starts afresh (logged); by default it is a ValueError.
+        stop_after: stop after this many steps of this call without writing anything more,
+            as a killed run would (tests of resumption); returns None then.
+
+    Returns:
+        The path of ``implicit.pt`` (None when stopped by ``stop_after``).
+    """
     s = settings or TrainSettings()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -243,19 +270,28 @@ def train_implicit(train_shards, val_shards, out_dir: str | Path,
                             view_stride=s.view_stride, silhouette=s.silhouette,
                             domain_samples=s.domain_samples, fitted_paths=fitted_val,
                             fitted_fraction=s.fitted_fraction)
+    fingerprint = fingerprint_arrays(x, y, xv, yv)
     log.info("features: %d train rows, %d val rows (%.1f s)", len(x), len(xv),
              time.perf_counter() - t0)
     x, y = torch.from_numpy(x).to(device), torch.from_numpy(y).to(device)
     xv, yv = torch.from_numpy(xv).to(device), torch.from_numpy(yv).to(device)
     model = ImplicitMLP(in_dim=x.shape[1]).to(device)
     opt, sched = adam_exponential(model, s.lr, s.lr_final, s.steps)
-    ckpt_path, start, history = out_dir / "implicit.pt", 0, []
-    resumed = resume_checkpoint(ckpt_path, model, opt, sched, device,
-                                settings=s.as_dict())
-    if resumed is not None:
-        start, history = resumed
-        rng = np.random.default_rng([s.seed, start])
-        log.info("resumed at step %d", start)
+    final_path = out_dir / "implicit.pt"
+    ckpt_path = Path(train_dir) / CHECKPOINT_NAME if train_dir is not None else final_path
+    start, history = 0, []
+    ckpt = load_resumable(ckpt_path, s.as_dict(), device, fingerprint=fingerprint,
+                          restart_on_mismatch=restart_on_mismatch)
+    if ckpt is not None:
+        model.load_state_dict(ckpt["model"])
+        opt.load_state_dict(ckpt["optimizer"])
+        sched.load_state_dict(ckpt["scheduler"])
+        start, history = ckpt["step"], ckpt["history"]
+        # checkpoints before the batch stream's state was saved: a stream of (seed, step)
+        rng = generator_from_state(ckpt["data_rng"]) if "data_rng" in ckpt else \
+            np.random.default_rng([s.seed, start])
+        set_rng_state(ckpt.get("rng"))
+        log.info("resumed from %s at step %d", ckpt_path, start)
     elif s.init_from:
         initial = load_implicit(s.init_from, device=device)
         if initial.in_dim != model.in_dim:
@@ -264,31 +300,41 @@ def train_implicit(train_shards, val_shards, out_dir: str | Path,
         model.load_state_dict(initial.state_dict())
         log.info("started from %s", s.init_from)
     for step in range(start, s.steps):
+        if stop_after is not None and step - start >= stop_after:
+            return None
         idx = torch.from_numpy(rng.integers(0, len(x), s.batch_size)).to(device)
         loss = ((model(x[idx]) - y[idx]) ** 2).mean()
         opt.zero_grad()
         loss.backward()
         opt.step()
         sched.step()
-        if (step + 1) % s.val_every == 0 or step + 1 == s.steps:
+        done = step + 1
+        validate = done % s.val_every == 0 or done == s.steps
+        if validate:
             val = _metrics(model, xv, yv)
-            history.append({"step": step + 1, "train_mse": float(loss.detach()), **{f"val_{k}": v
+            history.append({"step": done, "train_mse": float(loss.detach()), **{f"val_{k}": v
                             for k, v in val.items()}, "seconds": time.perf_counter() - t0})
-            log.info("step %d/%d train mse %.4f val mse %.4f acc %.4f iou %.4f", step + 1,
+            log.info("step %d/%d train mse %.4f val mse %.4f acc %.4f iou %.4f", done,
                      s.steps, float(loss.detach()), val["mse"], val["accuracy"], val["iou"])
-            _save(ckpt_path, model, opt, sched, step + 1, history, s, len(x))
+        if validate or (s.checkpoint_every and done % s.checkpoint_every == 0):
+            _save(ckpt_path, model, opt, sched, done, history, s, len(x), rng, fingerprint)
+            log.info("checkpoint at step %d: %s", done, ckpt_path)
+    if ckpt_path != final_path:  # the last checkpoint is the function
+        with atomic_path(final_path) as tmp:
+            tmp.write_bytes(ckpt_path.read_bytes())
     curve_png(history, {"train": "train_mse", "val": "val_mse"}, out_dir / "loss.png",
               title="MSE")
     write_json(out_dir / "history.json", history)
-    return ckpt_path
+    return final_path
 
 
-def _save(path, model, opt, sched, step, history, settings, rows) -> None:
+def _save(path, model, opt, sched, step, history, settings, rows, rng, fingerprint) -> None:
     payload = {"format": CHECKPOINT_FORMAT, "model": model.state_dict(),
                "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "step": step,
                "history": history, "settings": settings.as_dict(), "train_rows": rows,
                "in_dim": model.in_dim, "features": list(feature_names(settings.silhouette)),
-               "widths": list(WIDTHS)}
+               "widths": list(WIDTHS), "data_rng": rng.bit_generator.state, "rng": rng_state(),
+               "fingerprint": fingerprint}
     save_checkpoint(path, payload)
 
 

@@ -16,8 +16,11 @@ Adam; constant learning rate for the first 70% of the steps, then a cosine decay
 ``lr_final``. Validation every ``val_every`` steps on whole 512^2 validation images with
 *perturbed* bodies (what inference sees): mean angular error per side and variant, the
 body-copy baseline, and a grid image (input | body normals | predicted | ground truth).
-Resumable (``checkpoint.pt``, atomic), seeded, CPU by default and CUDA when present,
-bfloat16 autocast where the hardware has it (``precision``).
+Resumable (``checkpoint.pt`` in the train folder, atomic, see :mod:`icon.training`: it
+holds the batch stream's random state and the running train losses, so a resumed run ends
+with the weights of an uninterrupted one, bit for bit at a fixed thread count), seeded, CPU
+by default and CUDA when present, bfloat16 autocast where the hardware has it
+(``precision``).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from icon.io import write_image, write_json
+from icon.io import atomic_path, write_image, write_json
 from icon.normals.data import Augment, Batches, Samples, decode_maps, load_samples
 from icon.normals.losses import (
     angular_error_deg,
@@ -42,11 +45,15 @@ from icon.normals.losses import (
 )
 from icon.normals.model import WIDTHS, NormalNet, NormalPair
 from icon.training import (
+    CHECKPOINT_NAME,
     autocast,
-    check_resumable,
     curve_png,
+    fingerprint_arrays,
+    load_resumable,
     pick_device,
+    rng_state,
     save_checkpoint,
+    set_rng_state,
 )
 
 log = logging.getLogger(__name__)
@@ -70,6 +77,7 @@ class TrainSettings:
     fitted_prob: float = 0.0  # of the perturbed inputs, this share the pipeline's fitted body
     seed: int = 0
     val_every: int = 100
+    checkpoint_every: int | None = None  # also checkpoint every k steps (None: at validations)
     val_samples: int = 24
     noprior: bool = True
     prior: bool = True  # False: train the image-only pair alone (e.g. fine-tune it)
@@ -202,14 +210,26 @@ def _grid(val: _Val, preds: dict, path: Path, n: int = 4) -> None:
 
 def train_normals(train_shards, val_shards, out_dir: str | Path,
                   settings: TrainSettings | None = None, device: str | None = None, *,
-                  fitted_train=None, fitted_val=None) -> dict:
+                  fitted_train=None, fitted_val=None, train_dir: str | Path | None = None,
+                  restart_on_mismatch: bool = False, stop_after: int | None = None
+                  ) -> dict | None:
     """Train (or resume) and write into ``out_dir``: ``normals.pt`` (and
-    ``normals_noprior.pt``, ``normals_l1.pt``), ``checkpoint.pt``, ``history.json``,
-    ``loss.png``, ``val_grid.png``. Returns the last validation row.
+    ``normals_noprior.pt``, ``normals_l1.pt``), ``history.json``, ``loss.png``,
+    ``val_grid.png``. Returns the last validation row.
 
-    ``fitted_train`` / ``fitted_val``: one :mod:`icon.normals.fitted` file per shard, needed
-    when ``fitted_prob`` > 0; validation then gives the networks the fitted bodies (what
-    inference sees; a failed fit: the perturbed body) instead of the perturbed ones."""
+    Args:
+        fitted_train, fitted_val: one :mod:`icon.normals.fitted` file per shard, needed
+            when ``fitted_prob`` > 0; validation then gives the networks the fitted bodies
+            (what inference sees; a failed fit: the perturbed body) instead of the
+            perturbed ones.
+        train_dir: the train folder: the resumable ``checkpoint.pt`` and the latest
+            validation grid (the workflow's ``results/train/normals_train``, not a declared
+            output); None: ``out_dir``.
+        restart_on_mismatch: a checkpoint of other settings or data is ignored and the run
+            starts afresh (logged); by default it is a ValueError.
+        stop_after: stop after this many steps of this call without writing anything more,
+            as a killed run would (tests of resumption); returns None then.
+    """
     s = settings or TrainSettings()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -227,24 +247,36 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
                s.val_samples, s.seed, body_key="fit_" if fitted else "pert_")
     log.info("%d training samples, %d validation images (%.0f s)", len(train), len(val.rgb),
              time.perf_counter() - t0)
+    fingerprint = fingerprint_arrays(
+        train.rgb, train.mask, *(train.maps[k] for k in sorted(train.maps)),
+        *([] if train.fitted is None else [train.fitted]), val.rgb, val.mask,
+        *val.body.values(), *val.target.values())
     nets = {k: v.to(device) for k, v in _variants(s).items()}
     opts = {k: torch.optim.Adam(v.parameters(), lr=s.lr) for k, v in nets.items()}
-    ckpt_path, start, history = out_dir / "checkpoint.pt", 0, []
-    if s.init_from and not ckpt_path.exists():  # the L1 control starts from scratch
+    train_dir = Path(train_dir) if train_dir is not None else out_dir
+    train_dir.mkdir(parents=True, exist_ok=True)
+    ckpt_path, start, history = train_dir / CHECKPOINT_NAME, 0, []
+    running: dict[str, list[float]] = {}
+    ckpt = load_resumable(ckpt_path, s.as_dict(), device, fingerprint=fingerprint,
+                          restart_on_mismatch=restart_on_mismatch)
+    if s.init_from and ckpt is None:  # the L1 control starts from scratch
         for name, file in (("prior", "normals.pt"), ("noprior", "normals_noprior.pt")):
             if name in nets:
                 init_weights(nets[name], Path(s.init_from) / file)
-    if ckpt_path.exists():
-        ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
-        check_resumable(ckpt_path, ckpt.get("settings", {}), s.as_dict())
+    batches = Batches(train, batch_size=s.batch_size, crop=s.crop, perturb_prob=s.perturb_prob,
+                      fitted_prob=s.fitted_prob, augment=Augment(), seed=s.seed * 1000)
+    if ckpt is not None:
         for k in nets:
             nets[k].load_state_dict(ckpt["models"][k])
             opts[k].load_state_dict(ckpt["optimizers"][k])
         start, history = ckpt["step"], ckpt["history"]
-        log.info("resumed at step %d", start)
-    batches = Batches(train, batch_size=s.batch_size, crop=s.crop, perturb_prob=s.perturb_prob,
-                      fitted_prob=s.fitted_prob,
-                      augment=Augment(), seed=s.seed * 1000 + start)
+        running = {k: list(v) for k, v in ckpt.get("running", {}).items()}
+        if "data_rng" in ckpt:
+            batches.rng.bit_generator.state = ckpt["data_rng"]
+        else:  # a checkpoint before the batch stream's state was saved
+            batches.rng = np.random.default_rng(s.seed * 1000 + start)
+        set_rng_state(ckpt.get("rng"))
+        log.info("resumed from %s at step %d", ckpt_path, start)
     baseline = val.baseline()
     log.info("validation baseline (copy the input body): front %.2f deg, back %.2f deg",
              baseline["front"], baseline["back"])
@@ -254,9 +286,10 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
                         **{f"val_baseline_{k}_deg": v for k, v in baseline.items()}, **vrow})
         log.info("validation of init_from: %s", ", ".join(
             f"{k[4:]} {v:.2f}" for k, v in vrow.items() if k.endswith("_deg")))
-    running: dict[str, list[float]] = {}
     t_steps = time.perf_counter()
     for step in range(start, s.steps):
+        if stop_after is not None and step - start >= stop_after:
+            return None
         batch = next(batches).to(device)
         for group in opts.values():
             for g in group.param_groups:
@@ -278,7 +311,8 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
             log.info("step %d/%d  %.2f s/step  eta %.0f min  %s front L1 %.3f", done, s.steps,
                      rate, rate * (s.steps - done) / 60, first,
                      np.mean(running[f"train_{first}_front_l1"][-10:]))
-        if done % s.val_every == 0 or done == s.steps:
+        validate = done % s.val_every == 0 or done == s.steps
+        if validate:
             vrow, preds = _validate(nets, val, device, s.precision)
             row = {"step": done, "lr": lr_at(step, s), "seconds": time.perf_counter() - t0,
                    **{k: float(np.mean(v)) for k, v in running.items()},
@@ -287,22 +321,35 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
             history.append(row)
             log.info("validation at step %d: %s", done, ", ".join(
                 f"{k[4:]} {v:.2f}" for k, v in vrow.items() if k.endswith("_deg")))
-            _grid(val, preds, out_dir / "val_grid.png")
+            _grid(val, preds, train_dir / "val_grid.png")
+            _curve(history, nets, train_dir / "loss.png")
+        if validate or (s.checkpoint_every and done % s.checkpoint_every == 0):
             save_checkpoint(ckpt_path, {"format": CHECKPOINT_FORMAT, "step": done,
                                         "history": history, "settings": s.as_dict(),
                                         "models": {k: v.state_dict() for k, v in nets.items()},
                                         "optimizers": {k: o.state_dict()
-                                                       for k, o in opts.items()}})
-            curve_png(history, {k: f"val_{k}_front_deg" for k in nets} |
-                      {f"{k} back": f"val_{k}_back_deg" for k in nets if k != "l1"} |
-                      {"copy body front": "val_baseline_front_deg",
-                       "copy body back": "val_baseline_back_deg"},
-                      out_dir / "loss.png", title="val angular error (deg)", log_scale=False)
+                                                       for k, o in opts.items()},
+                                        "running": running,
+                                        "data_rng": batches.rng.bit_generator.state,
+                                        "rng": rng_state(), "fingerprint": fingerprint})
+            log.info("checkpoint at step %d: %s", done, ckpt_path)
+    if train_dir != out_dir and (train_dir / "val_grid.png").exists():
+        with atomic_path(out_dir / "val_grid.png") as tmp:
+            tmp.write_bytes((train_dir / "val_grid.png").read_bytes())
+    _curve(history, nets, out_dir / "loss.png")
     for name, net in nets.items():
         export_weights(net, out_dir / f"normals{'' if name == 'prior' else '_' + name}.pt",
                        s, len(train), history)
     write_json(out_dir / "history.json", history)
     return history[-1] if history else {}
+
+
+def _curve(history: list[dict], nets: dict, path: Path) -> None:
+    curve_png(history, {k: f"val_{k}_front_deg" for k in nets} |
+              {f"{k} back": f"val_{k}_back_deg" for k in nets if k != "l1"} |
+              {"copy body front": "val_baseline_front_deg",
+               "copy body back": "val_baseline_back_deg"},
+              path, title="val angular error (deg)", log_scale=False)
 
 
 def init_weights(net: torch.nn.Module, path: Path) -> None:

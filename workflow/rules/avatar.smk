@@ -1,7 +1,10 @@
 rule avatar:
     """One subject's animatable avatar from its coloured per-frame meshes and refined
-    bodies: visibility-weighted training (resumable in results/{subject}/avatar_train),
-    colours, a rigged GLB, and the avatar animated to a motion it was not trained on."""
+    bodies: visibility-weighted training, colours, a rigged GLB, and the avatar animated to
+    a motion it was not trained on. Resumable: the state is
+    results/{subject}/avatar_train/checkpoint.pt (params.train_dir, not an output, so a
+    killed job resumes from it; written atomically every checkpoint_every steps; kept
+    afterwards; other settings or data: afresh)."""
     input:
         meshes=fitted_frame_files("results/{subject}/coloured/{frame}/mesh.ply"),
         bodies=fitted_frame_files("results/{subject}/refine/{frame}/refined_body.json"),

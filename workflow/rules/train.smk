@@ -1,5 +1,8 @@
 rule train_implicit:
-    """Train the implicit function on the synth train split (validated on val)."""
+    """Train the implicit function on the synth train split (validated on val).
+    Resumable: the state is results/train/implicit_train/checkpoint.pt (params.train_dir,
+    not an output, so a killed job resumes from it; written atomically at every validation
+    and every checkpoint_every steps; kept afterwards; other settings or data: afresh)."""
     input:
         train=synth_split_shards("train"),
         val=synth_split_shards("val"),
@@ -10,6 +13,7 @@ rule train_implicit:
         curve=report("results/train/implicit/loss.png", category="training"),
     params:
         settings=config["train_implicit"],
+        train_dir="results/train/implicit_train",
     log:
         "logs/train_implicit/train.log",
     benchmark:
@@ -22,7 +26,10 @@ rule train_implicit:
 
 
 rule train_normals:
-    """Train G_front / G_back (and the ablation without the body prior) on synth train/val."""
+    """Train G_front / G_back (and the ablation without the body prior) on synth train/val.
+    Resumable: the state is results/train/normals_train/checkpoint.pt (params.train_dir,
+    not an output, so a killed job resumes from it; written atomically at every validation
+    and every checkpoint_every steps; kept afterwards; other settings or data: afresh)."""
     input:
         train=synth_split_shards("train"),
         val=synth_split_shards("val"),
@@ -36,6 +43,7 @@ rule train_normals:
         history="results/train/normals/history.json",
     params:
         settings=config["train_normals"],
+        train_dir="results/train/normals_train",
     log:
         "logs/train_normals/train.log",
     benchmark:

@@ -584,6 +584,8 @@ properties:
       lr: {type: number, exclusiveMinimum: 0, default: 0.001, description: Initial Adam learning rate.}
       lr_final: {type: number, exclusiveMinimum: 0, default: 0.0001, description: Learning rate at the last step (exponential decay).}
       seed: {type: integer, minimum: 0, default: 0, description: Seed of initialisation and batches.}
+      val_every: {type: integer, minimum: 1, default: 250, description: Validate (and checkpoint) every N steps.}
+      checkpoint_every: {type: [integer, "null"], minimum: 1, default: null, description: "Also checkpoint every N steps (results/train/implicit_train/checkpoint.pt, the resumable state); null: at the validations only."}
       use_body_normal:
         type: boolean
         default: true
@@ -659,7 +661,8 @@ properties:
       fitted_prob: {type: number, minimum: 0, maximum: 1, default: 0.0, description: "Of the perturbed-body inputs, the share replaced by the body the pipeline fits to the sample (rule fitted_bodies, icon.normals.fitted; validation then uses the fitted bodies)."}
       fill_prob: {type: number, minimum: 0, maximum: 1, default: 0.0, description: "Probability that a perturbed body is also fattened into its clothes by a random fraction of the room there (icon.body.perturb.fill_clothes): the body a silhouette fit gives."}
       seed: {type: integer, minimum: 0, default: 0, description: Seed of initialisation, perturbations and batches.}
-      val_every: {type: integer, minimum: 1, default: 100, description: Validate every N steps.}
+      val_every: {type: integer, minimum: 1, default: 100, description: Validate (and checkpoint) every N steps.}
+      checkpoint_every: {type: [integer, "null"], minimum: 1, default: null, description: "Also checkpoint every N steps (results/train/normals_train/checkpoint.pt, the resumable state); null: at the validations only."}
       val_samples: {type: integer, minimum: 1, default: 24, description: Validation images (whole, 512^2).}
       noprior: {type: boolean, default: true, description: Also train the ablation without the body normal input (ICON_N-dagger; the refinement loop's targets with refine.loop_normals noprior).}
       prior: {type: boolean, default: true, description: "Train G_front / G_back (normals.pt); false: the image-only pair alone (noprior must be true), e.g. to fine-tune it."}

@@ -12,4 +12,5 @@ with job_log(snakemake.log[0]):
                   Path(snakemake.output.weights).parent,
                   TrainSettings(**snakemake.params.settings),
                   fitted_train=list(snakemake.input.fitted_train),
-                  fitted_val=list(snakemake.input.fitted_val))
+                  fitted_val=list(snakemake.input.fitted_val),
+                  train_dir=snakemake.params.train_dir, restart_on_mismatch=True)
