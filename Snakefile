@@ -23,6 +23,12 @@ include: "workflow/rules/train.smk"
 include: "workflow/rules/evaluate.smk"
 
 
+onstart:
+    # this run owns the locks Snakemake just wrote: a later run may remove them if this
+    # one is killed (icon.stages.runlock)
+    record_owner(LOCKS_AT_START)
+
+
 rule all:
     input:
         all_targets,

@@ -203,3 +203,24 @@ def check_checkpoint(path: str | os.PathLike, what: str) -> Path:
         raise CheckpointError(f"{what}: {path} is corrupt (member {bad} fails its "
                               f"checksum); {fix}")
     return path
+
+
+def check_writable(folder: str | os.PathLike, what: str) -> None:
+    """Check that files can be created in ``folder`` (or, if it does not exist yet, in
+    the nearest folder above it) by creating and removing one, so that a read-only or
+    unwritable results folder is reported before any job runs.
+
+    Raises:
+        UserError: naming the folder, the reason and what to do.
+    """
+    folder = Path(folder).absolute()
+    probe_in = folder
+    while not probe_in.exists() and probe_in != probe_in.parent:
+        probe_in = probe_in.parent
+    try:
+        fd, name = tempfile.mkstemp(prefix=".icon-write-test-", dir=probe_in)
+        os.close(fd)
+        os.unlink(name)
+    except OSError as exc:
+        raise UserError(f"{what} {folder} is not writable ({exc.strerror or exc}): run from "
+                        "a folder this user may write to, or make it writable") from None

@@ -4,12 +4,12 @@ does it end where an uninterrupted run ends?
 :func:`kill_and_resume` builds a tiny working directory for one stage (``train_implicit``,
 ``train_normals`` or ``avatar``), runs the stage there with Snakemake in its own process
 group, sends SIGKILL to the whole group as soon as the job's log says a checkpoint was
-written, unlocks the directory (a killed Snakemake leaves its lock behind), runs the same
-command again, and compares the trained weights (:func:`icon.training.state_dict_digest`)
-with those of an uninterrupted run of the same stage in a copy of the directory. The
-figures: the step the second run resumed from (from its log), whether the weights are
-bit-identical, which declared outputs are byte-identical (files that record timings are
-not), and the seconds it all took.
+written, runs the same command again (the killed run's lock is removed by the workflow,
+:mod:`icon.stages.runlock`), and compares the trained weights
+(:func:`icon.training.state_dict_digest`) with those of an uninterrupted run of the same
+stage in a copy of the directory. The figures: the step the second run resumed from
+(from its log), whether the weights are bit-identical, which declared outputs are
+byte-identical (files that record timings are not), and the seconds it all took.
 
 The stages before a training (synthetic shards, or the frames-to-coloured-meshes pipeline
 of the avatar) are built once, before the kill, and shared by both arms.
@@ -185,7 +185,8 @@ def kill_and_resume(stage: str, workdir: Path, *, timeout: float = 600.0) -> dic
         os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     killed_at_checkpoint = in_time and with_kill
-    _run(_snakemake(killed, config, "--unlock"), timeout)
+    # the same command again: the killed run's lock is removed (icon.stages.runlock), the
+    # killed job reruns (rerun-incomplete) and its training resumes
     _run(command, timeout)  # (Snakemake starts the rerun job's log afresh)
     resumed = spec.resumed_step(log_path.read_text(errors="replace"), cfg)
 

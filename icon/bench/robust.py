@@ -498,7 +498,7 @@ def add_arguments(parser) -> None:
 
 
 #: the groups of cases, in the order they run
-GROUPS = ("inputs", "folders", "config", "machine", "identical")
+GROUPS = ("inputs", "folders", "config", "machine", "identical", "resume")
 
 
 class _Tally:
@@ -591,20 +591,24 @@ def run(workdir: Path | None = None, keep: bool = False,
     os.chmod(scratch, 0o755)
     tally = _Tally()
     identical: dict[str, Any] = {}
+    resumed: dict[str, Any] = {}
     try:
         log.info("rendering the corpus's person ...")
         person, mask = make_person()
         scene = _Scene(scratch, person, mask, tally)
-        if set(groups) - {"identical"}:
+        if set(groups) - {"identical", "resume"}:
             scene.finish_good_subjects()
         for group, cases in (("inputs", _input_cases), ("folders", _folder_cases),
                              ("config", _config_cases), ("machine", _machine_cases)):
             if group in groups:
                 log.info("--- %s", group)
                 cases(scene)
-        if "identical" in groups:
+        if "identical" in groups or "resume" in groups:
             log.info("--- identical")
             identical = identical_runs(scratch, person)
+        if "resume" in groups:
+            log.info("--- resume")
+            resumed = resume_cases(scene, identical.get("reference"))
     finally:
         if not keep and workdir is None:
             shutil.rmtree(scratch, ignore_errors=True)
@@ -622,7 +626,9 @@ def run(workdir: Path | None = None, keep: bool = False,
         "failures": [r["case"] for r in tally.rows if not r["ok"]],
         "skipped": tally.skipped,
         "runs_identical": identical.get("runs_identical"),
-        "identical": identical,
+        "identical": {k: v for k, v in identical.items() if k != "reference"},
+        "resumed_identical": resumed.get("resumed_identical"),
+        "kills": resumed.get("kills"),
         "seconds": round(time.perf_counter() - started, 1),
         "per_case": tally.rows,
     }
@@ -739,7 +745,8 @@ def _machine_cases(scene: _Scene) -> None:
         with read_only_bind(work / "results"):
             ro = run_workflow(work, config, "results/newcomer/segment")
         extra.unlink()
-        tally.error_case("read_only_results", ro, r"(?i)read-only file system", work)
+        tally.error_case("read_only_results", ro, r"the results folder \S*results is not "
+                         r"writable \(Read-only file system\)", work)
         scene.check_good("read_only_results")
 
         # a full disk: a results folder on a tmpfs too small for one subject's fit
@@ -839,7 +846,7 @@ def identical_runs(scratch: Path, person: np.ndarray) -> dict[str, Any]:
     write_video(source / "clip.mp4", [person, person[:, ::-1]])
     config = write_config(scratch / "identical.yaml", source, avatar=TINY_AVATAR)
     hashes, ok = [], True
-    for k in range(2):
+    for k in range(2):  # (the first run is also the reference of kill_and_rerun)
         where = _made(scratch / f"identical_{k}")
         done = run_workflow(where, config)
         ok &= done.returncode == 0
@@ -851,7 +858,84 @@ def identical_runs(scratch: Path, person: np.ndarray) -> dict[str, Any]:
     differing = [p for p in paths if hashes[0].get(p) != hashes[1].get(p)]
     return {"runs_identical": bool(ok and paths and not differing),
             "compared_files": len(paths), "differing": differing[:20],
+            "seconds": round(time.perf_counter() - started, 1),
+            "reference": hashes[0] if ok else None}
+
+
+#: the per-frame stages killed in the middle of a job (trainings: icon.bench.resume)
+KILL_RULES = ("fit_body", "refine", "reconstruct")
+#: the trainings killed after a checkpoint (:func:`icon.bench.resume.kill_and_resume`)
+KILL_TRAININGS = ("train_implicit", "train_normals", "avatar")
+
+
+def kill_and_rerun(scratch: Path, person: np.ndarray, rule: str,
+                   reference: dict[str, str] | None) -> dict[str, Any]:
+    """The tiny chain of :func:`identical_runs`, killed (SIGKILL to Snakemake and its
+    jobs) while a job of ``rule`` runs, then the same command again: does it finish, and
+    are its outputs those of an uninterrupted run (``reference``: hashes of
+    ``results/``)?"""
+    import signal
+
+    started = time.perf_counter()
+    source = scratch / "identical_input"
+    if not source.is_dir():
+        write_video(_made(source) / "clip.mp4", [person, person[:, ::-1]])
+    config = write_config(scratch / "identical.yaml", source, avatar=TINY_AVATAR)
+    where = _made(scratch / f"killed_{rule}")
+    proc = subprocess.Popen(workflow_command(where, config), cwd=REPO,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline, killed = time.time() + RUN_TIMEOUT_S, False
+    while time.time() < deadline and proc.poll() is None:
+        if any((where / "logs" / rule).glob("*.log")):
+            time.sleep(KILL_DELAY_S)  # into the job's work
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                killed = True
+            break
+        time.sleep(0.1)
+    proc.wait()
+    again = run_workflow(where, config)
+    after = {k: v for k, v in tree_hashes(where / "results").items()
+             if not TIMING_FILES.search(k)}
+    differing = sorted(k for k in set(after) | set(reference or {})
+                       if (reference or {}).get(k) != after.get(k)) if reference else None
+    return {"rule": rule, "killed": killed, "finished": again.returncode == 0,
+            "identical": None if reference is None else not differing,
+            "differing": (differing or [])[:10], "traceback": TRACEBACK in again.output,
             "seconds": round(time.perf_counter() - started, 1)}
+
+
+#: seconds between a job's start (its log appears) and the kill
+KILL_DELAY_S = 3.0
+
+
+def resume_cases(scene: _Scene, reference: dict[str, str] | None) -> dict[str, Any]:
+    """Kill each long stage in the middle and run again (``resumed_identical``: every
+    one finished and equals an uninterrupted run)."""
+    from icon.bench.resume import kill_and_resume
+
+    rows = []
+    for rule in KILL_RULES:
+        row = kill_and_rerun(scene.scratch, scene.person, rule, reference)
+        scene.tally.add(f"killed_in_{rule}", "through", row["killed"] and row["finished"],
+                        None, row["traceback"], None if row["killed"] and row["finished"]
+                        else ("not killed in time" if not row["killed"] else "did not finish"))
+        rows.append(row)
+        log.info("killed in %s: %s", rule, row)
+    for stage in KILL_TRAININGS:
+        try:
+            row = kill_and_resume(stage, scene.scratch / f"resume_{stage}")
+        except (RuntimeError, subprocess.TimeoutExpired) as exc:
+            row = {"stage": stage, "identical": False, "error": str(exc)[-500:]}
+        ok = bool(row.get("identical")) and row.get("resumed_from_step") not in (None, 0)
+        scene.tally.add(f"killed_in_{stage}", "through", ok, None, False,
+                        None if ok else f"resumed from {row.get('resumed_from_step')}, "
+                                        f"identical {row.get('identical')}")
+        rows.append(row)
+        log.info("killed in %s: %s", stage, row)
+    return {"resumed_identical": all(r.get("identical") is True and r.get("finished", True)
+                                     for r in rows), "kills": rows}
 
 
 def _made(path: Path) -> Path:

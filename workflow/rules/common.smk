@@ -1,15 +1,17 @@
 # Helpers shared by the rules: config validation, subject discovery, wildcard
 # constraints, input functions and the final targets. Functions only, no rules.
+import sys
 from functools import cache
 from pathlib import Path
 
 from icon.config import ConfigError, validate_config
-from icon.io import check_checkpoint
+from icon.io import check_checkpoint, check_writable
 from icon.stages.frames import FRAME_PATTERN
 from icon.stages.hps import PACKAGED_LIFTER, STAGE_KEYS, check_params_dir, read_fit_index
 from icon.stages.inputs import SUBJECT_PATTERN, discover_subjects
 from icon.stages.reconstruct import (PACKAGED_IMPLICIT, PACKAGED_NORMALS,
                                      PACKAGED_NORMALS_NOPRIOR)
+from icon.stages.runlock import clear_stale_locks, lock_files, record_owner
 from icon.stages.segment import read_segment_index
 
 # Validate at start-up and fill the schema's defaults (in place: rules read `config`).
@@ -18,6 +20,16 @@ config.update(
         config, schema_path=workflow.source_path("../schemas/config.schema.yaml")
     )
 )
+
+# A read-only or unwritable working directory stops the run before any job.
+check_writable("results", "the results folder")
+
+# A run killed earlier on this machine left its lock: remove it (icon.stages.runlock), so
+# that running the same command again resumes. LOCKS_AT_START: the locks before this run's
+# own, for the onstart handler (Snakefile) that records this run as their owner.
+for message in clear_stale_locks():
+    print(f"icon: {message}", file=sys.stderr)
+LOCKS_AT_START = lock_files()
 
 
 @cache
