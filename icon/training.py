@@ -44,9 +44,14 @@ def autocast(device: str, precision: str):
 
 
 def save_checkpoint(path: str | Path, payload: dict) -> None:
-    """``torch.save`` written atomically (a crash leaves the previous checkpoint)."""
-    with atomic_path(path) as tmp:
-        torch.save(payload, tmp)
+    """``torch.save`` written atomically (a crash leaves the previous checkpoint).
+
+    Saved through a file object: given a path, torch names the zip's inner folder after
+    the file (here the temporary file's random name); given a file object, ``archive``.
+    So the same payload gives the same bytes.
+    """
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        torch.save(payload, f)
 
 
 def adam_exponential(model, lr: float, lr_final: float, steps: int):

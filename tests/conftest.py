@@ -41,3 +41,15 @@ def posed_body(body):
     with torch.no_grad():
         out = body(p)
     return out.vertices[0].double().numpy(), body.faces.numpy()
+
+
+@pytest.fixture
+def two_threads():
+    """torch with two intra-op threads for the test (the workflow's ``threads: 2``), the
+    caller's count restored afterwards: where thread-parallel float atomics would show."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    yield
+    torch.set_num_threads(before)

@@ -28,7 +28,10 @@ checkpointed atomically every ``checkpoint_every`` steps (``checkpoint.pt``, res
 automatically when the settings and data match), and drawn in ``loss_curve.png``; the
 result is ``avatar.pt`` (:func:`icon.avatar.animate.load_avatar`). Seeded: batches are a
 function of ``(seed, stage, step)``, so an interrupted and resumed run ends with the same
-parameters as an uninterrupted one. CPU by default, CUDA when present.
+parameters as an uninterrupted one, and the training runs under
+:func:`icon.determinism.deterministic`, so that the same inputs and settings give the same
+``avatar.pt`` bytes at a fixed thread count (it holds no timings). CPU by default, CUDA
+when present.
 """
 
 from __future__ import annotations
@@ -60,6 +63,7 @@ from icon.avatar.canonical import (
 )
 from icon.avatar.shape import UNSEEN_WEIGHT, CanonicalShape, igr_losses, visibility_weights
 from icon.body.model import BodyModel, BodyParams
+from icon.determinism import deterministic
 
 log = logging.getLogger(__name__)
 
@@ -405,6 +409,7 @@ def prepare_samples(body: BodyModel, meshes, params: BodyParams, visibility,
     return data, transforms.float().to(device), poses
 
 
+@deterministic()
 def train_avatar(meshes, params, visibility, out_dir: str | Path,
                  settings: AvatarSettings | None = None, *, body: BodyModel | None = None,
                  stop_after: int | None = None, restart_on_mismatch: bool = False):
@@ -519,7 +524,8 @@ def train_avatar(meshes, params, visibility, out_dir: str | Path,
         run.stage = STAGE_DONE
         save()
 
-    avatar.meta = {"train_seconds": run.seconds, "kept": canon.kept, "fingerprint": fingerprint}
+    # no timings in avatar.pt: the same inputs and settings give the same bytes
+    avatar.meta = {"kept": canon.kept, "fingerprint": fingerprint}
     save_avatar(avatar, out_dir / "avatar.pt")
     curve_png(run.history, {"cycle cm": "cycle_cm", "surface mm": "surface_mm",
                             "normal": "normal", "eikonal": "eikonal"},

@@ -33,6 +33,18 @@ translation; the camera (FRONT_VIEW rotation, fitted scale and 2D offset) maps i
 NDC frame of the square crop. MediaPipe's world frame is hip-centred metres with x to the
 image right, y down and z away from the camera; :data:`MP_WORLD_TO_CAMERA` maps it to our
 camera frame (x right, y up, z towards the viewer).
+
+Determinism: :func:`fit_frames` runs under :func:`icon.determinism.deterministic`, so the
+same observations and settings give the same bits run after run at a fixed torch thread
+count (without it, the silhouette term's gradient scatter used float atomics with two or
+more threads). Across thread counts the fit is not bit-identical: the body model's
+forward pass of a batch (B = 5) already differs in its last bits between 1 and 2
+threads (presumably its matrix products, which split their work by thread). Measured,
+1 against 2 threads (torch 2.13, x86-64 CPU, default settings, no lifter, exact
+observations of the test bodies):
+one frame, fitted vertices within 0.21 cm (mean 0.05 cm); a 5-frame video, within 1.5 cm
+(mean 0.21 cm), the shared shape and Adam carrying a difference in the last bits to a
+slightly different optimum.
 """
 
 from __future__ import annotations
@@ -44,6 +56,7 @@ import numpy as np
 import torch
 
 from icon.body.keypoints import MEDIAPIPE33
+from icon.determinism import deterministic
 from icon.hps.lifter import lift_observations, lifter_of
 from icon.render.camera import FRONT_VIEW, OrthoCamera
 
@@ -186,6 +199,7 @@ def _bone_loss(kp_cam: torch.Tensor, world_cam: torch.Tensor, vis: torch.Tensor,
     return ((1.0 - (d_body * d_obs).sum(-1)) * w).sum() / w.sum().clamp(min=1e-6)
 
 
+@deterministic()
 def fit_frames(body, observations: list[Observation], *, video: bool,
                settings: FitSettings | None = None) -> list[FitResult]:
     """Fit the body to every observation (one batch); see the module docstring.

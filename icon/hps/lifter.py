@@ -49,6 +49,7 @@ from torch import nn
 
 from icon.body.keypoints import MEDIAPIPE33
 from icon.hps.landmarks import MIRROR_INDEX
+from icon.training import save_checkpoint
 
 if TYPE_CHECKING:
     from icon.hps.fit import Observation
@@ -387,11 +388,8 @@ def train_lifter(train: Mapping[str, np.ndarray], val: Mapping[str, np.ndarray],
 
 def save_lifter(net: LandmarkLifter, path: str | os.PathLike, meta: Mapping[str, Any]) -> None:
     """Write a checkpoint :func:`load_lifter` reads (weights in float32, no optimiser)."""
-    from icon.io import atomic_path
-
     state = {"config": dict(net.config), "weights": net.state_dict(), "meta": dict(meta)}
-    with atomic_path(path) as tmp:
-        torch.save(state, tmp)
+    save_checkpoint(path, state)
 
 
 def split_by_family(data: Mapping[str, np.ndarray], split: str, families: Iterable[str]

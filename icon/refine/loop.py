@@ -29,6 +29,15 @@ normalises every entry's step, turns that noise into steps of size ``lr`` (measu
 The camera (:class:`~icon.render.camera.OrthoCamera`) is fixed; it is applied in torch
 (``camera.to_ndc``) so that gradients reach the body parameters.
 
+Determinism: :func:`refine_body` runs under :func:`icon.determinism.deterministic`, so the
+same inputs and settings give the same bits run after run at a fixed torch thread count
+(without it, with two or more threads, the gradient scatter of the face gathers used
+float atomics: the likely reason why one validation setting gave 9.81 and 9.88 cm in
+two runs). Across thread counts: measured bit-identical, 1 against 2 threads (torch
+2.13, x86-64 CPU, default settings at 256 px, oracle normals, two perturbed bodies, 50
+and 43 iterations); not promised, since matrix products may split their reductions by
+thread, and the normal networks that predict the targets are not part of that figure.
+
 Drawing helpers for the loop's reports: :func:`loss_curve_png`, :func:`overlay_png`,
 :func:`render_snapshots` and :func:`loop_gif`; all write through :mod:`icon.io`.
 """
@@ -46,6 +55,7 @@ import numpy as np
 import torch
 
 from icon.body.model import BodyModel, BodyParams
+from icon.determinism import deterministic
 from icon.render.camera import OrthoCamera, encode_normals
 from icon.render.diff import DiffMaps, DiffRenderer
 
@@ -309,6 +319,7 @@ def _predict(predict_normals: NormalPredictor, maps: DiffMaps,
     return result[0], result[1]
 
 
+@deterministic()
 def refine_body(body: BodyModel, params: BodyParams, camera: OrthoCamera,
                 mask: np.ndarray | torch.Tensor, predict_normals: NormalPredictor,
                 settings: RefineSettings | None = None) -> RefineResult:

@@ -118,8 +118,12 @@ def test_training_resumes_to_the_same_parameters(body, frames, tmp_path):
     assert a.keys() == b.keys()
     for k in a:
         assert torch.equal(a[k], b[k]), k
-    # the trained avatar changed something, and was saved
-    assert load_avatar(tmp_path / "full" / "avatar.pt").meta["train_seconds"] > 0
+    # the trained avatar changed something, and was saved: the same bytes from the
+    # interrupted run (avatar.pt holds no timings)
+    saved = load_avatar(tmp_path / "full" / "avatar.pt").state_dict()
+    assert all(torch.equal(saved[k], a[k]) for k in a)
+    assert (tmp_path / "full" / "avatar.pt").read_bytes() == \
+        (tmp_path / "cut" / "avatar.pt").read_bytes()
     fresh = build_avatar(body, params[0].shape, TINY)
     assert not torch.equal(fresh.shape.net[-1].weight, full.shape.net[-1].weight)
     # other settings: refuse to resume

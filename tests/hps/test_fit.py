@@ -121,3 +121,22 @@ def test_observations_must_share_a_size(body):
     b = Observation(a.keypoints_px, a.visibility, a.world, a.mask[:128, :128], 128)
     with pytest.raises(ValueError, match="share one crop size"):
         fit_frames(body, [a, b], video=False)
+
+
+def _fitted_bytes(results) -> bytes:
+    arrays = [t.numpy() for r in results for t in (r.params.shape, r.params.global_orient,
+                                                   r.params.body_pose)]
+    arrays += [np.array([r.camera.scale, *r.camera.translation]) for r in results]
+    return b"".join(np.ascontiguousarray(a).tobytes() for a in arrays)
+
+
+def test_fit_is_bit_identical_run_after_run(body, two_threads):
+    # 256 px silhouettes: the gathers of the silhouette's contour edges exceed torch's
+    # GRAIN_SIZE, where, unguarded, their gradient scatter uses float atomics
+    truth = _pose(body)
+    obs, _ = _observe(body, truth, _camera_for(body, truth))
+    settings = FitSettings(iterations=20, silhouette_size=256, bones_phase=0.1,
+                           silhouette_phase=0.2, lifter=None)
+    runs = {_fitted_bytes(fit_frames(body, [obs], video=False, settings=settings))
+            for _ in range(2)}
+    assert len(runs) == 1

@@ -148,6 +148,18 @@ def test_predictor_called_every_k_iterations(body, scene, every):
         assert not torch.equal(calls[0][0], calls[1][0])
 
 
+def test_loop_is_bit_identical_run_after_run(body, scene, two_threads):
+    # the face normals' gathers (vertices[faces]) exceed torch's GRAIN_SIZE, where,
+    # unguarded, their gradient scatter uses float atomics
+    start = perturb_params(body, scene.params, np.random.default_rng(1))
+    settings = RefineSettings(size=SIZE, iterations=8, patience=None)
+    runs = set()
+    for _ in range(2):
+        res = refine_body(body, start, scene.camera, scene.mask, scene.oracle(), settings)
+        runs.add(b"".join(a.tobytes() for a in res.params.as_numpy().values()))
+    assert len(runs) == 1
+
+
 def test_bad_inputs(body, scene):
     p = scene.params
     small = RefineSettings(size=SIZE, iterations=2)

@@ -135,6 +135,16 @@ def test_changed_settings_retrain_afresh(built, frames, tmp_path):
     assert record["train_settings"]["shape_steps"] == 3
 
 
+def test_same_inputs_give_the_same_files(built, frames, tmp_path):
+    """Run after run, the same bytes (the record, which holds timings, aside)."""
+    out, _ = built
+    stage.build_avatar(*frames, tmp_path / "avatar", tmp_path / "train", TINY)
+    for name in stage.AVATAR_FILES:
+        if name != stage.AVATAR_RECORD:
+            assert (tmp_path / "avatar" / name).read_bytes() == \
+                (out / "avatar" / name).read_bytes(), name
+
+
 def test_even_subset():
     assert stage.even_subset(5, None) == [0, 1, 2, 3, 4]
     assert stage.even_subset(10, 3) == [0, 4, 9] or stage.even_subset(10, 3) == [0, 5, 9]
