@@ -33,17 +33,36 @@ def _umask() -> int:
     return mask
 
 
+#: the random part of tempfile's names (8 characters), as a glob pattern
+_RANDOM = "?" * 8
+
+
+def _remove_leftovers(folder: Path, *patterns: str) -> None:
+    """Remove what an interrupted write of the same output left (a SIGKILL or a power cut
+    runs no clean-up): hidden temporaries named after it, in ``folder``. The workflow's
+    lock keeps two runs from writing one output at once, so none of them is in use."""
+    for pattern in patterns:
+        for leftover in folder.glob(pattern):
+            if leftover.is_dir() and not leftover.is_symlink():
+                shutil.rmtree(leftover, ignore_errors=True)
+            else:
+                with contextlib.suppress(FileNotFoundError):
+                    leftover.unlink()
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
 
     The temporary file keeps the target's extension (or ``suffix``) so that libraries
     that choose a format from the extension (OpenCV, numpy, trimesh) still do so.
-    On an exception the temporary file is removed and ``path`` is left untouched.
+    On an exception the temporary file is removed and ``path`` is left untouched; one
+    left by a killed process is removed by the next write of the same ``path``.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     ext = suffix if suffix is not None else "".join(path.suffixes[-1:])
+    _remove_leftovers(path.parent, f".{path.stem}.{_RANDOM}.tmp{ext}")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{ext}", dir=path.parent)
     os.close(fd)
     tmp_path = Path(tmp)
@@ -65,10 +84,12 @@ def atomic_directory(path: str | os.PathLike) -> Iterator[Path]:
     The temporary folder is a hidden sibling (``.{name}.tmp-XXXX``) on the same file
     system, so the final rename is atomic. An existing ``path`` is replaced only once the
     new folder is complete. On an exception the temporary folder is deleted and ``path``
-    is left as it was, so a failed job never leaves a half-written folder behind.
+    is left as it was, so a failed job never leaves a half-written folder behind; one left
+    by a killed process is removed by the next write of the same ``path``.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_leftovers(path.parent, f".{path.name}.tmp-{_RANDOM}", f".{path.name}.old-{_RANDOM}")
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-", dir=path.parent))
     os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700 folders
     try:

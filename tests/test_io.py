@@ -58,3 +58,22 @@ def test_check_checkpoint_refuses_missing_empty_truncated_and_corrupt(tmp_path: 
         with pytest.raises(CheckpointError,
                            match=re.escape(f"config key 'x': {path} {expected[name]}")):
             check_checkpoint(path, "config key 'x'")
+
+
+def test_leftovers_of_a_killed_write_are_removed_by_the_next(tmp_path: Path) -> None:
+    import tempfile
+
+    from icon.io import atomic_directory, write_text
+
+    # what a SIGKILL leaves: a temporary of the same output, and of another one
+    stale = Path(tempfile.mkstemp(prefix=".frames.", suffix=".tmp.json", dir=tmp_path)[1])
+    other = Path(tempfile.mkstemp(prefix=".frames.x.", suffix=".tmp.json", dir=tmp_path)[1])
+    stale_dir = Path(tempfile.mkdtemp(prefix=".segment.tmp-", dir=tmp_path))
+    (stale_dir / "000000.png").write_bytes(b"half")
+    write_text(tmp_path / "frames.json", "{}\n")
+    assert not stale.exists() and other.exists()  # only the same output's
+    with atomic_directory(tmp_path / "segment") as tmp:
+        (tmp / "index.json").write_text("{}\n")
+    assert not stale_dir.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        ["frames.json", "segment", other.name])

@@ -290,6 +290,17 @@ def test_tiny_demo_run_end_to_end(tmp_path: Path) -> None:
     # nothing to do on a second run
     again = snakemake("-n", "--directory", workdir, "--configfile", config)
     assert "Nothing to be done" in again.stdout + again.stderr
+    # the same input and config elsewhere: every output the same (JSON reports but for their
+    # wall-clock seconds), frames, meshes, GLB and avatar byte for byte
+    from icon.bench.robust import tree_hashes
+
+    elsewhere = tmp_path / "again"
+    elsewhere.mkdir()
+    result = snakemake("--directory", elsewhere, "--configfile", config)
+    assert result.returncode == 0, result.stdout + result.stderr
+    first, second = tree_hashes(workdir / "results"), tree_hashes(elsewhere / "results")
+    assert len(first) > 50 and sorted(first) == sorted(second)
+    assert [k for k in first if first[k] != second[k]] == []
 
 
 def test_tiny_synth_target(tmp_path: Path) -> None:

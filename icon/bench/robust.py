@@ -417,13 +417,49 @@ def corpus_targets(subjects: list[str], fit: tuple[str, ...]) -> list[str]:
         [s for s in subjects if s in fit])
 
 
+#: JSON keys that record wall-clock time (the stages' reports keep them): the one part of
+#: an output that differs between identical runs, left out of :func:`output_digest`
+TIMING_KEYS = re.compile(r"(^|_)seconds$")
+
+
+def _without_timings(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _without_timings(v) for k, v in value.items() if not TIMING_KEYS.search(k)}
+    if isinstance(value, list):
+        return [_without_timings(v) for v in value]
+    return value
+
+
+def output_digest(path: Path) -> str:
+    """sha256 of a file's bytes; of a JSON (or JSON-lines) file, of its content without
+    the :data:`TIMING_KEYS` (rewritten canonically)."""
+    data = path.read_bytes()
+    try:
+        if path.suffix == ".json":
+            data = json.dumps(_without_timings(json.loads(data)), sort_keys=True).encode()
+        elif path.suffix == ".jsonl":
+            data = b"\n".join(json.dumps(_without_timings(json.loads(line)),
+                                          sort_keys=True).encode()
+                               for line in data.splitlines() if line.strip())
+    except ValueError:
+        pass  # not JSON after all: its bytes
+    return hashlib.sha256(data).hexdigest()
+
+
+#: the trainings' resumable state (``<stage>_train/``, :mod:`icon.training`): working
+#: files that record wall-clock time, not outputs
+TRAIN_STATE = re.compile(r"(^|/)[^/]+_train/")
+
+
 def tree_hashes(root: Path) -> dict[str, str]:
-    """relative path -> sha256 of every file under ``root``."""
+    """relative path -> :func:`output_digest` of every file under ``root``, the
+    :data:`TRAIN_STATE` left out."""
     out = {}
     if root.is_dir():
         for path in sorted(root.rglob("*")):
-            if path.is_file():
-                out[str(path.relative_to(root))] = hashlib.sha256(path.read_bytes()).hexdigest()
+            relative = str(path.relative_to(root))
+            if path.is_file() and not TRAIN_STATE.search(relative):
+                out[relative] = output_digest(path)
     return out
 
 
@@ -829,8 +865,6 @@ TINY_AVATAR: dict[str, Any] = {
     "subjects": "all", "resolution": 48, "motion": {"keys": 2, "frames_per_key": 2},
     "train": {"points_per_frame": 256, "skin_steps": 4, "shape_steps": 4, "pose_dim": 4,
               "log_every": 2, "checkpoint_every": 2}}
-#: files of a results folder that record wall-clock times, not results
-TIMING_FILES = re.compile(r"(^|/)(timing|benchmark)[^/]*$")
 
 
 def identical_runs(scratch: Path, person: np.ndarray) -> dict[str, Any]:
@@ -852,8 +886,7 @@ def identical_runs(scratch: Path, person: np.ndarray) -> dict[str, Any]:
         ok &= done.returncode == 0
         if done.returncode != 0:
             log.warning("identical run %d failed:\n%s", k, done.output[-2000:])
-        hashes.append({path: digest for path, digest in tree_hashes(where / "results").items()
-                       if not TIMING_FILES.search(path)})
+        hashes.append(tree_hashes(where / "results"))
     paths = sorted(set(hashes[0]) | set(hashes[1]))
     differing = [p for p in paths if hashes[0].get(p) != hashes[1].get(p)]
     return {"runs_identical": bool(ok and paths and not differing),
@@ -862,32 +895,29 @@ def identical_runs(scratch: Path, person: np.ndarray) -> dict[str, Any]:
             "reference": hashes[0] if ok else None}
 
 
-#: the per-frame stages killed in the middle of a job (trainings: icon.bench.resume)
+#: the per-frame stages killed in the middle of a job (and synth_shard; the trainings:
+#: icon.bench.resume)
 KILL_RULES = ("fit_body", "refine", "reconstruct")
 #: the trainings killed after a checkpoint (:func:`icon.bench.resume.kill_and_resume`)
 KILL_TRAININGS = ("train_implicit", "train_normals", "avatar")
 
 
-def kill_and_rerun(scratch: Path, person: np.ndarray, rule: str,
-                   reference: dict[str, str] | None) -> dict[str, Any]:
-    """The tiny chain of :func:`identical_runs`, killed (SIGKILL to Snakemake and its
-    jobs) while a job of ``rule`` runs, then the same command again: does it finish, and
-    are its outputs those of an uninterrupted run (``reference``: hashes of
-    ``results/``)?"""
+def kill_and_rerun(where: Path, config: Path, rule: str, reference: dict[str, str] | None,
+                   *targets: str) -> dict[str, Any]:
+    """Run the workflow to ``targets`` in ``where``, kill it (SIGKILL to Snakemake and its
+    jobs) a moment after a job of ``rule`` started, then run the same command again: does
+    it finish, and are its outputs those of an uninterrupted run (``reference``: the
+    :func:`tree_hashes` of its ``results/``)?"""
     import signal
 
     started = time.perf_counter()
-    source = scratch / "identical_input"
-    if not source.is_dir():
-        write_video(_made(source) / "clip.mp4", [person, person[:, ::-1]])
-    config = write_config(scratch / "identical.yaml", source, avatar=TINY_AVATAR)
-    where = _made(scratch / f"killed_{rule}")
-    proc = subprocess.Popen(workflow_command(where, config), cwd=REPO,
+    _made(where)
+    proc = subprocess.Popen(workflow_command(where, config, *targets), cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     deadline, killed = time.time() + RUN_TIMEOUT_S, False
     while time.time() < deadline and proc.poll() is None:
-        if any((where / "logs" / rule).glob("*.log")):
+        if any((where / "logs" / rule).glob("**/*.log")):
             time.sleep(KILL_DELAY_S)  # into the job's work
             if proc.poll() is None:
                 os.killpg(proc.pid, signal.SIGKILL)
@@ -895,15 +925,19 @@ def kill_and_rerun(scratch: Path, person: np.ndarray, rule: str,
             break
         time.sleep(0.1)
     proc.wait()
-    again = run_workflow(where, config)
-    after = {k: v for k, v in tree_hashes(where / "results").items()
-             if not TIMING_FILES.search(k)}
-    differing = sorted(k for k in set(after) | set(reference or {})
-                       if (reference or {}).get(k) != after.get(k)) if reference else None
+    again = run_workflow(where, config, *targets)
+    after = tree_hashes(where / "results")
+    differing = None if reference is None else sorted(
+        k for k in set(after) | set(reference) if reference.get(k) != after.get(k))
     return {"rule": rule, "killed": killed, "finished": again.returncode == 0,
-            "identical": None if reference is None else not differing,
+            "identical": None if differing is None else not differing,
             "differing": (differing or [])[:10], "traceback": TRACEBACK in again.output,
             "seconds": round(time.perf_counter() - started, 1)}
+
+
+#: a synthetic-data target that takes a few seconds per shard
+TINY_SYNTH = {"seed": 1, "shards": {"train": 2, "val": 0, "test-fp": 0, "test-nfp": 0},
+              "subjects_per_shard": 1, "views": 2, "size": 64, "resolution": 64}
 
 
 #: seconds between a job's start (its log appears) and the kill
@@ -915,9 +949,17 @@ def resume_cases(scene: _Scene, reference: dict[str, str] | None) -> dict[str, A
     one finished and equals an uninterrupted run)."""
     from icon.bench.resume import kill_and_resume
 
+    scratch = scene.scratch
+    config = write_config(scratch / "identical.yaml", scratch / "identical_input",
+                          avatar=TINY_AVATAR)
+    synth = write_config(scratch / "synth.yaml", scratch / "identical_input", synth=TINY_SYNTH)
+    synth_reference = _made(scratch / "synth_reference")
+    run_workflow(synth_reference, synth, "synth")
     rows = []
-    for rule in KILL_RULES:
-        row = kill_and_rerun(scene.scratch, scene.person, rule, reference)
+    for rule, cfg, ref, targets in (
+            *((r, config, reference, ()) for r in KILL_RULES),
+            ("synth_shard", synth, tree_hashes(synth_reference / "results"), ("synth",))):
+        row = kill_and_rerun(scratch / f"killed_{rule}", cfg, rule, ref, *targets)
         scene.tally.add(f"killed_in_{rule}", "through", row["killed"] and row["finished"],
                         None, row["traceback"], None if row["killed"] and row["finished"]
                         else ("not killed in time" if not row["killed"] else "did not finish"))
