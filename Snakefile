@@ -23,6 +23,18 @@ include: "workflow/rules/train.smk"
 include: "workflow/rules/evaluate.smk"
 
 
+# Contact sheets, manifests and the final target take seconds: on a cluster they run on
+# the submitting machine instead of waiting in the queue.
+localrules:
+    all,
+    segment_sheet,
+    fit_sheet,
+    mesh_sheet,
+    synth_sheet,
+    synth_manifest,
+    synth,
+
+
 onstart:
     # this run owns the locks Snakemake just wrote: a later run may remove them if this
     # one is killed (icon.stages.runlock)

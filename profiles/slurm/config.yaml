@@ -4,6 +4,9 @@ executor: slurm
 jobs: 50
 keep-going: true
 rerun-incomplete: true
+# a job killed by its time limit runs again with more time (the trainings' runtime grows
+# with the attempt) and resumes from its checkpoint
+retries: 2
 printshellcmds: true
 latency-wait: 60
 default-resources:

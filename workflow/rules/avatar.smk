@@ -21,7 +21,8 @@ rule avatar:
         loss="results/{subject}/avatar/loss_curve.png",
         record="results/{subject}/avatar/avatar.json",
     params:
-        settings=config["avatar"],
+        # without `subjects`: choosing which subjects get avatars reruns none of the others
+        settings={k: v for k, v in config["avatar"].items() if k != "subjects"},
         train_dir="results/{subject}/avatar_train",
     log:
         "logs/avatar/{subject}.log",

@@ -19,6 +19,11 @@ rule train_implicit:
     benchmark:
         "benchmarks/train_implicit/train.tsv"
     threads: 2
+    resources:
+        mem_mb=4000,  # measured peak 2.4 GB
+        # minutes (measured: 21-28 on 2 cores); a retry after a time limit resumes from the
+        # checkpoint with more time
+        runtime=lambda wildcards, attempt: 60 * attempt,
     conda:
         "../envs/icon.yaml"
     script:
@@ -50,7 +55,9 @@ rule train_normals:
         "benchmarks/train_normals/train.tsv"
     threads: 2
     resources:
-        mem_mb=12000,
+        mem_mb=16000,  # measured peak 13.0 GB
+        # minutes (measured: 38 alone on 2 cores, 65 beside other jobs); see train_implicit
+        runtime=lambda wildcards, attempt: 90 * attempt,
     conda:
         "../envs/icon.yaml"
     script:
