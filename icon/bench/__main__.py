@@ -1,6 +1,6 @@
 """``python -m icon.bench NAME`` (render, synth, hps, implicit, normals, frame, refine_tune,
-avatar, eval, real, robust, resume): the last line is JSON. A bench with options of its
-own (an ``add_arguments(parser)`` function) takes them after its name
+avatar, eval, real, robust, resume, throughput): the last line is JSON. A bench with
+options of its own (an ``add_arguments(parser)`` function) takes them after its name
 (``python -m icon.bench real --help``)."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ BENCHES = {"render": "icon.bench.render", "synth": "icon.bench.synth", "hps": "i
            "frame": "icon.bench.frame", "refine_tune": "icon.bench.refine_tune",
            "avatar": "icon.bench.avatar", "eval": "icon.bench.eval",
            "real": "icon.bench.real", "robust": "icon.bench.robust",
-           "resume": "icon.bench.resume"}
+           "resume": "icon.bench.resume", "throughput": "icon.bench.throughput"}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -65,6 +65,8 @@ rule colour:
         record="results/{subject}/coloured/{frame}/colour.json",
     log:
         "logs/colour/{subject}/{frame}.log",
+    benchmark:
+        "benchmarks/colour/{subject}/{frame}.tsv"
     conda:
         "../envs/icon.yaml"
     script:
