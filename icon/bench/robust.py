@@ -33,6 +33,7 @@ import math
 import os
 import re
 import shutil
+import signal
 import struct
 import subprocess
 import sys
@@ -377,17 +378,22 @@ def workflow_command(workdir: Path, config: Path, *targets: str) -> list[str]:
             str(workdir), *targets, "--configfile", str(config)]
 
 
-def run_workflow(workdir: Path, config: Path, *targets: str, env: dict | None = None) -> Run:
-    """Run the workflow to ``targets`` (default: its default target) and wait."""
+def run_workflow(workdir: Path, config: Path, *targets: str, env: dict | None = None,
+                 timeout: float = RUN_TIMEOUT_S) -> Run:
+    """Run the workflow to ``targets`` (default: its default target) and wait, at most
+    ``timeout`` seconds (then its exit status is -1)."""
     started = time.perf_counter()
     command = workflow_command(workdir, config, *targets)
+    proc = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=env,
+                            start_new_session=True)
     try:
-        done = subprocess.run(command, cwd=REPO, capture_output=True, text=True,
-                              timeout=RUN_TIMEOUT_S, env=env, check=False)
-    except subprocess.TimeoutExpired as exc:
-        out = (exc.stdout or b"").decode() if isinstance(exc.stdout, bytes) else (exc.stdout or "")
-        return Run(-1, out + "\n(timed out)", time.perf_counter() - started)
-    return Run(done.returncode, done.stdout + done.stderr, time.perf_counter() - started)
+        output, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)  # Snakemake and its running jobs
+        output, _ = proc.communicate()
+        return Run(-1, (output or "") + "\n(timed out)", time.perf_counter() - started)
+    return Run(proc.returncode, output, time.perf_counter() - started)
 
 
 def write_config(path: Path, input_dir: Path, **sections: Any) -> Path:
@@ -908,8 +914,6 @@ def kill_and_rerun(where: Path, config: Path, rule: str, reference: dict[str, st
     jobs) a moment after a job of ``rule`` started, then run the same command again: does
     it finish, and are its outputs those of an uninterrupted run (``reference``: the
     :func:`tree_hashes` of its ``results/``)?"""
-    import signal
-
     started = time.perf_counter()
     _made(where)
     proc = subprocess.Popen(workflow_command(where, config, *targets), cwd=REPO,

@@ -39,6 +39,8 @@ from icon.bench.robust import make_person, paste, run_workflow, workflow_command
 log = logging.getLogger(__name__)
 
 CORES = 2
+#: a folder's run may take this long (s) before the bench gives up on it
+TIMEOUT_S = 3 * 3600
 
 
 def add_arguments(parser) -> None:
@@ -99,7 +101,7 @@ def _run_folder(root: Path, name: str, write_inputs) -> dict[str, Any]:
     config.write_text(yaml.safe_dump({"input_dir": str(inputs), "avatar": {"subjects": "none"}}))
     log.info("%s: %d frames through %s", name, count, " ".join(workflow_command(work, config)))
     started = time.perf_counter()
-    done = run_workflow(work, config, "--cores", str(CORES))
+    done = run_workflow(work, config, "--cores", str(CORES), timeout=TIMEOUT_S)
     seconds = time.perf_counter() - started
     if done.returncode != 0:
         raise RuntimeError(f"the {name} folder failed:\n{done.output[-3000:]}")
