@@ -15,11 +15,25 @@ profile, a tiny config) in a scratch folder and judged:
 - the outputs of the subjects that finished before the bad input arrived must be there,
   byte for byte, after every case (``outputs_lost`` counts those missing or changed).
 
+Then the whole tiny chain (frames to avatar) runs twice in two folders
+(``runs_identical``: every output the same, JSON reports but for their wall-clock
+``seconds``), and each long stage is killed with SIGKILL in the middle and the same
+command run again (``resumed_identical``: every kill point ends with the outputs of an
+uninterrupted run; the per-frame stages and synth_shard here, the trainings through
+:func:`icon.bench.resume.kill_and_resume`).
+
+The cases come in groups (``--groups``, :data:`GROUPS`): ``inputs`` (the input corpus,
+one workflow run beside the finished subjects), ``folders`` (a missing, empty or clashing
+input folder), ``config`` (bad keys, types, ranges, checkpoints, parameter files),
+``machine`` (an unreadable file, a read-only results folder, a full disk, two runs on one
+folder, two folders on one cache), ``identical`` and ``resume``.
+
 Figures (last line, JSON): ``cases``, ``clear_errors`` (cases that failed as they should,
 message and all) of ``expected_errors``, ``went_through`` of ``expected_through``,
-``tracebacks``, ``outputs_lost``, ``failures`` (the names of the cases that did not
-behave), ``skipped`` (cases this machine cannot stage, with the reason: e.g. mounts need
-root), ``seconds``; ``per_case`` has each case's outcome and message.
+``tracebacks``, ``outputs_lost``, ``runs_identical``, ``resumed_identical``, ``failures``
+(the names of the cases that did not behave), ``skipped`` (cases this machine cannot
+stage, with the reason: e.g. mounts need root), ``seconds``; ``per_case`` has each case's
+outcome and message, ``identical`` and ``kills`` the details of the last two groups.
 """
 
 from __future__ import annotations
