@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
+from icon.bench.robust import TINY_AVATAR
 from icon.io import read_image, read_json, write_image
 
 pytestmark = pytest.mark.workflow
@@ -21,10 +22,6 @@ N_VIDEO_FRAMES = 4
 MAX_FRAMES = 3
 
 
-#: an avatar that trains in seconds (the stage's code path, not a useful avatar)
-TINY_AVATAR = {"resolution": 48, "motion": {"keys": 2, "frames_per_key": 2},
-               "train": {"points_per_frame": 256, "skin_steps": 4, "shape_steps": 4,
-                         "pose_dim": 4, "log_every": 2, "checkpoint_every": 2}}
 
 
 def snakemake(*args: str | Path) -> subprocess.CompletedProcess[str]:

@@ -505,10 +505,10 @@ def failed_message(workdir: Path, subject: str) -> tuple[str | None, bool]:
 
 
 @contextlib.contextmanager
-def mounted_tmpfs(path: Path, size: str, readonly: bool = False) -> Iterator[None]:
+def mounted_tmpfs(path: Path, size: str) -> Iterator[None]:
     """A tmpfs of ``size`` (e.g. "4m") mounted at ``path`` for the block (needs root)."""
     path.mkdir(parents=True, exist_ok=True)
-    options = f"size={size}" + (",ro" if readonly else "")
+    options = f"size={size}"
     subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)], check=True,
                    capture_output=True)
     try:
@@ -881,8 +881,9 @@ def _frames_child(source: Path, out: Path, pipe: Any) -> None:
 
 
 #: the avatar stage at a size that trains in seconds (its code path, not a useful avatar)
+#: (the workflow tests use it too)
 TINY_AVATAR: dict[str, Any] = {
-    "subjects": "all", "resolution": 48, "motion": {"keys": 2, "frames_per_key": 2},
+    "resolution": 48, "motion": {"keys": 2, "frames_per_key": 2},
     "train": {"points_per_frame": 256, "skin_steps": 4, "shape_steps": 4, "pose_dim": 4,
               "log_every": 2, "checkpoint_every": 2}}
 
@@ -898,7 +899,8 @@ def identical_runs(scratch: Path, person: np.ndarray) -> dict[str, Any]:
     started = time.perf_counter()
     source = _made(scratch / "identical_input")
     write_video(source / "clip.mp4", [person, person[:, ::-1]])
-    config = write_config(scratch / "identical.yaml", source, avatar=TINY_AVATAR)
+    config = write_config(scratch / "identical.yaml", source,
+                          avatar={**TINY_AVATAR, "subjects": "all"})
     hashes, ok = [], True
     for k in range(2):  # (the first run is also the reference of kill_and_rerun)
         where = _made(scratch / f"identical_{k}")
@@ -969,7 +971,7 @@ def resume_cases(scene: _Scene, reference: dict[str, str] | None) -> dict[str, A
 
     scratch = scene.scratch
     config = write_config(scratch / "identical.yaml", scratch / "identical_input",
-                          avatar=TINY_AVATAR)
+                          avatar={**TINY_AVATAR, "subjects": "all"})
     synth = write_config(scratch / "synth.yaml", scratch / "identical_input", synth=TINY_SYNTH)
     synth_reference = _made(scratch / "synth_reference")
     run_workflow(synth_reference, synth, "synth")
