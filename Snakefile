@@ -1,5 +1,6 @@
-# ICON as a Snakemake workflow: video -> frames -> person crops -> fitted bodies ->
-# refined bodies and clothed normals -> clothed meshes -> an animatable avatar (see README.md).
+# ICON as a Snakemake workflow: video -> frames -> person crops -> fitted bodies (job
+# observe) -> refined bodies and clothed normals -> clothed meshes (job meshes) -> an
+# animatable avatar (see README.md).
 # Run with `icon run` or `snakemake --cores 2` (the default profile in profiles/default
 # is picked up automatically); parameters in config/config.yaml.
 from snakemake.utils import min_version
@@ -11,12 +12,8 @@ configfile: "config/config.yaml"
 
 
 include: "workflow/rules/common.smk"
-include: "workflow/rules/frames.smk"
-include: "workflow/rules/segment.smk"
-include: "workflow/rules/landmarks.smk"
-include: "workflow/rules/fit_body.smk"
-include: "workflow/rules/refine.smk"
-include: "workflow/rules/reconstruct.smk"
+include: "workflow/rules/observe.smk"
+include: "workflow/rules/meshes.smk"
 include: "workflow/rules/avatar.smk"
 include: "workflow/rules/synth.smk"
 include: "workflow/rules/train.smk"
@@ -27,9 +24,6 @@ include: "workflow/rules/evaluate.smk"
 # the submitting machine instead of waiting in the queue.
 localrules:
     all,
-    segment_sheet,
-    fit_sheet,
-    mesh_sheet,
     synth_sheet,
     synth_manifest,
     synth,

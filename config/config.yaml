@@ -6,6 +6,10 @@
 # images or one image file per subject.
 input_dir: resources/demo/input
 
+# Keep finished stages (results/<subject>/.memo) so that a changed setting reruns only
+# the stages it changes; false runs every stage of a job again.
+memo: true
+
 frames:
   stride: 1          # keep every stride-th source frame
   fps: null          # or subsample videos to about this rate (frames/s)

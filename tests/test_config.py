@@ -13,6 +13,7 @@ from icon.config import DEFAULT_SCHEMA_PATH, ConfigError, load_config, validate_
 REPO = Path(__file__).resolve().parents[1]
 EXPECTED_DEFAULTS = {
     "input_dir": "resources/demo/input",
+    "memo": True,
     "frames": {"stride": 1, "fps": None, "max_frames": 100, "max_side": 1024},
     "segment": {"size": 512, "margin": 0.1, "threshold": 0.5, "min_area": 0.005},
     "hps": {"params_dir": None, "video": None, "iterations": 150, "silhouette_size": 256,
@@ -103,8 +104,8 @@ def test_unknown_nested_key_is_named_with_allowed_keys() -> None:
 def test_unknown_top_level_key() -> None:
     assert error_of({"threads": 4}).startswith(
         "config key 'threads' is not allowed "
-        "(allowed keys: input_dir, frames, segment, hps, normals, refine, reconstruct, clean, "
-        "avatar, synth, train_implicit, train_normals, evaluate)")
+        "(allowed keys: input_dir, memo, frames, segment, hps, normals, refine, reconstruct, "
+        "clean, avatar, synth, train_implicit, train_normals, evaluate)")
 
 
 def test_avatar_train_defaults_are_the_library_defaults() -> None:

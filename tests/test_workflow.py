@@ -68,7 +68,7 @@ def test_lint_is_clean() -> None:
     assert "Congratulations" in result.stdout + result.stderr
 
 
-def test_dry_run_lists_one_job_per_stage_and_subject(tmp_path: Path) -> None:
+def test_dry_run_lists_two_jobs_per_subject(tmp_path: Path) -> None:
     workdir, config = workdir_with_config(tmp_path)
     write_video(tmp_path / "input" / "walk.mp4", N_VIDEO_FRAMES)
     write_image(tmp_path / "input" / "seq" / "0.png", np.zeros((8, 8, 3), np.uint8))
@@ -76,11 +76,10 @@ def test_dry_run_lists_one_job_per_stage_and_subject(tmp_path: Path) -> None:
     result = snakemake("-n", "--directory", workdir, "--configfile", config)
     output = result.stdout + result.stderr
     assert result.returncode == 0, output
-    assert job_counts(output) == {"frames": 3, "segment": 3, "segment_sheet": 3,
-                                  "landmarks": 3, "fit_body": 3, "fit_sheet": 3,
-                                  "mesh_sheet": 3, "avatar": 1, "all": 1, "total": 23}
+    assert job_counts(output) == {"observe": 3, "meshes": 3, "avatar": 1, "all": 1,
+                                  "total": 8}
     for subject in ("walk", "seq", "still"):
-        assert f"results/{subject}/segment" in output
+        assert f"results/{subject}/segment_sheet.png" in output
         assert f"results/{subject}/fit_sheet.png" in output
         assert f"results/{subject}/mesh_sheet.png" in output
     # an avatar for the video only (avatar.subjects: videos), or for the named subjects
@@ -178,63 +177,20 @@ def test_tiny_run_keeps_going_past_a_corrupt_video(tmp_path: Path) -> None:
     assert [f["frame"] for f in frames] == ["000000", "000001", "000002"]
     index = read_json(workdir / "results/good/segment/index.json")
     assert index["n_frames"] == MAX_FRAMES and index["all_skipped"]  # gray frames: no person
-    assert (workdir / "logs/segment/good.log").is_file()
-    assert (workdir / "benchmarks/segment/good.tsv").is_file()
+    assert (workdir / "logs/observe/good.log").is_file()
+    assert (workdir / "benchmarks/observe/good.tsv").is_file()
+    # nobody to fit: the crops and their sheet stay, the meshes job says why
     assert (workdir / "results/good/segment_sheet.png").is_file()
+    assert read_json(workdir / "results/good/fit/index.json")["fitted"] == []
+    assert not (workdir / "results/good/mesh_sheet.png").exists()
+    log = (workdir / "logs/meshes/good.log").read_text()
+    assert "no frame to fit: the segment stage kept no frame" in log
+    assert "segment_sheet.png" in log
 
     # the failed job left no output, and its log names the file and the fix
     assert not (workdir / "results/bad/frames").exists()
-    log = (workdir / "logs/frames/bad.log").read_text()
+    log = (workdir / "logs/observe/bad.log").read_text()
     assert f"{bad}: OpenCV cannot open this video" in log and "re-encode it" in log
-
-
-PROBE_SNAKEFILE = """
-configfile: "{config}"
-include: "{rules}/common.smk"
-include: "{rules}/frames.smk"
-include: "{rules}/segment.smk"
-
-rule probe_all:
-    input:
-        expand("results/{{subject}}/probe.txt", subject=subjects()),
-
-rule probe_frame:
-    input:
-        "results/{{subject}}/segment",
-    output:
-        "results/{{subject}}/probe/{{frame}}.txt",
-    shell:
-        "echo {{wildcards.frame}} > {{output}}"
-
-rule probe_subject:
-    input:
-        kept_frame_files("results/{{subject}}/probe/{{frame}}.txt"),
-    output:
-        "results/{{subject}}/probe.txt",
-    shell:
-        "echo {{input}} > {{output}}"
-"""
-
-
-def test_kept_frames_fans_out_over_the_segment_checkpoint(tmp_path: Path) -> None:
-    """A per-frame rule downstream of the checkpoint runs once per kept frame."""
-    from skimage import data
-
-    workdir, config = workdir_with_config(tmp_path)
-    write_image(tmp_path / "input" / "person.png", data.astronaut())
-    write_image(tmp_path / "input" / "empty.png", np.zeros((64, 64, 3), np.uint8))
-    snakefile = tmp_path / "Snakefile"
-    snakefile.write_text(PROBE_SNAKEFILE.format(config=config,
-                                                rules=REPO / "workflow" / "rules"))
-    command = [sys.executable, "-m", "snakemake", "--snakefile", str(snakefile), "--cores",
-               "2", "--directory", str(workdir)]
-    result = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True,
-                            timeout=SNAKEMAKE_TIMEOUT_S, check=False)
-    assert result.returncode == 0, result.stdout + result.stderr
-    assert (workdir / "results/person/probe.txt").read_text().split() == [
-        "results/person/probe/000000.txt"]
-    assert (workdir / "results/empty/probe.txt").read_text().strip() == ""
-    assert not (workdir / "results/empty/probe").exists()
 
 
 def test_tiny_demo_run_end_to_end(tmp_path: Path) -> None:

@@ -466,9 +466,10 @@ def output_digest(path: Path) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-#: the trainings' resumable state (``<stage>_train/``, :mod:`icon.training`): working
-#: files that record wall-clock time, not outputs
-TRAIN_STATE = re.compile(r"(^|/)[^/]+_train/")
+#: the trainings' resumable state (``<stage>_train/``, :mod:`icon.training`: working
+#: files that record wall-clock time) and the stage memo (``.memo/``,
+#: :mod:`icon.stages.memo`: links to outputs already counted): not outputs
+TRAIN_STATE = re.compile(r"(^|/)([^/]+_train|\.memo)/")
 
 
 def tree_hashes(root: Path) -> dict[str, str]:
@@ -917,19 +918,27 @@ def identical_runs(scratch: Path, person: np.ndarray) -> dict[str, Any]:
             "reference": hashes[0] if ok else None}
 
 
-#: the per-frame stages killed in the middle of a job (and synth_shard; the trainings:
+#: (job, stage): the stages killed in the middle (and synth_shard; the trainings:
 #: icon.bench.resume)
-KILL_RULES = ("fit_body", "refine", "reconstruct")
+KILL_STAGES = (("observe", "fit_body"), ("meshes", "refine"), ("meshes", "reconstruct"))
 #: the trainings killed after a checkpoint (:func:`icon.bench.resume.kill_and_resume`)
 KILL_TRAININGS = ("train_implicit", "train_normals", "avatar")
 
 
+def _started(where: Path, rule: str, stage: str | None) -> bool:
+    """Has a job of ``rule`` started (its log exists) and, with ``stage``, that stage of it
+    (icon.stages.memo logs "<stage> <item>: running")?"""
+    marker = re.compile(rf"icon\.stages\.memo: {re.escape(stage or '')} \S+: running")
+    return any(stage is None or marker.search(path.read_text(errors="replace"))
+               for path in (where / "logs" / rule).glob("**/*.log"))
+
+
 def kill_and_rerun(where: Path, config: Path, rule: str, reference: dict[str, str] | None,
-                   *targets: str) -> dict[str, Any]:
+                   *targets: str, stage: str | None = None) -> dict[str, Any]:
     """Run the workflow to ``targets`` in ``where``, kill it (SIGKILL to Snakemake and its
-    jobs) a moment after a job of ``rule`` started, then run the same command again: does
-    it finish, and are its outputs those of an uninterrupted run (``reference``: the
-    :func:`tree_hashes` of its ``results/``)?"""
+    jobs) a moment after a job of ``rule`` (and in it, ``stage``) started, then run the
+    same command again: does it finish, and are its outputs those of an uninterrupted run
+    (``reference``: the :func:`tree_hashes` of its ``results/``)?"""
     started = time.perf_counter()
     _made(where)
     proc = subprocess.Popen(workflow_command(where, config, *targets), cwd=REPO,
@@ -937,8 +946,8 @@ def kill_and_rerun(where: Path, config: Path, rule: str, reference: dict[str, st
                             start_new_session=True)
     deadline, killed = time.time() + RUN_TIMEOUT_S, False
     while time.time() < deadline and proc.poll() is None:
-        if any((where / "logs" / rule).glob("**/*.log")):
-            time.sleep(KILL_DELAY_S)  # into the job's work
+        if _started(where, rule, stage):
+            time.sleep(KILL_DELAY_S if stage is None else STAGE_KILL_DELAY_S)
             if proc.poll() is None:
                 os.killpg(proc.pid, signal.SIGKILL)
                 killed = True
@@ -949,7 +958,8 @@ def kill_and_rerun(where: Path, config: Path, rule: str, reference: dict[str, st
     after = tree_hashes(where / "results")
     differing = None if reference is None else sorted(
         k for k in set(after) | set(reference) if reference.get(k) != after.get(k))
-    return {"rule": rule, "killed": killed, "finished": again.returncode == 0,
+    return {"rule": rule if stage is None else f"{rule}/{stage}", "killed": killed,
+            "finished": again.returncode == 0,
             "identical": None if differing is None else not differing,
             "differing": (differing or [])[:10], "traceback": TRACEBACK in again.output,
             "seconds": round(time.perf_counter() - started, 1)}
@@ -962,6 +972,8 @@ TINY_SYNTH = {"seed": 1, "shards": {"train": 2, "val": 0, "test-fp": 0, "test-nf
 
 #: seconds between a job's start (its log appears) and the kill
 KILL_DELAY_S = 3.0
+#: seconds between a stage's start (its "running" line in the job's log) and the kill
+STAGE_KILL_DELAY_S = 0.3
 
 
 def resume_cases(scene: _Scene, reference: dict[str, str] | None) -> dict[str, Any]:
@@ -976,15 +988,18 @@ def resume_cases(scene: _Scene, reference: dict[str, str] | None) -> dict[str, A
     synth_reference = _made(scratch / "synth_reference")
     run_workflow(synth_reference, synth, "synth")
     rows = []
-    for rule, cfg, ref, targets in (
-            *((r, config, reference, ()) for r in KILL_RULES),
-            ("synth_shard", synth, tree_hashes(synth_reference / "results"), ("synth",))):
-        row = kill_and_rerun(scratch / f"killed_{rule}", cfg, rule, ref, *targets)
-        scene.tally.add(f"killed_in_{rule}", "through", row["killed"] and row["finished"],
+    for rule, stage, cfg, ref, targets in (
+            *((r, s, config, reference, ()) for r, s in KILL_STAGES),
+            ("synth_shard", None, synth, tree_hashes(synth_reference / "results"),
+             ("synth",))):
+        name = rule if stage is None else stage
+        row = kill_and_rerun(scratch / f"killed_{name}", cfg, rule, ref, *targets,
+                             stage=stage)
+        scene.tally.add(f"killed_in_{name}", "through", row["killed"] and row["finished"],
                         None, row["traceback"], None if row["killed"] and row["finished"]
                         else ("not killed in time" if not row["killed"] else "did not finish"))
         rows.append(row)
-        log.info("killed in %s: %s", rule, row)
+        log.info("killed in %s: %s", name, row)
     for stage in KILL_TRAININGS:
         try:
             row = kill_and_resume(stage, scene.scratch / f"resume_{stage}")

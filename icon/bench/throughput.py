@@ -15,14 +15,18 @@ Figures (last line, JSON):
   per-frame chain, no avatar);
 - ``jobs_per_image`` / ``jobs_per_video_frame``: Snakemake jobs per photo / per frame
   (its "Job stats" table), what per-job start-up costs scale with;
-- ``stage_seconds_images`` / ``stage_seconds_videos``: per rule, the summed wall-clock
-  seconds of its jobs (Snakemake's benchmark files), where the time goes;
+- ``job_seconds_images`` / ``job_seconds_videos``: per rule, the summed wall-clock
+  seconds of its jobs (Snakemake's benchmark files, process start-up included);
+- ``stage_seconds_images`` / ``stage_seconds_videos``: per stage inside the jobs
+  (frames, segment, ..., refine, reconstruct, clean, colour), the summed seconds their
+  records give (``logs/<job>/<subject>.json``), where the time goes;
 - ``cores``, ``seconds``.
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import logging
 import re
 import shutil
@@ -77,7 +81,7 @@ def job_total(output: str) -> int:
     return sum(rule != "all" for rule in rules)
 
 
-def stage_seconds(workdir: Path) -> dict[str, float]:
+def job_seconds(workdir: Path) -> dict[str, float]:
     """rule -> summed seconds of its jobs' benchmark files under ``workdir/benchmarks``."""
     out: dict[str, float] = {}
     root = workdir / "benchmarks"
@@ -88,6 +92,17 @@ def stage_seconds(workdir: Path) -> dict[str, float]:
             rule = path.relative_to(root).parts[0]
             out[rule] = out.get(rule, 0.0) + float(rows[-1]["s"])
     return {rule: round(seconds, 1) for rule, seconds in out.items()}
+
+
+def stage_seconds(workdir: Path) -> dict[str, float]:
+    """stage -> summed seconds of its runs in the jobs' stage records
+    (``logs/<job>/<subject>.json``, :func:`icon.stages.chain.observe_subject` /
+    :func:`~icon.stages.chain.mesh_subject`)."""
+    out: dict[str, float] = {}
+    for path in sorted((workdir / "logs").glob("*/*.json")):
+        for stage, record in json.loads(path.read_text()).get("stages", {}).items():
+            out[stage] = out.get(stage, 0.0) + float(record["seconds"])
+    return {stage: round(seconds, 1) for stage, seconds in out.items()}
 
 
 def _run_folder(root: Path, name: str, write_inputs) -> dict[str, Any]:
@@ -106,7 +121,7 @@ def _run_folder(root: Path, name: str, write_inputs) -> dict[str, Any]:
     if done.returncode != 0:
         raise RuntimeError(f"the {name} folder failed:\n{done.output[-3000:]}")
     return {"frames": count, "seconds": round(seconds, 1), "jobs": job_total(done.output),
-            "stages": stage_seconds(work)}
+            "job_seconds": job_seconds(work), "stages": stage_seconds(work)}
 
 
 def run(images: int = 12, videos: int = 2, frames: int = 24, workdir: Path | None = None
@@ -143,11 +158,13 @@ def run(images: int = 12, videos: int = 2, frames: int = 24, workdir: Path | Non
     if stills:
         result.update(sec_per_image=round(stills["seconds"] / images, 1),
                       jobs_per_image=round(stills["jobs"] / images, 2),
+                      job_seconds_images=stills["job_seconds"],
                       stage_seconds_images=stills["stages"])
     if moving:
         n = moving["frames"]
         result.update(sec_per_video_frame=round(moving["seconds"] / n, 1),
                       jobs_per_video_frame=round(moving["jobs"] / n, 2),
+                      job_seconds_videos=moving["job_seconds"],
                       stage_seconds_videos=moving["stages"])
     result["seconds"] = round(time.perf_counter() - started, 1)
     return result

@@ -554,19 +554,6 @@ def summary(table: Table) -> dict:
     return out
 
 
-def model_checkpoints(settings: dict | EvalSettings | None = None) -> list[str]:
-    """The checkpoint files the rows read that exist now (the workflow's inputs, so that a
-    retrained network reruns the evaluation; a missing one makes its row say so)."""
-    from icon.implicit.global_model import PACKAGED_GLOBAL
-    from icon.implicit.train import PACKAGED_7D, PACKAGED_CHECKPOINT, PACKAGED_NOBODYNORMAL
-    from icon.normals.train import PACKAGED
-
-    s = settings if isinstance(settings, EvalSettings) else EvalSettings(**(settings or {}))
-    paths = [s.implicit or PACKAGED_CHECKPOINT, s.implicit_nobodynormal or PACKAGED_NOBODYNORMAL,
-             s.implicit_7d or PACKAGED_7D, s.global_model or PACKAGED_GLOBAL, *PACKAGED.values()]
-    return [str(p) for p in paths if Path(p).is_file()]
-
-
 #: the rows of the comparison picture, after the ground truth
 PICTURE_ROWS = ("ours_gt_body", "ours_br", "global")
 

@@ -47,6 +47,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from icon import weights
 from icon.body.keypoints import MEDIAPIPE33
 from icon.hps.landmarks import MIRROR_INDEX
 from icon.training import save_checkpoint
@@ -62,7 +63,7 @@ NUM = len(MEDIAPIPE33)
 PER_LANDMARK = 6
 _I = {name: i for i, name in enumerate(MEDIAPIPE33)}
 #: the packaged lifter
-PACKAGED = Path(__file__).parent / "weights" / "lifter.pt"
+PACKAGED = weights.LIFTER
 
 
 def _hip_mid(points: np.ndarray) -> np.ndarray:

@@ -40,6 +40,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from icon import weights
 from icon.implicit.model import WIDTHS, ImplicitMLP
 from icon.io import write_json
 from icon.training import (
@@ -58,7 +59,7 @@ FEATURE_CHANNELS = 32
 INPUT_SIZE = 256
 #: encoder channels at 128^2, 64^2, 32^2, 16^2 (for a 256^2 input)
 ENCODER_WIDTHS = (16, 32, 64, 96)
-PACKAGED_GLOBAL = Path(__file__).with_name("weights") / "global.pt"
+PACKAGED_GLOBAL = weights.GLOBAL
 GLOBAL_FORMAT = 1
 
 

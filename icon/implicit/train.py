@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from icon import weights
 from icon.geometry.query import MeshQuery
 from icon.implicit.features import BodyFeatures, View, feature_names
 from icon.implicit.model import WIDTHS, ImplicitMLP
@@ -48,11 +49,11 @@ from icon.training import (
 log = logging.getLogger(__name__)
 
 #: the checkpoint shipped with the package (see icon/implicit/weights/README.md)
-PACKAGED_CHECKPOINT = Path(__file__).with_name("weights") / "implicit.pt"
+PACKAGED_CHECKPOINT = weights.IMPLICIT
 #: the paper's "w/o F_n^b" ablation, same recipe (config/implicit_nobodynormal_v4.yaml)
-PACKAGED_NOBODYNORMAL = Path(__file__).with_name("weights") / "implicit_nobodynormal.pt"
+PACKAGED_NOBODYNORMAL = weights.IMPLICIT_NOBODYNORMAL
 #: ICON's function on the paper's 7-d feature alone (config/implicit_v1.yaml)
-PACKAGED_7D = Path(__file__).with_name("weights") / "implicit_7d.pt"
+PACKAGED_7D = weights.IMPLICIT_7D
 CHECKPOINT_FORMAT = 1
 
 

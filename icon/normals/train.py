@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from icon import weights
 from icon.io import atomic_path, write_image, write_json
 from icon.normals.data import Augment, Batches, Samples, decode_maps, load_samples
 from icon.normals.losses import (
@@ -61,7 +62,7 @@ log = logging.getLogger(__name__)
 CHECKPOINT_FORMAT = 1
 #: the packaged checkpoints (see icon/normals/weights/README.md)
 WEIGHTS_DIR = Path(__file__).with_name("weights")
-PACKAGED = {"prior": WEIGHTS_DIR / "normals.pt", "noprior": WEIGHTS_DIR / "normals_noprior.pt"}
+PACKAGED = {"prior": weights.NORMALS, "noprior": weights.NORMALS_NOPRIOR}
 
 
 @dataclasses.dataclass

@@ -48,6 +48,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from icon import weights
 from icon.errors import UserError
 from icon.io import atomic_directory, read_image, read_json, write_image, write_json
 from icon.stages.segment import read_segment_index
@@ -60,9 +61,8 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-#: The packaged landmark lifter (= icon.hps.lifter.PACKAGED; spelled out here so that the
-#: workflow can name the file without importing torch).
-PACKAGED_LIFTER = Path(__file__).resolve().parent.parent / "hps" / "weights" / "lifter.pt"
+#: The packaged landmark lifter (icon.weights).
+PACKAGED_LIFTER = weights.LIFTER
 #: Name of the per-subject index inside a fit folder.
 FIT_INDEX = "index.json"
 #: Name of the per-subject shape file inside a fit folder.
@@ -373,6 +373,17 @@ def fit_subject(
     log.info("%s: %d of %d frames fitted%s", segment_dir, len(fitted), len(records),
              "".join(f"; {r['frame']}: {r['reason']}" for r in failed))
     return result
+
+
+def write_failed_fit(out_dir: str | os.PathLike, message: str) -> dict[str, Any]:
+    """The fit folder of a subject none of whose frames could be fitted: ``index.json``
+    with no fitted frame and the reason (``error``: the :class:`FitError` message), so
+    that the workflow keeps the stages before the fit (their sheets show why) and the
+    stage after it reports the error."""
+    index = {"n_frames": 0, "n_fitted": 0, "frames": [], "fitted": [], "error": message}
+    with atomic_directory(out_dir) as tmp:
+        write_json(tmp / FIT_INDEX, index)
+    return index
 
 
 def read_fit_index(fit_dir: str | os.PathLike) -> dict[str, Any]:

@@ -107,7 +107,9 @@ def fit_contact_sheet(fit_dir: str | os.PathLike, out_path: str | os.PathLike, *
     landmarks as dots, fitted keypoints as crosses), labelled with the frame id.
 
     Frames that were not fitted get a dark tile with the frame id and "not fitted" (the
-    reason is in the fit folder's ``index.json``). Written atomically as PNG.
+    reason is in the fit folder's ``index.json``); a subject with none fitted
+    (:func:`icon.stages.hps.write_failed_fit`) one tile "no frame fitted". Written
+    atomically as PNG.
 
     Args:
         fit_dir: output folder of the fit_body stage (with ``index.json``).
@@ -120,7 +122,14 @@ def fit_contact_sheet(fit_dir: str | os.PathLike, out_path: str | os.PathLike, *
     from icon.stages.hps import OVERLAY_SUFFIX, SOURCE_USER, read_fit_index
 
     fit_dir = Path(fit_dir)
-    records = read_fit_index(fit_dir)["frames"]
+    index = read_fit_index(fit_dir)
+    records = index["frames"]
+    if not records and index.get("error"):  # icon.stages.hps.write_failed_fit
+        img = np.empty((tile, tile, 3), dtype=np.uint8)
+        img[:] = SKIPPED_TILE
+        _label(img, "no frame fitted")
+        write_image(out_path, img)
+        return Path(out_path)
     if not records:
         raise ValueError(f"{fit_dir}: the fit index lists no frames")
     rows = -(-len(records) // columns)

@@ -58,6 +58,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from icon import weights
 from icon.io import atomic_directory, read_image, read_json, write_image, write_json
 
 if TYPE_CHECKING:
@@ -67,14 +68,9 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-_PACKAGE = Path(__file__).resolve().parent.parent
-#: the packaged normal networks (= icon.normals.train.PACKAGED["prior"]; spelled out here
-#: so that the workflow can name the file without importing torch)
-PACKAGED_NORMALS = _PACKAGE / "normals" / "weights" / "normals.pt"
-#: the packaged image-only normal networks (= icon.normals.train.PACKAGED["noprior"])
-PACKAGED_NORMALS_NOPRIOR = _PACKAGE / "normals" / "weights" / "normals_noprior.pt"
-#: the packaged implicit function (= icon.implicit.train.PACKAGED_CHECKPOINT)
-PACKAGED_IMPLICIT = _PACKAGE / "implicit" / "weights" / "implicit.pt"
+#: the packaged networks (icon.weights)
+PACKAGED_NORMALS, PACKAGED_NORMALS_NOPRIOR, PACKAGED_IMPLICIT = (
+    weights.NORMALS, weights.NORMALS_NOPRIOR, weights.IMPLICIT)
 
 # file names inside the stage folders
 REFINED_BODY = "refined_body.json"
@@ -223,7 +219,8 @@ def refine_frame(crop_path: str | os.PathLike, fit_params_path: str | os.PathLik
                  settings: Mapping[str, Any] | None = None,
                  normals_checkpoint: str | os.PathLike | None = None, *,
                  loop_normals_checkpoint: str | os.PathLike | None = None,
-                 body: BodyModel | None = None) -> dict[str, Any]:
+                 body: BodyModel | None = None, net: Any = None,
+                 loop_net: Any = None) -> dict[str, Any]:
     """Refine one frame's fitted body against predicted clothed normals; predict the final
     clothed normal maps of the refined body.
 
@@ -248,6 +245,9 @@ def refine_frame(crop_path: str | os.PathLike, fit_params_path: str | os.PathLik
             ``settings["loop_normals"]`` is "noprior" (None: the packaged one); unused with
             "prior".
         body: the body model (default: anny).
+        net, loop_net: the networks of ``normals_checkpoint`` / ``loop_normals_checkpoint``
+            already loaded (:func:`icon.normals.predict.load_normals`), so that a job
+            refining many frames loads them once (None: loaded here).
 
     Returns:
         What was written to ``refine.json``.
@@ -268,10 +268,13 @@ def refine_frame(crop_path: str | os.PathLike, fit_params_path: str | os.PathLik
 
         body = load_body_model("anny")
     params, camera = read_fit_params(fit_params_path, body, image_size=size)
-    net = load_normals(normals_checkpoint)
-    loop_net = None
-    if s.loop_normals == "noprior":
-        loop_net = load_normals(loop_normals_checkpoint, variant="noprior")
+    if net is None:
+        net = load_normals(normals_checkpoint)
+    if s.loop_normals != "noprior":
+        loop_net = None
+    else:
+        if loop_net is None:
+            loop_net = load_normals(loop_normals_checkpoint, variant="noprior")
         if loop_net.use_body:
             raise ValueError(f"{loop_normals_checkpoint}: refine.loop_normals is noprior, but "
                              "these networks take the body's normals; give the image-only "
@@ -350,7 +353,7 @@ def reconstruct_frame(refine_dir: str | os.PathLike, out_path: str | os.PathLike
                       settings: Mapping[str, Any] | ReconstructSettings | None = None,
                       implicit_checkpoint: str | os.PathLike | None = None, *,
                       stats_path: str | os.PathLike | None = None,
-                      body: BodyModel | None = None) -> dict[str, Any]:
+                      body: BodyModel | None = None, model: Any = None) -> dict[str, Any]:
     """The clothed surface of one frame from its refine folder (the refined body and the
     final clothed normal maps), by :func:`icon.implicit.reconstruct.reconstruct`.
 
@@ -361,6 +364,8 @@ def reconstruct_frame(refine_dir: str | os.PathLike, out_path: str | os.PathLike
         implicit_checkpoint: the implicit function (None: the packaged one).
         stats_path: JSON of what was done (default: ``out_path`` with ``.json``).
         body: the body model (default: anny).
+        model: the function of ``implicit_checkpoint`` already loaded
+            (:func:`icon.implicit.train.load_implicit`; None: loaded here).
 
     Returns:
         The stats written: vertex and face counts, topology, field queries, seconds,
@@ -387,7 +392,8 @@ def reconstruct_frame(refine_dir: str | os.PathLike, out_path: str | os.PathLike
         body = load_body_model("anny")
     params, camera = read_fit_params(refine_dir / REFINED_BODY, body,
                                      image_size=front.shape[0])
-    model = load_implicit(implicit_checkpoint)
+    if model is None:
+        model = load_implicit(implicit_checkpoint)
     vertices = _body_vertices(body, params)
     view = View.from_encoded(camera, front, back)
     surface = reconstruct(model, vertices, body.faces.cpu().numpy(), view,

@@ -14,7 +14,5 @@ default-resources:
   runtime: 30        # minutes
   # slurm_account: my_account
   # slurm_partition: cpu
-set-resources:
-  segment:
-    mem_mb: 8000
-    runtime: 60
+# every rule sets its own mem_mb and runtime (growing with the attempt; the per-subject
+# jobs' runtime also with the subject's frames: workflow/rules/common.smk job_minutes)

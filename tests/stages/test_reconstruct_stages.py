@@ -401,8 +401,9 @@ def _jobs(output: str) -> dict[str, int]:
 @pytest.mark.slow
 def test_workflow_runs_the_chain_and_reruns_only_what_changed(tmp_path,
                                                              flat_normals_checkpoint):
-    """One image through every rule; then a changed clean setting re-runs only clean and
-    what follows, and a changed refine setting nothing before refine."""
+    """One image through both jobs; then a changed clean setting reruns the meshes job, in
+    which only clean and what follows run (the rest restored from the memo), and a changed
+    refine setting nothing before refine."""
     from skimage import data
 
     (tmp_path / "input").mkdir()
@@ -425,22 +426,46 @@ def test_workflow_runs_the_chain_and_reruns_only_what_changed(tmp_path,
             [f"results/person/mesh_raw/{frame}.ply", f"results/person/mesh_raw/{frame}.json"] + \
             [f"results/person/mesh/{frame}/{n}" for n in stage.CLEAN_FILES] + \
             [f"results/person/coloured/{frame}/{n}" for n in stage.COLOUR_FILES] + \
-            ["results/person/mesh_sheet.png", f"logs/refine/person/{frame}.log",
-             f"benchmarks/refine/person/{frame}.tsv", f"benchmarks/reconstruct/person/{frame}.tsv"]:
+            ["results/person/mesh_sheet.png", "logs/meshes/person.log",
+             "benchmarks/meshes/person.tsv", "benchmarks/observe/person.tsv"]:
         assert (workdir / rel).is_file(), rel
     assert read_json(workdir / f"results/person/refine/{frame}/refine.json")["iterations"] == 2
     assert _jobs((r := _snakemake(workdir, base, config, dry=True)).stdout + r.stderr) == {}
 
+    def restored(job: str) -> dict[str, int]:
+        """stage -> 1 if the last run of ``job`` restored it from the memo, else 0."""
+        stages = read_json(workdir / f"logs/{job}/person.json")["stages"]
+        return {name: s["restored"] for name, s in stages.items()}
+
+    refined = workdir / f"results/person/refine/{frame}/refine.json"
+    before = refined.read_bytes()
+    body = workdir / f"results/person/refine/{frame}/refined_body.json"
+    first_body = body.read_bytes()
     changed = tmp_path / "clean.yaml"
     changed.write_text(yaml.safe_dump({"clean": {"smooth_iterations": 1}}))
     out = _snakemake(workdir, base, config, changed, dry=True)
     assert out.returncode == 0, out.stdout + out.stderr
-    assert _jobs(out.stdout + out.stderr) == {"clean": 1, "colour": 1, "mesh_sheet": 1,
-                                              "all": 1, "total": 4}
+    assert _jobs(out.stdout + out.stderr) == {"meshes": 1, "all": 1, "total": 2}
+    out = _snakemake(workdir, base, config, changed)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert restored("meshes") == {"refine": 1, "reconstruct": 1, "clean": 0, "colour": 0,
+                                  "mesh_sheet": 0}
+    assert refined.read_bytes() == before
+    assert read_json(workdir / f"results/person/mesh/{frame}/clean.json")[
+        "settings"]["smooth_iterations"] == 1
 
     changed.write_text(yaml.safe_dump({"refine": {"lr": 0.02}}))
     out = _snakemake(workdir, base, config, changed, dry=True)
     assert out.returncode == 0, out.stdout + out.stderr
-    jobs = _jobs(out.stdout + out.stderr)
-    assert jobs == {"refine": 1, "reconstruct": 1, "clean": 1, "colour": 1, "mesh_sheet": 1,
-                    "all": 1, "total": 6}, jobs
+    assert _jobs(out.stdout + out.stderr) == {"meshes": 1, "all": 1, "total": 2}
+    out = _snakemake(workdir, base, config, changed)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert restored("meshes") == {"refine": 0, "reconstruct": 0, "clean": 0, "colour": 0,
+                                  "mesh_sheet": 0}
+    assert read_json(refined)["settings"]["lr"] == 0.02
+
+    # back to the first settings (the memo keeps the last run of each stage): run again,
+    # the same body as the first time
+    out = _snakemake(workdir, base, config)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert restored("meshes")["refine"] == 0 and body.read_bytes() == first_body

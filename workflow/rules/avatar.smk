@@ -6,8 +6,9 @@ rule avatar:
     killed job resumes from it; written atomically every checkpoint_every steps; kept
     afterwards; other settings or data: afresh)."""
     input:
-        meshes=fitted_frame_files("results/{subject}/coloured/{frame}/mesh.ply"),
-        bodies=fitted_frame_files("results/{subject}/refine/{frame}/refined_body.json"),
+        fit="results/{subject}/fit",
+        coloured="results/{subject}/coloured",
+        refine="results/{subject}/refine",
     output:
         glb="results/{subject}/avatar/avatar.glb",
         ply="results/{subject}/avatar/canonical.ply",

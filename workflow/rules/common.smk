@@ -1,5 +1,7 @@
 # Helpers shared by the rules: config validation, subject discovery, wildcard
 # constraints, input functions and the final targets. Functions only, no rules.
+import json
+import math
 import sys
 from functools import cache
 from pathlib import Path
@@ -7,12 +9,11 @@ from pathlib import Path
 from icon.config import ConfigError, validate_config
 from icon.io import check_checkpoint, check_writable
 from icon.stages.frames import FRAME_PATTERN
-from icon.stages.hps import PACKAGED_LIFTER, STAGE_KEYS, check_params_dir, read_fit_index
+from icon.stages.hps import PACKAGED_LIFTER, STAGE_KEYS, check_params_dir
 from icon.stages.inputs import SUBJECT_PATTERN, discover_subjects
 from icon.stages.reconstruct import (PACKAGED_IMPLICIT, PACKAGED_NORMALS,
                                      PACKAGED_NORMALS_NOPRIOR)
 from icon.stages.runlock import clear_stale_locks, lock_files, record_owner
-from icon.stages.segment import read_segment_index
 
 # Validate at start-up and fill the schema's defaults (in place: rules read `config`).
 config.update(
@@ -59,42 +60,36 @@ def subject_source(wildcards):
         ) from None
 
 
-def kept_frames(wildcards):
-    """Ids of the frames the segment checkpoint kept for ``wildcards.subject``.
-
-    Evaluating it makes Snakemake wait for (and re-evaluate the DAG after) the
-    checkpoint. Per-frame rules use it through :func:`kept_frame_files`.
-    """
-    segment_dir = checkpoints.segment.get(subject=wildcards.subject).output[0]
-    return read_segment_index(segment_dir)["kept"]
-
-
-def kept_frame_files(pattern):
-    """An input function listing ``pattern`` (with ``{subject}`` and ``{frame}``) for
-    every kept frame of the subject, e.g.
-    ``kept_frame_files("results/{subject}/normals/{frame}.png")``."""
-
-    def files(wildcards):
-        return expand(pattern, subject=wildcards.subject, frame=kept_frames(wildcards))
-
-    return files
+def subject_frames(subject):
+    """How many frames a subject's jobs will process: 1 for a single image; else the
+    fitted (or decoded) frames once known, before that ``frames.max_frames`` (or 1,000
+    without a limit). Sizes the jobs' time limits (:func:`job_minutes`)."""
+    if subjects()[subject].kind == "image":
+        return 1
+    for index, key in (("fit/index.json", "n_fitted"), ("frames/frames.json", "frames")):
+        path = Path("results") / subject / index
+        if path.is_file():
+            value = json.loads(path.read_text()).get(key)
+            return value if isinstance(value, int) else len(value or [])
+    return config["frames"]["max_frames"] or 1000
 
 
-def fitted_frames(wildcards):
-    """Ids of the frames the fit_body checkpoint fitted for ``wildcards.subject`` (a
-    subset of the kept frames: frames without landmarks or whose fit diverged are not)."""
-    fit_dir = checkpoints.fit_body.get(subject=wildcards.subject).output[0]
-    return read_fit_index(fit_dir)["fitted"]
+def mesh_threads(wildcards):
+    """Threads of a subject's meshes job: 1 for a single image, else 2 (worker processes
+    that share the frames; Snakemake lowers it to --cores)."""
+    return 1 if subject_frames(wildcards.subject) == 1 else 2
 
 
-def fitted_frame_files(pattern):
-    """An input function listing ``pattern`` (with ``{subject}`` and ``{frame}``) for
-    every fitted frame of the subject, as :func:`kept_frame_files` does for kept ones."""
+#: a job's minutes: fixed, and per frame (about twice what one core of the machines
+#: measured takes: python -m icon.bench throughput); multiplied by the attempt
+JOB_MINUTES = {"observe": (3, 0.2), "meshes": (3, 0.5)}
 
-    def files(wildcards):
-        return expand(pattern, subject=wildcards.subject, frame=fitted_frames(wildcards))
 
-    return files
+def job_minutes(subject, job, attempt):
+    """The time limit (minutes) of ``job`` ("observe" or "meshes") for ``subject`` on its
+    ``attempt``-th try (a retried job gets more time)."""
+    fixed, per_frame = JOB_MINUTES[job]
+    return math.ceil((fixed + per_frame * subject_frames(subject)) * attempt)
 
 
 # The fit settings of config["hps"] (the fields of icon.hps.fit.FitSettings).
@@ -201,7 +196,6 @@ def all_targets(wildcards):
     """Final products of every subject (extended as later stages are added)."""
     return expand(
         [
-            "results/{subject}/segment",
             "results/{subject}/segment_sheet.png",
             "results/{subject}/fit_sheet.png",
             "results/{subject}/mesh_sheet.png",

@@ -1,11 +1,11 @@
-from icon.eval.evaluate import model_checkpoints
+from icon.weights import evaluation_checkpoints
 
 
 rule evaluate:
     """The paper's comparison table on the synthetic test splits (icon/eval/): Chamfer,
     P2S and normal error per row, for test-fp, test-nfp and both."""
     input:
-        checkpoints=model_checkpoints(config["evaluate"]),
+        checkpoints=evaluation_checkpoints(config["evaluate"]),
     output:
         table=report("results/eval/benchmark.md", category="evaluation"),
         csv="results/eval/benchmark.csv",

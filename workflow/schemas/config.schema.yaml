@@ -17,6 +17,15 @@ properties:
     minLength: 1
     default: resources/demo/input
 
+  memo:
+    description: >
+      Keep every finished stage of the observe and meshes jobs in results/<subject>/.memo
+      (hard links, no copy) and restore it when the job runs again with the same
+      settings, inputs and code, so that a changed setting reruns only the stages it
+      changes (icon.stages.memo). false: every stage of a job that runs, runs.
+    type: boolean
+    default: true
+
   frames:
     description: Frame extraction (stage `frames`).
     type: object

@@ -6,12 +6,15 @@
 from pathlib import Path
 
 from icon.stages.avatar import build_avatar
+from icon.stages.hps import read_fit_index
 from icon.stages.joblog import job_log
+from icon.stages.reconstruct import MESH_PLY, REFINED_BODY
 
 with job_log(snakemake.log[0]):
+    frames = read_fit_index(snakemake.input.fit)["fitted"]
     build_avatar(
-        list(snakemake.input.meshes),
-        list(snakemake.input.bodies),
+        [Path(snakemake.input.coloured) / f / MESH_PLY for f in frames],
+        [Path(snakemake.input.refine) / f / REFINED_BODY for f in frames],
         Path(snakemake.output.record).parent,
         snakemake.params.train_dir,
         snakemake.params.settings,
