@@ -1,7 +1,7 @@
 """Posing a trained avatar, and pictures of it: sequences (GIF / MP4) and turntables (PNG).
 
 For a pose ``theta`` (:func:`pose_avatar`): the pose-conditioned canonical SDF
-``f(., theta)`` is meshed on a canonical grid (:func:`~icon.implicit.surface.extract_surface`,
+``f(., theta)`` is meshed on a canonical grid (:func:`~icon.geometry.surface.extract_surface`,
 coarse-to-fine, a cube around the canonical box), then every vertex is skinned forward
 with the learned forward weights ``w_fwd`` and the bone transforms canonical -> posed of
 ``theta`` (:mod:`icon.avatar.canonical`). The faces keep their orientation.
@@ -29,6 +29,7 @@ from icon.avatar.canonical import (
 )
 from icon.avatar.shape import CanonicalShape
 from icon.body.model import BodyModel, BodyParams
+from icon.geometry.surface import extract_surface
 
 #: default marching-cubes grid of a posed avatar
 DEFAULT_RESOLUTION = 160
@@ -139,7 +140,6 @@ def canonical_mesh(avatar: Avatar, pose: torch.Tensor | None = None,
     pose, zero codes). Returns (V, 3) vertices, (F, 3) faces (canonical space) and the
     number of queries."""
     from icon.avatar.data import coarse_for
-    from icon.implicit.surface import extract_surface
 
     if pose is None:
         pose = torch.zeros(1, avatar.canonical_pose.shape[0], 9, device=avatar.device)

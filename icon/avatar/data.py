@@ -8,7 +8,7 @@ of :class:`~icon.synth.garments.ClothedBody`, anchored to the rest-pose body. It
 families) and, for evaluation, in the held-out poses of ``heldout`` (by default four
 "test-fp" poses, fashion families drawn afresh, and four "test-nfp" poses, the families
 kick / sitting / dance that no training pose comes from). Each pose is meshed
-coarse-to-fine (:func:`~icon.implicit.surface.extract_surface`) at ``resolution``.
+coarse-to-fine (:func:`~icon.geometry.surface.extract_surface`) at ``resolution``.
 
 Visibility. Every frame also has a camera: an orthographic view (:class:`OrthoCamera`,
 framed like the synthetic views) at a yaw drawn uniformly from [0, 2 pi) from the frame's
@@ -47,6 +47,7 @@ import numpy as np
 import torch
 
 from icon.body.model import BodyModel, BodyParams
+from icon.geometry.surface import extract_surface
 from icon.render.camera import OrthoCamera, yaw_view
 
 log = logging.getLogger(__name__)
@@ -212,8 +213,6 @@ class SubjectPoser:
 
     def mesh(self, params: BodyParams, resolution: int = 160) -> tuple[np.ndarray, np.ndarray]:
         """(V, 3) float32 vertices and (F, 3) int64 faces of the clothed subject in a pose."""
-        from icon.implicit.surface import extract_surface
-
         clothed, _ = self.clothed(params)
         lo, hi = clothed.bounds()
         centre, half = (lo + hi) / 2.0, (hi - lo).max() / 2.0  # a cube: isotropic voxels

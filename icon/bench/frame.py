@@ -62,7 +62,7 @@ def run(subjects: int = 3, seed: int = 0, loop_normals: str | None = None,
     from icon.post.colour import vertex_colours
     from icon.refine.infer import refine_with_networks
     from icon.refine.loop import RefineSettings
-    from icon.stages.segment import create_segmenter
+    from icon.segment import create_segmenter
     from icon.synth.generate import subject_views
 
     body = load_body_model("anny")

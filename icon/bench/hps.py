@@ -3,12 +3,12 @@
 For each of the test splits (test-fp: poses like the training families; test-nfp: held-out
 families), ``subjects`` subjects are generated and rendered from ``views`` yaw angles at
 512^2. Each render is treated as a user's frame: it goes through the pipeline's own
-``segment`` and ``landmarks`` stages (:func:`icon.stages.hps.observe_frame`: MediaPipe's
+``segment`` and ``landmarks`` stages (:func:`icon.hps.observe.observe_frame`: MediaPipe's
 person mask and crop, landmarks on the crop) and the body fit with the workflow's default
 settings, on MediaPipe's mask (never the true one), frames fitted independently as one
 batch; the 3D landmarks as the workflow's ``hps.lifter`` says (``--lifter packaged``:
 the landmark lifter's, ``none``: MediaPipe's). Ground truth is the subject's own body,
-seen through the crop's exact camera (:func:`icon.stages.segment.crop_camera`).
+seen through the crop's exact camera (:func:`icon.segment.crop_camera`).
 
 Every frame is counted. A frame the segmenter skips, where MediaPipe finds no landmarks or
 whose fit fails is a *failure*: it is listed (split, subject, yaw, reason) and lowers
@@ -50,7 +50,7 @@ def procrustes_align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def add_arguments(parser) -> None:
-    from icon.bench import synthetic_data_arguments
+    from icon.synth.generate import synthetic_data_arguments
 
     parser.add_argument("--subjects", type=int, default=6, help="subjects per test split")
     parser.add_argument("--views", type=int, default=2, help="yaws per subject")
@@ -71,17 +71,16 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
         splits: tuple[str, ...] | list[str] = ("test-fp", "test-nfp"),
         w_bones: float | None = None) -> dict:
 
-    from icon.bench import data_settings
     from icon.body import BodyParams, load_body_model
     from icon.config import validate_config
     from icon.hps.fit import fit_frames
     from icon.hps.landmarks import create_pose, observation_from
+    from icon.hps.observe import fit_settings as hps_fit_settings
+    from icon.hps.observe import observe_frame
     from icon.render.camera import OrthoCamera
     from icon.render.raycast import RayCaster
-    from icon.stages.hps import fit_settings as hps_fit_settings
-    from icon.stages.hps import observe_frame
-    from icon.stages.segment import create_segmenter, crop_camera, crop_mask
-    from icon.synth.generate import SynthSettings, subject_views
+    from icon.segment import create_segmenter, crop_camera, crop_mask
+    from icon.synth.generate import SynthSettings, data_settings, subject_views
 
     cfg = validate_config({})
     seg = dict(cfg["segment"])

@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from icon.bench import data_settings, synthetic_data_arguments
+from icon.synth.generate import data_settings, synthetic_data_arguments
 
 SPLITS = ("test-fp", "test-nfp")
 

@@ -26,7 +26,7 @@ import time
 import numpy as np
 import torch
 
-from icon.bench import data_settings, synthetic_data_arguments
+from icon.synth.generate import data_settings, synthetic_data_arguments
 
 
 def add_arguments(parser) -> None:

@@ -13,7 +13,7 @@ its reason and left out of the means):
 
 1. **Our chain, from the render as from a photo** (the workflow's default settings,
    :func:`icon.config.validate_config` of an empty config): the person crop of the
-   ``segment`` stage (:func:`icon.stages.segment.segment_image`: MediaPipe's mask, the
+   ``segment`` stage (:func:`icon.segment.segment_image`: MediaPipe's mask, the
    largest component, the square crop with the stage's margin, 512^2); MediaPipe's
    landmarks on the crop (:func:`icon.hps.landmarks.detect_landmarks`); the anny fit
    (:func:`icon.hps.fit.fit_frames`, one frame); the refinement loop
@@ -25,7 +25,7 @@ its reason and left out of the means):
    frame (metres, Z up, facing -Y, the subject's left +X: :func:`icon.eval.scan.scan_to_body`).
    PIFu's camera of the view becomes an :class:`~icon.render.camera.OrthoCamera`
    (:func:`icon.eval.scan.pifu_camera`) and, composed with the crop
-   (:func:`icon.stages.segment.crop_camera`), the exact camera of the crop.
+   (:func:`icon.segment.crop_camera`), the exact camera of the crop.
 3. **Alignment** of our meshes (they live in our fit's frame) to the scan: a similarity
    started from the camera geometry, ``exact_camera^-1 o fit_camera`` (both see the crop:
    :func:`icon.metrics.align.through_image`), with the unobservable depth offset set so
@@ -292,9 +292,9 @@ def _front_half(body, scan, cfg) -> tuple[dict[int, _Front], dict[int, str]]:
 
     from icon.hps.fit import fit_frames
     from icon.hps.landmarks import create_pose, observation_from
-    from icon.stages.hps import fit_settings as hps_fit_settings
-    from icon.stages.hps import observe_frame
-    from icon.stages.segment import create_segmenter, crop_camera, crop_mask
+    from icon.hps.observe import fit_settings as hps_fit_settings
+    from icon.hps.observe import observe_frame
+    from icon.segment import create_segmenter, crop_camera, crop_mask
 
     seg = dict(cfg["segment"])
     fit_settings = hps_fit_settings(cfg["hps"])

@@ -25,7 +25,7 @@ def run(subjects: int = 6, views: int = 12, seed: int = 0) -> dict:
     import trimesh
 
     from icon.body import load_body_model
-    from icon.stages.segment import create_segmenter
+    from icon.segment import create_segmenter
     from icon.synth.generate import SynthSettings, generate_shard
     from icon.synth.shards import Shard
 

@@ -22,7 +22,7 @@ Two conventions are named here once:
   NDC units per centimetre that is exactly :class:`~icon.render.camera.OrthoCamera`
   ``p_ndc = s R' p_body + t`` with ``R' = R @ SCAN_TO_BODY^T``, ``s = k / M_PER_CM`` and
   ``t = -k R @ center`` (x right, y up, z towards the viewer: NDC z is PIFu's depth
-  times k). :func:`icon.stages.segment.crop_camera` composes it with a person crop.
+  times k). :func:`icon.segment.crop_camera` composes it with a person crop.
 
 Nothing read here may be committed to the project or trained on: the scan is for
 measuring only.

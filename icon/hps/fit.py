@@ -58,6 +58,7 @@ import torch
 from icon.body.keypoints import MEDIAPIPE33
 from icon.determinism import deterministic
 from icon.hps.lifter import lift_observations, lifter_of
+from icon.image import resize_mask
 from icon.render.camera import FRONT_VIEW, OrthoCamera
 
 #: MediaPipe world (x right, y down, z away) -> camera frame (x right, y up, z to viewer)
@@ -234,7 +235,7 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
                       for o in observations])
     world_cam = torch.tensor(world, dtype=dt)
     rotation = torch.tensor(FRONT_VIEW, dtype=dt)
-    masks = torch.tensor(np.stack([_resize_mask(o.mask, s.silhouette_size) for o in observations]),
+    masks = torch.tensor(np.stack([resize_mask(o.mask, s.silhouette_size) for o in observations]),
                          dtype=dt)
 
     # ---- initial values -------------------------------------------------------------
@@ -301,13 +302,6 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
 
     return _results(body, observations, shape, orient, pose, log_scale, offset, rotation,
                     {k: float(v.detach()) for k, v in losses.items()}, size, video, sources)
-
-
-def _resize_mask(mask: np.ndarray, size: int) -> np.ndarray:
-    import cv2
-
-    m = np.asarray(mask, dtype=np.float32)
-    return cv2.resize(m, (size, size), interpolation=cv2.INTER_AREA)
 
 
 def _initial_camera(kp_body: torch.Tensor, kp_obs: torch.Tensor, w: torch.Tensor,

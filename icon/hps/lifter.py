@@ -28,7 +28,7 @@ the body's hips, predicted as a correction of MediaPipe's world landmarks.
 
 Data (:func:`landmark_samples`): subjects of a split made by the generator
 (:func:`icon.synth.generate.subject_views`), each view segmented and cropped as a user's
-frame would be (:func:`icon.stages.hps.observe_frame`), and the same view mirrored (its
+frame would be (:func:`icon.hps.observe.observe_frame`), and the same view mirrored (its
 truth mirrored, left and right swapped) for a second sample.
 """
 
@@ -247,13 +247,12 @@ def landmark_samples(split: str, indices: Iterable[int], seed: int = 0,
         ``mirrored`` (N,).
     """
 
-    from icon.bench import data_settings
     from icon.body import BodyParams, load_body_model
     from icon.hps.fit import MP_WORLD_TO_CAMERA
     from icon.hps.landmarks import create_pose
-    from icon.stages.hps import observe_frame
-    from icon.stages.segment import create_segmenter
-    from icon.synth.generate import SynthSettings, subject_views
+    from icon.hps.observe import observe_frame
+    from icon.segment import create_segmenter
+    from icon.synth.generate import SynthSettings, data_settings, subject_views
 
     body = load_body_model("anny")
     settings = SynthSettings(size=512, views=views, resolution=128,
@@ -428,7 +427,7 @@ def _main_data(args) -> None:
 def main(argv: list[str] | None = None) -> None:
     import argparse
 
-    from icon.bench import synthetic_data_arguments
+    from icon.synth.generate import synthetic_data_arguments
 
     parser = argparse.ArgumentParser(prog="python -m icon.hps.lifter", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -35,6 +35,7 @@ import numpy as np
 
 from icon.geometry.mesh import vertex_normals_np
 from icon.geometry.query import MeshQuery
+from icon.image import bilinear
 from icon.render.camera import OrthoCamera, decode_normals
 
 #: F_s is the signed distance in metres times this (about unit scale near the surface)
@@ -104,20 +105,6 @@ class View:
                      back_rgb: np.ndarray) -> View:
         """From 8-bit encoded normal maps (see :func:`icon.render.camera.encode_normals`)."""
         return cls(camera, decode_normals(front_rgb)[0], decode_normals(back_rgb)[0])
-
-
-def bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """Sample (H, W, C) at continuous pixel coordinates uv (N, 2) (u right, v down; pixel
-    centres at +0.5), clamping at the border."""
-    h, w = image.shape[:2]
-    x = np.clip(uv[:, 0] - 0.5, 0.0, w - 1.0)
-    y = np.clip(uv[:, 1] - 0.5, 0.0, h - 1.0)
-    x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
-    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
-    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
-    top = image[y0, x0] * (1 - fx) + image[y0, x1] * fx
-    bottom = image[y1, x0] * (1 - fx) + image[y1, x1] * fx
-    return (top * (1 - fy) + bottom * fy).astype(np.float32)
 
 
 class BodyFeatures:

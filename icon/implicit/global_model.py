@@ -23,7 +23,7 @@ everything of :mod:`icon.implicit` except the feature:
   batch is ``views_per_batch`` views x ``batch_size / views_per_batch`` points, so the
   number of points per step equals the packaged implicit function's.
 - **Reconstruction** (:func:`reconstruct_global`): the same coarse-to-fine extraction
-  (:func:`icon.implicit.surface.extract_surface`) at the same resolution, over the
+  (:func:`icon.geometry.surface.extract_surface`) at the same resolution, over the
   camera's NDC cube (this baseline has no body to bound the box), the same one-view
   visual hull (a point outside the mask is outside) and largest connected piece.
 """
@@ -40,6 +40,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from icon.geometry.surface import extract_surface
+from icon.image import bilinear
 from icon.implicit.model import WIDTHS, ImplicitMLP
 from icon.io import write_json
 from icon.training import (
@@ -275,10 +277,8 @@ def reconstruct_global(model: GlobalImplicit, rgb: np.ndarray, mask: np.ndarray,
                        resolution: int = 256, batch_size: int = 2**18):
     """Mesh the person of one image (H, W, 3) uint8 with mask (H, W) bool, seen by
     ``camera`` (:class:`~icon.render.camera.OrthoCamera`); vertices in the body frame,
-    metres (:class:`~icon.implicit.surface.SurfaceResult`)."""
-    from icon.implicit.features import bilinear
+    metres (:class:`~icon.geometry.surface.SurfaceResult`)."""
     from icon.implicit.reconstruct import largest_component
-    from icon.implicit.surface import extract_surface
     from icon.render.camera import ndc_to_pixel
 
     device = next(model.parameters()).device

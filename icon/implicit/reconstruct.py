@@ -2,7 +2,7 @@
 
 The clothed surface is the 0.5 level set of the implicit function evaluated on ICON's
 local features of the body and one view's clothed normal maps, localised coarse-to-fine
-(:func:`icon.implicit.surface.extract_surface`) over the cube around the body grown by
+(:func:`icon.geometry.surface.extract_surface`) over the cube around the body grown by
 ``margin_m``, and returned in the body frame.
 
 Two facts of the setting bound the field, and are applied before the network's answer:
@@ -18,8 +18,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from icon.implicit.features import SDF_SCALE, BodyFeatures, View, bilinear
-from icon.implicit.surface import SurfaceResult, extract_surface
+from icon.geometry import topology
+from icon.geometry.surface import SurfaceResult, extract_surface
+from icon.image import bilinear
+from icon.implicit.features import SDF_SCALE, BodyFeatures, View
 
 #: how far clothes may reach from the body (metres): the extraction box margin
 DEFAULT_MARGIN_M = 0.15
@@ -88,7 +90,5 @@ def largest_component(result: SurfaceResult) -> SurfaceResult:
     """The surface's connected piece with the most faces (vertices re-indexed)."""
     import dataclasses
 
-    from icon.post.clean import largest_component as largest
-
-    vertices, faces = largest(result.vertices, result.faces)
+    vertices, faces = topology.largest_component(result.vertices, result.faces)
     return dataclasses.replace(result, vertices=vertices, faces=faces)

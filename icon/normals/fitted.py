@@ -9,10 +9,10 @@ only on the true body plus noise, the networks learn "the cloth is the body plus
 layer" and, on a real photo, paint the fitted body's anatomy inside the clothes.
 
 :func:`fitted_maps` puts every sample of a shard through the pipeline's own segment and
-landmarks stages (:func:`icon.stages.hps.observe_frame`: MediaPipe's mask and crop) and the
+landmarks stages (:func:`icon.hps.observe.observe_frame`: MediaPipe's mask and crop) and the
 body fit (:func:`icon.hps.fit.fit_frames`, frames fitted independently, the workflow's
 ``hps`` settings), then ray-casts the fitted body with the fit's camera carried back from
-the crop to the sample's own frame (:func:`icon.stages.segment.uncrop_camera`). The maps are
+the crop to the sample's own frame (:func:`icon.segment.uncrop_camera`). The maps are
 pixel-aligned with the sample's image and targets, like the perturbed body's maps of
 :func:`icon.normals.data.load_samples`, which uses them in their place (``fitted_prob``).
 
@@ -56,7 +56,7 @@ def into_sample_frame(vertices: np.ndarray, fit_camera, sample_camera,
     Args:
         vertices: (V, 3) the fitted body in the fit's own frame (metres).
         fit_camera: the fit's :class:`~icon.render.camera.OrthoCamera`, mapping into the
-            NDC of the sample's image (:func:`icon.stages.segment.uncrop_camera` of the
+            NDC of the sample's image (:func:`icon.segment.uncrop_camera` of the
             crop's camera).
         sample_camera: the sample's own camera (same image).
         true_vertices: (W, 3) the true body in the sample's frame: only its centroid's
@@ -80,9 +80,9 @@ def fit_views(images, cameras, true_vertices, *, body, hps: Mapping[str, Any] | 
     """The pipeline's body fit of each image, carried into that image's ground-truth frame.
 
     Each image goes through the segment and landmarks stages
-    (:func:`icon.stages.hps.observe_frame`) and the fit (:func:`icon.hps.fit.fit_frames`,
+    (:func:`icon.hps.observe.observe_frame`) and the fit (:func:`icon.hps.fit.fit_frames`,
     frames independent); the fit's camera is carried back from the crop to the image
-    (:func:`icon.stages.segment.uncrop_camera`) and the body into the image's frame
+    (:func:`icon.segment.uncrop_camera`) and the body into the image's frame
     (:func:`into_sample_frame`).
 
     Args:
@@ -102,8 +102,8 @@ def fit_views(images, cameras, true_vertices, *, body, hps: Mapping[str, Any] | 
     from icon.config import validate_config
     from icon.hps.fit import fit_frames
     from icon.hps.landmarks import create_pose, observation_from
-    from icon.stages.hps import fit_settings, observe_frame
-    from icon.stages.segment import create_segmenter, uncrop_camera
+    from icon.hps.observe import fit_settings, observe_frame
+    from icon.segment import create_segmenter, uncrop_camera
 
     cfg = validate_config({k: dict(v) for k, v in (("hps", hps), ("segment", segment))
                            if v is not None})

@@ -1,7 +1,8 @@
 """Per-frame mesh post-processing: clean, colour, export, look at.
 
 - :mod:`icon.post.clean`: repair, keep the person's piece, fill holes, remesh, smooth;
-  watertightness checked (:func:`clean_mesh`);
+  watertightness checked (:func:`clean_mesh`; edge counts and connected pieces are
+  :mod:`icon.geometry.topology`'s);
 - :mod:`icon.post.colour`: vertex colours from the frame (:func:`vertex_colours`);
 - :mod:`icon.post.export`: OBJ / PLY / GLB with vertex colours, written atomically;
 - :mod:`icon.post.views`: overlay on the frame, turntable, contact sheet (PNGs).
@@ -10,16 +11,7 @@ Meshes are numpy arrays: vertices (V, 3) float in the body frame (metres, Z up, 
 -Y), faces (F, 3) int, counter-clockwise = outward.
 """
 
-from icon.post.clean import (
-    CleanResult,
-    CleanSettings,
-    MeshTopology,
-    clean_mesh,
-    face_components,
-    keep_faces,
-    largest_component,
-    mesh_topology,
-)
+from icon.post.clean import CleanResult, CleanSettings, clean_mesh
 from icon.post.colour import UNSEEN_RULES, diffuse_colours, vertex_colours, visible_vertices
 from icon.post.export import GLB_COLOUR_SPACES, GLTF_FROM_BODY, write_glb, write_obj, write_ply
 from icon.post.views import (
@@ -32,8 +24,6 @@ from icon.post.views import (
 )
 
 __all__ = ["GLB_COLOUR_SPACES", "GLTF_FROM_BODY", "UNSEEN_RULES", "CleanResult",
-           "CleanSettings", "MeshTopology", "clean_mesh", "contact_sheet", "diffuse_colours",
-           "face_components", "keep_faces", "largest_component", "mesh_topology",
-           "overlay_image", "overlay_png", "turntable_cameras", "turntable_image",
-           "turntable_png", "vertex_colours", "visible_vertices", "write_glb", "write_obj",
-           "write_ply"]
+           "CleanSettings", "clean_mesh", "contact_sheet", "diffuse_colours", "overlay_image",
+           "overlay_png", "turntable_cameras", "turntable_image", "turntable_png",
+           "vertex_colours", "visible_vertices", "write_glb", "write_obj", "write_ply"]

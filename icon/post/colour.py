@@ -35,6 +35,7 @@ import dataclasses
 import numpy as np
 
 from icon.geometry.mesh import smooth_vertex_values, vertex_adjacency
+from icon.image import bilinear
 from icon.render.camera import OrthoCamera
 
 #: rules for vertices the camera does not see
@@ -119,8 +120,6 @@ def _masked_bilinear(image: np.ndarray, weight: np.ndarray,
     """Bilinear sample of ``image`` (H, W, C) over the pixels where ``weight`` (H, W) is
     1: the sampled value is renormalised by the sampled weight. Points off the image get
     weight 0. Returns ((N, C) float32 values, (N,) float32 weights)."""
-    from icon.implicit.features import bilinear
-
     h, w = weight.shape
     inside = (uv[:, 0] >= 0) & (uv[:, 0] <= w) & (uv[:, 1] >= 0) & (uv[:, 1] <= h)
     wgt = weight.astype(np.float32)[..., None]

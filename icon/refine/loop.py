@@ -56,6 +56,7 @@ import torch
 
 from icon.body.model import BodyModel, BodyParams
 from icon.determinism import deterministic
+from icon.image import resize_mask
 from icon.render.camera import OrthoCamera, encode_normals
 from icon.render.diff import DiffMaps, DiffRenderer
 
@@ -287,14 +288,12 @@ def refine_losses(maps: DiffMaps, cloth_front: torch.Tensor, cloth_back: torch.T
 
 def _mask_tensor(mask, size: int, dtype: torch.dtype) -> torch.Tensor:
     """(H, W) bool/float mask -> (size, size) float in [0, 1] (area-resized if needed)."""
-    from icon.hps.fit import _resize_mask
-
     m = mask.detach().cpu().numpy() if isinstance(mask, torch.Tensor) else np.asarray(mask)
     if m.ndim != 2:
         raise ValueError(f"mask must be (H, W), got {m.shape}")
     m = m.astype(np.float32)
     if m.shape != (size, size):
-        m = _resize_mask(m, size)
+        m = resize_mask(m, size)
     return torch.from_numpy(np.clip(m, 0.0, 1.0)).to(dtype)
 
 

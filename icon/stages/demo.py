@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from icon.geometry.surface import extract_surface
 from icon.io import atomic_path
 
 log = logging.getLogger(__name__)
@@ -65,7 +66,6 @@ def dressed_rest_mesh(body, resolution: int = DEMO_RESOLUTION):
         vertices (Vc, 3), faces (Fc, 3), colours (Vc, 3) float in [0, 1], and skinning
         weights (Vc, J_all): each clothed vertex takes the weights of its closest body point.
     """
-    from icon.implicit.surface import extract_surface
     from icon.synth.garments import ClothedBody
 
     with torch.no_grad():

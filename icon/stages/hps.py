@@ -8,7 +8,7 @@ Frames and units: body parameters and meshes are in the body frame (metres, Z up
 faces -Y, the subject's left is +X); the camera maps the body frame to the NDC frame of the
 crop, ``p_ndc = camera_scale * camera_rotation @ p_body + camera_translation`` (see
 :mod:`icon.render.camera`); 2D points are crop pixels in the convention of
-:mod:`icon.stages.segment` (x right, y down; pixel (u, v) covers [u, u+1) x [v, v+1)).
+:mod:`icon.segment` (x right, y down; pixel (u, v) covers [u, u+1) x [v, v+1)).
 
 Output folder of ``fit_body`` (written atomically)::
 
@@ -49,6 +49,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from icon.errors import UserError
+from icon.hps.observe import REASON_NO_LANDMARKS, settings_of
 from icon.io import atomic_directory, read_image, read_json, write_image, write_json
 from icon.stages.segment import read_segment_index
 
@@ -91,7 +92,6 @@ ROTATION_TOLERANCE = 1e-3
 #: Landmarks with at least this visibility count in the keypoint error and are drawn filled.
 VISIBLE = 0.5
 SOURCE_FIT, SOURCE_USER = "fit", "user"
-REASON_NO_LANDMARKS = "no landmarks (MediaPipe Pose found no person in the crop)"
 REASON_DIVERGED = "the fit diverged"
 
 #: overlay markers: RGB by body side, outline, sizes in pixels at a 512 px crop
@@ -112,56 +112,6 @@ class ParamsFileError(UserError):
 
 
 # ---------------------------------------------------------------- stage landmarks
-
-
-@dataclasses.dataclass
-class FrameObservation:
-    """One frame through the ``segment`` and ``landmarks`` stages, in memory.
-
-    ``record`` is the segment stage's record (see :func:`icon.stages.segment.segment_image`);
-    ``rgb`` (size, size, 3) uint8 and ``mask`` (size, size) bool are the crop and MediaPipe's
-    person mask of it (None when the frame was skipped); ``landmarks`` were detected on the
-    crop (None when skipped or not found); ``reason`` says why the frame cannot be fitted
-    (None when it can).
-    """
-
-    record: dict[str, Any]
-    rgb: np.ndarray | None
-    mask: np.ndarray | None
-    landmarks: Landmarks | None
-    reason: str | None
-
-    @property
-    def ok(self) -> bool:
-        return self.reason is None
-
-
-def observe_frame(segment_pose: Any, landmark_pose: Any, rgb: np.ndarray,
-                  segment_settings: Mapping[str, Any] | None = None) -> FrameObservation:
-    """Segment one frame and detect the landmarks on its crop, as the two stages do.
-
-    Args:
-        segment_pose: a MediaPipe Pose with segmentation (see
-            :func:`icon.stages.segment.segment_image`).
-        landmark_pose: a MediaPipe Pose from :func:`icon.hps.landmarks.create_pose`.
-        rgb: (H, W, 3) uint8 frame.
-        segment_settings: the ``segment`` section of the configuration (size, margin,
-            threshold, min_area); None: the stage's defaults.
-
-    Returns:
-        :class:`FrameObservation`; ``reason`` starts with ``"segment: "`` or
-        ``"landmarks: "`` for the stage that dropped the frame.
-    """
-    from icon.hps.landmarks import detect_landmarks, mask_from_alpha
-    from icon.stages.segment import segment_image
-
-    record, rgba = segment_image(segment_pose, rgb, **dict(segment_settings or {}))
-    if rgba is None:
-        return FrameObservation(record, None, None, None, f"segment: {record['reason']}")
-    crop, mask = np.ascontiguousarray(rgba[..., :3]), mask_from_alpha(rgba[..., 3])
-    marks = detect_landmarks(crop, landmark_pose)
-    reason = None if marks is not None else f"landmarks: {REASON_NO_LANDMARKS}"
-    return FrameObservation(record, crop, mask, marks, reason)
 
 
 def detect_subject_landmarks(segment_dir: str | os.PathLike,
@@ -294,7 +244,7 @@ def fit_subject(
     if size != int(index["size"]) or list(landmarks) != list(index["kept"]):
         raise ValueError(f"{landmarks_json} does not match {segment_dir} (crop size or kept "
                          "frames differ); rerun the landmarks stage")
-    core_settings = _fit_settings(fit_core.FitSettings, settings)
+    core_settings = settings_of(fit_core.FitSettings, settings)
     if params_dir is not None and not Path(params_dir).is_dir():
         raise FileNotFoundError(f"params_dir {params_dir} is not a folder")
     if body is None:
@@ -504,28 +454,6 @@ def _read_crop(segment_dir: Path, frame: str) -> np.ndarray:
     except (FileNotFoundError, ValueError) as exc:
         raise SegmentError(f"{exc}; rerun the segment stage") from exc
     return rgba
-
-
-#: keys of the ``hps`` config section that are the stage's, not the fitting core's
-STAGE_KEYS = ("params_dir", "video")
-
-
-def fit_settings(hps_section: Mapping[str, Any] | None) -> Any:
-    """:class:`icon.hps.fit.FitSettings` of the workflow's ``hps`` section (its stage keys,
-    :data:`STAGE_KEYS`, left out); an unknown key is a ValueError."""
-    from icon.hps.fit import FitSettings
-
-    return _fit_settings(FitSettings, {k: v for k, v in (hps_section or {}).items()
-                                       if k not in STAGE_KEYS})
-
-
-def _fit_settings(settings_cls: type, settings: Mapping[str, Any] | None) -> Any:
-    known = [f.name for f in dataclasses.fields(settings_cls)]
-    unknown = sorted(set(settings or {}) - set(known))
-    if unknown:
-        raise ValueError(f"unknown fit setting(s) {', '.join(unknown)} "
-                         f"(known: {', '.join(known)})")
-    return settings_cls(**dict(settings or {}))
 
 
 def _checked_param_arrays(path: Path, dims: Mapping[str, int] | None) -> dict[str, np.ndarray]:

@@ -58,6 +58,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from icon.geometry.topology import mesh_topology
 from icon.io import atomic_directory, read_image, read_json, write_image, write_json
 
 if TYPE_CHECKING:
@@ -372,7 +373,6 @@ def reconstruct_frame(refine_dir: str | os.PathLike, out_path: str | os.PathLike
     from icon.implicit.features import View
     from icon.implicit.reconstruct import reconstruct
     from icon.implicit.train import load_implicit
-    from icon.post.clean import mesh_topology
     from icon.post.export import write_ply
     from icon.stages.hps import read_fit_params
 

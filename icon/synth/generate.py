@@ -2,7 +2,7 @@
 
 One subject = one anny body (sampled phenotype, skin, hair), one pose (from the split's
 pose families), one outfit; its clothed ground-truth mesh is extracted coarse-to-fine from
-the garment field (:mod:`icon.synth.garments`, :func:`icon.implicit.surface.extract_surface`)
+the garment field (:mod:`icon.synth.garments`, :func:`icon.geometry.surface.extract_surface`)
 and shared by its views. Each view is a yaw angle of an orthographic camera framed as the
 segmentation stage frames a person (centred, the same margin), rendered at 512^2: RGB over
 a random backdrop under a random light (with soft shadows half of the time), the mask, the
@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from icon.geometry.surface import extract_surface
 from icon.render.camera import OrthoCamera, yaw_view
 
 log = logging.getLogger(__name__)
@@ -77,6 +78,22 @@ class SynthSettings:
         return dataclasses.asdict(self)
 
 
+def synthetic_data_arguments(parser) -> None:
+    """Add to an ``argparse`` parser the options of a tool that makes synthetic people:
+    which garments (``--cloth``) and which look (``--look``); default: the generator's,
+    :class:`SynthSettings`."""
+    parser.add_argument("--cloth", choices=CLOTH_MODELS, default=None,
+                        help="garments: cloth (drape) or offset layers (generator version 1)")
+    parser.add_argument("--look", choices=LOOKS, default=None,
+                        help="shading: photo, or plain (generator version 1)")
+
+
+def data_settings(cloth: str | None, look: str | None) -> dict:
+    """The :class:`SynthSettings` fields that the options of
+    :func:`synthetic_data_arguments` set (None: not given, the generator's default)."""
+    return {k: v for k, v in (("cloth", cloth), ("look", look)) if v is not None}
+
+
 def split_rng(split: str, index: int, seed: int, stream: int) -> np.random.Generator:
     """A random generator for one stream of one subject; stable across runs and machines."""
     key = zlib.crc32(split.encode("utf-8"))
@@ -101,7 +118,6 @@ class Subject:
 def make_subject(body, split: str, index: int, seed: int, settings: SynthSettings) -> Subject:
     """Sample and mesh one clothed subject (see the module docstring)."""
     from icon.body import BodyParams
-    from icon.implicit.surface import extract_surface
     from icon.synth.garments import ClothedBody, Hair, drape_outfit, sample_outfit
     from icon.synth.look import mesh_layers
     from icon.synth.poses import sample_split_pose

@@ -11,9 +11,10 @@ import pytest
 
 from icon.bench import robust
 from icon.io import read_json
+from icon.segment import create_segmenter
 from icon.stages.frames import FrameError, extract_frames
 from icon.stages.inputs import discover_subjects
-from icon.stages.segment import create_segmenter, segment_frames
+from icon.stages.segment import segment_frames
 
 pytestmark = pytest.mark.slow  # renders a person, runs MediaPipe on every case
 

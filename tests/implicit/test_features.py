@@ -12,7 +12,6 @@ from icon.implicit.features import (
     SILHOUETTE_CLIP_M,
     BodyFeatures,
     View,
-    bilinear,
     feature_names,
     signed_mask_distance,
 )
@@ -87,12 +86,6 @@ def test_without_body_normal(ball):
     assert np.abs(full[:, 1:4]).sum() > 0
     np.testing.assert_array_equal(ablated[:, 1:4], 0)
     np.testing.assert_array_equal(ablated[:, [0, 4, 5, 6]], full[:, [0, 4, 5, 6]])
-
-
-def test_bilinear_on_a_ramp():
-    img = np.arange(16, dtype=np.float32).reshape(4, 4, 1)  # value = 4 * row + column
-    uv = np.array([[0.5, 0.5], [1.5, 0.5], [1.0, 0.5], [1.0, 1.0], [9.0, 9.0]])
-    np.testing.assert_allclose(bilinear(img, uv)[:, 0], [0, 1, 0.5, 2.5, 15])
 
 
 def test_signed_mask_distance_against_brute_force():

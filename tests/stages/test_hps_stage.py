@@ -9,13 +9,13 @@ import pytest
 import torch
 
 from icon.body.keypoints import MEDIAPIPE33
+from icon.hps.observe import REASON_NO_LANDMARKS
 from icon.io import read_image, read_json, write_image, write_json
 from icon.stages.hps import (
     DERIVED_SHAPES,
     FIT_INDEX,
     OVERLAY_SUFFIX,
     PARAM_SHAPES,
-    REASON_NO_LANDMARKS,
     SHAPE_FILE,
     FitError,
     ParamsFileError,

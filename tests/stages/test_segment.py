@@ -8,19 +8,18 @@ import numpy as np
 import pytest
 
 from icon.io import read_image, read_json, write_image
-from icon.stages.frames import FrameError, extract_frames
-from icon.stages.segment import (
+from icon.segment import (
     REASON_NO_PERSON,
-    SEGMENT_INDEX,
     Crop,
     crop_camera,
     crop_image,
     crop_to_frame,
     frame_to_crop,
     largest_component,
-    segment_frames,
     square_crop,
 )
+from icon.stages.frames import FrameError, extract_frames
+from icon.stages.segment import SEGMENT_INDEX, segment_frames
 
 # ---------------------------------------------------------------- crop geometry
 
@@ -96,7 +95,7 @@ def test_crop_camera_projects_like_frame_to_crop(crop: Crop) -> None:
 @pytest.mark.parametrize("crop", [Crop(x0=-14, y0=-14, side=540), Crop(x0=100, y0=37, side=211)])
 def test_uncrop_camera_inverts_crop_camera(crop: Crop) -> None:
     from icon.render.camera import OrthoCamera, yaw_view
-    from icon.stages.segment import uncrop_camera
+    from icon.segment import uncrop_camera
 
     fit = OrthoCamera(rotation=yaw_view(-0.4), scale=0.9, translation=np.array([0.05, 0.1, 0.2]),
                       image_size=256)  # a camera to the crop, e.g. a body fit's
@@ -215,8 +214,8 @@ def test_observe_frame_is_the_two_stages_on_one_frame() -> None:
     import mediapipe as mp
 
     from icon.hps.landmarks import create_pose
-    from icon.stages.hps import observe_frame
-    from icon.stages.segment import POSE_MODEL_COMPLEXITY
+    from icon.hps.observe import observe_frame
+    from icon.segment import POSE_MODEL_COMPLEXITY
 
     photo, size = astronaut(), 128
     with mp.solutions.pose.Pose(static_image_mode=True, model_complexity=POSE_MODEL_COMPLEXITY,

@@ -7,6 +7,7 @@ import pytest
 import torch
 import trimesh
 
+from icon.geometry.surface import extract_surface
 from icon.synth.garments import GARMENT_TYPES, PATTERNS, ClothedBody, Hair, Pattern, sample_outfit
 
 
@@ -142,8 +143,6 @@ def test_outfits_cover_every_garment_type_and_pattern():
 
 
 def test_meshed_outfit_is_watertight_and_encloses_the_body(body, posed):
-    from icon.implicit.surface import extract_surface
-
     cb = _clothed(body, posed, sample_outfit(np.random.default_rng(3)),
                   Hair("long", 0.3, 0.015, np.array([0.2, 0.1, 0.05])))
     lo, hi = cb.bounds()
@@ -231,7 +230,6 @@ def test_an_open_jacket_shows_the_top_under_it(body, posed):
 
 
 def test_a_draped_outfit_meshes_watertight(body, posed):
-    from icon.implicit.surface import extract_surface
     from icon.synth.garments import drape_outfit
 
     outfit = drape_outfit(sample_outfit(np.random.default_rng(3)), np.random.default_rng(3))

@@ -6,8 +6,9 @@ from pathlib import Path
 
 from icon.config import ConfigError, validate_config
 from icon.io import check_checkpoint, check_writable
+from icon.hps.observe import STAGE_KEYS
 from icon.stages.frames import FRAME_PATTERN
-from icon.stages.hps import PACKAGED_LIFTER, STAGE_KEYS, check_params_dir, read_fit_index
+from icon.stages.hps import PACKAGED_LIFTER, check_params_dir, read_fit_index
 from icon.stages.inputs import SUBJECT_PATTERN, discover_subjects
 from icon.stages.reconstruct import (PACKAGED_IMPLICIT, PACKAGED_NORMALS,
                                      PACKAGED_NORMALS_NOPRIOR)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from icon.implicit.surface import extract_surface
+from icon.geometry.surface import extract_surface
 
 #: the test box, [-1, 1]^3
 LO, HI = np.full(3, -1.0), np.full(3, 1.0)

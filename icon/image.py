@@ -1,0 +1,37 @@
+"""Small image operations on numpy arrays, shared by the packages that sample or resize
+images and masks.
+
+Pixel convention: an (H, W, ...) array; continuous pixel coordinates (u, v) with u right,
+v down, pixel (i, j) covering [j, j + 1) x [i, i + 1), so pixel centres sit at +0.5.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Sample (H, W, C) at continuous pixel coordinates uv (N, 2) (u right, v down; pixel
+    centres at +0.5), clamping at the border.
+
+    Returns:
+        (N, C) float32, bilinearly interpolated between the four nearest pixel centres.
+    """
+    h, w = image.shape[:2]
+    x = np.clip(uv[:, 0] - 0.5, 0.0, w - 1.0)
+    y = np.clip(uv[:, 1] - 0.5, 0.0, h - 1.0)
+    x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    top = image[y0, x0] * (1 - fx) + image[y0, x1] * fx
+    bottom = image[y1, x0] * (1 - fx) + image[y1, x1] * fx
+    return (top * (1 - fy) + bottom * fy).astype(np.float32)
+
+
+def resize_mask(mask: np.ndarray, size: int) -> np.ndarray:
+    """(H, W) bool or float mask -> (size, size) float32, area-averaged (OpenCV
+    ``INTER_AREA``): the fraction of each output pixel that the mask covers."""
+    import cv2
+
+    m = np.asarray(mask, dtype=np.float32)
+    return cv2.resize(m, (size, size), interpolation=cv2.INTER_AREA)
