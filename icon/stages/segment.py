@@ -61,10 +61,10 @@ def segment_frames(
     frames. Per frame (:func:`icon.segment.segment_image`): threshold the segmentation
     probability (``>= threshold``), keep the largest connected component, take its bbox
     and the :func:`icon.segment.square_crop` around it, and write the crop resampled to
-    ``size x size`` as RGBA (alpha = person). A frame
-    without pose landmarks, or whose component covers less than ``min_area`` of the
-    frame, is skipped with its reason; a subject with every frame skipped is not an
-    error (``index.json`` has ``all_skipped: true``).
+    ``size x size`` as RGBA (alpha = person). A frame without pose landmarks, or whose
+    component covers less than ``min_area`` of the frame, is skipped with its reason; a
+    subject with every frame skipped is not an error (``index.json`` has
+    ``all_skipped: true``).
 
     Args:
         frames_dir: output of :func:`icon.stages.frames.extract_frames`.
