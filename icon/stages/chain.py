@@ -22,13 +22,40 @@ from the memo and the seconds.
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import os
 import time
 from collections.abc import Mapping
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from icon import weights
+from icon.stages.frames import extract_frames
+from icon.stages.hps import (
+    FitError,
+    detect_subject_landmarks,
+    fit_subject,
+    read_fit_index,
+    write_failed_fit,
+)
+from icon.stages.joblog import LOG_FORMAT
 from icon.stages.memo import Memo
+from icon.stages.preview import fit_contact_sheet, segment_contact_sheet
+from icon.stages.reconstruct import (
+    MESH_OVERLAY,
+    NORMAL_BACK,
+    NORMAL_FRONT,
+    REFINED_BODY,
+    TURNTABLE,
+    clean_frame,
+    colour_frame,
+    mesh_sheet,
+    reconstruct_frame,
+    refine_frame,
+    refine_settings,
+)
+from icon.stages.segment import segment_frames
 
 log = logging.getLogger(__name__)
 
@@ -78,17 +105,6 @@ def observe_subject(source: str | os.PathLike, subject_dir: str | os.PathLike, *
         (:func:`icon.stages.hps.write_failed_fit`), the stages before it stay, and
         :func:`mesh_subject` raises the :class:`~icon.stages.hps.FitError`.
     """
-    from icon.stages.frames import extract_frames
-    from icon.stages.hps import (
-        FitError,
-        detect_subject_landmarks,
-        fit_subject,
-        read_fit_index,
-        write_failed_fit,
-    )
-    from icon.stages.preview import fit_contact_sheet, segment_contact_sheet
-    from icon.stages.segment import segment_frames
-
     started = time.perf_counter()
     root = Path(subject_dir)
     name = root.name
@@ -106,9 +122,7 @@ def observe_subject(source: str | os.PathLike, subject_dir: str | os.PathLike, *
           compute=lambda: detect_subject_landmarks(out[SEGMENT], out[LANDMARKS]))
     lifter = fit.get("lifter")
     if lifter == "packaged":
-        from icon.stages.hps import PACKAGED_LIFTER
-
-        lifter = PACKAGED_LIFTER
+        lifter = weights.LIFTER
 
     def do_fit():
         try:
@@ -159,16 +173,6 @@ def _mesh_frames(root: Path, frames: list[str], settings: dict[str, Any],
                  paths: dict[str, str | None], memo: bool) -> list[tuple[str, str, bool, float]]:
     """Refine, reconstruct, clean and colour ``frames`` of the subject folder ``root`` in
     this process (see :func:`mesh_subject`); the memo's runs."""
-    from icon.stages.reconstruct import (
-        NORMAL_BACK,
-        NORMAL_FRONT,
-        REFINED_BODY,
-        clean_frame,
-        colour_frame,
-        reconstruct_frame,
-        refine_frame,
-    )
-
     refine, reconstruct, clean = settings["refine"], settings["reconstruct"], settings["clean"]
     models = _Models(paths["normals"], paths["loop"], paths["implicit"], "noprior")
     m = Memo(root / MEMO_DIR, enabled=memo)
@@ -214,8 +218,6 @@ def _worker_init() -> None:
     run, whatever the worker count), logging to the job's log (its inherited stderr)."""
     for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[name] = "1"
-    from icon.stages.joblog import LOG_FORMAT
-
     logging.basicConfig(level=logging.INFO, format=LOG_FORMAT)
 
 
@@ -250,9 +252,6 @@ def mesh_subject(subject_dir: str | os.PathLike, *,
     Raises:
         FitError: no frame of the subject was fitted (the fit folder says why).
     """
-    from icon.stages.hps import FitError, read_fit_index
-    from icon.stages.reconstruct import MESH_OVERLAY, TURNTABLE, mesh_sheet, refine_settings
-
     started = time.perf_counter()
     root = Path(subject_dir)
     settings = {"refine": dict(refine or {}), "reconstruct": dict(reconstruct or {}),
@@ -266,9 +265,7 @@ def mesh_subject(subject_dir: str | os.PathLike, *,
              "loop": text(loop_normals_checkpoint) if uses_loop_net else None,
              "implicit": text(implicit_checkpoint)}
     if uses_loop_net and paths["loop"] is None:
-        from icon.weights import NORMALS_NOPRIOR
-
-        paths["loop"] = str(NORMALS_NOPRIOR)
+        paths["loop"] = str(weights.NORMALS_NOPRIOR)
     index = read_fit_index(root / FIT)
     frames = index["fitted"]
     if not frames:
@@ -278,9 +275,6 @@ def mesh_subject(subject_dir: str | os.PathLike, *,
     if workers == 1:
         m.runs.extend(_mesh_frames(root, frames, settings, paths, memo))
     else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
         shares = [frames[k::workers] for k in range(workers)]
         with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
                                  initializer=_worker_init) as pool:
