@@ -46,18 +46,38 @@ def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: 
     device = next(model.parameters()).device
 
     def field(points: np.ndarray) -> np.ndarray:
-        f = features(points, view, use_body_normal=use_body_normal,
-                     silhouette=silhouette)
-        with torch.no_grad():
-            occ = model(torch.from_numpy(f).to(device)).cpu().numpy()
-        keep = in_domain(points, view, f[:, 0] / SDF_SCALE, margin_m)
-        return np.where(keep, occ, 0.0).astype(np.float32)
+        # outside the domain (in_domain) the person is absent: the features and the
+        # network are evaluated only inside the silhouette, and the network only near
+        # the body (about a third of the queries are neither)
+        out = np.zeros(len(points), dtype=np.float32)
+        inside = np.flatnonzero(in_silhouette(points, view))
+        if len(inside):
+            f = features(points[inside], view, use_body_normal=use_body_normal,
+                         silhouette=silhouette)
+            near = np.flatnonzero(f[:, 0] / SDF_SCALE < margin_m)
+            out[inside[near]] = _occupancy(model, f[near], device)
+        return out
 
     lo, hi = extraction_box(body_vertices, margin_m)
     result = extract_surface(field, lo, hi, resolution=resolution,
                              coarse_resolution=resolution // 8, level=level, inside="above",
                              batch_size=batch_size)
     return largest_component(result)
+
+
+#: rows of one network evaluation: blocks that stay in the CPU's caches (about 15% faster
+#: than 2^18 rows at once on one core)
+MLP_ROWS = 2**14
+
+
+def _occupancy(model, features: np.ndarray, device) -> np.ndarray:
+    """(N,) float32 occupancy of (N, D) features, :data:`MLP_ROWS` rows at a time."""
+    out = np.empty(len(features), dtype=np.float32)
+    with torch.no_grad():
+        for i in range(0, len(features), MLP_ROWS):
+            block = torch.from_numpy(features[i:i + MLP_ROWS]).to(device)
+            out[i:i + MLP_ROWS] = model(block).cpu().numpy()
+    return out
 
 
 def extraction_box(body_vertices: np.ndarray,
