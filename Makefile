@@ -13,10 +13,11 @@ STAMP_SYS := $(VENV)/.sysdeps
 STAMP_PY := $(VENV)/.installed
 STAMP_CACHE := $(ICON_CACHE_DIR)/anny/.ready
 
-.PHONY: setup demo test lint bench clean-results help
+.PHONY: setup demo report test lint bench clean-results help
 
 help:
 	@echo "make demo   set up, then run the workflow on the generated demo video (results/demo/)"
+	@echo "make report one HTML page of the demo's pictures, with captions (results/report.html)"
 	@echo "make test   set up, then run the test suite"
 	@echo "make lint   ruff + snakemake --lint"
 	@echo "make bench  renderer benchmark (JSON on the last line)"
@@ -54,6 +55,12 @@ $(DEMO_INPUT): icon/stages/demo.py icon/synth/garments.py | $(STAMP_CACHE)
 demo: $(STAMP_CACHE) $(DEMO_INPUT)
 	$(BIN)/snakemake --cores $(CORES)
 	@echo "demo done: see results/demo/ (mesh_sheet.png, coloured/ with the clothed meshes, avatar/ with avatar.glb and motion.gif)"
+
+# Snakemake's report of what the last run made (run `make demo` first): contact sheets,
+# overlays, turntables, normal maps, loss curves, the avatar's motion, captions.
+report: $(STAMP_CACHE)
+	$(BIN)/snakemake --cores $(CORES) --report results/report.html
+	@echo "report: results/report.html"
 
 test: $(STAMP_CACHE)
 	$(BIN)/python -m pytest -q

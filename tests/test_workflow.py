@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -193,6 +194,41 @@ def test_tiny_run_keeps_going_past_a_corrupt_video(tmp_path: Path) -> None:
     assert f"{bad}: OpenCV cannot open this video" in log and "re-encode it" in log
 
 
+#: a caption of each kind of picture in the report (workflow/report/*.rst)
+REPORT_CAPTIONS = ("square person crop", "fitted body's normals over each crop",
+                   "before and after the loop", "four views at 0, 90, 180 and 270 degrees",
+                   "driven by a motion")
+
+
+def check_report(workdir: Path, config: Path, html: Path) -> None:
+    """``snakemake --report`` of a finished run: one HTML file with the pictures of every
+    stage and their captions; rendered by headless Chromium where it is installed (CI),
+    a page that is not blank."""
+    result = snakemake("--report", html, "--directory", workdir, "--configfile", config)
+    assert result.returncode == 0, result.stdout + result.stderr
+    added = re.findall(r"Adding (\S+) \(", result.stdout + result.stderr)
+    for name in ("segment_sheet.png", "fit_sheet.png", "loss.png", "normal_front.png",
+                 "turntable.png", "mesh_sheet.png", "motion.gif", "canonical_turntable.png"):
+        assert name in added, (name, added)
+    text = html.read_text()
+    for caption in REPORT_CAPTIONS:
+        assert caption in text, caption
+    assert text.count("base64") >= len(added)  # the pictures are inside the file
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        print("check_report: no chromium on PATH, the page was not rendered")
+        return
+    shot = html.with_suffix(".png")
+    subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu",
+                    "--hide-scrollbars", "--window-size=1280,1600",
+                    "--virtual-time-budget=10000", f"--screenshot={shot}", html.as_uri()],
+                   capture_output=True, timeout=120, check=False)
+    page = read_image(shot)
+    assert page.shape[:2] == (1600, 1280)
+    assert page.std() > 10 and len(np.unique(page.reshape(-1, 3), axis=0)) > 50, \
+        "the report renders blank"
+
+
 def test_tiny_demo_run_end_to_end(tmp_path: Path) -> None:
     """The demo input (an anny body rendered by the project) through the whole workflow."""
     from icon.stages.demo import make_demo_video
@@ -243,6 +279,7 @@ def test_tiny_demo_run_end_to_end(tmp_path: Path) -> None:
     # nothing to do on a second run
     again = snakemake("-n", "--directory", workdir, "--configfile", config)
     assert "Nothing to be done" in again.stdout + again.stderr
+    check_report(workdir, config, tmp_path / "report.html")
     # the same input and config elsewhere: every output the same (JSON reports but for their
     # wall-clock seconds), frames, meshes, GLB and avatar byte for byte
     from icon.bench.robust import tree_hashes

@@ -13,13 +13,15 @@ rule avatar:
         glb="results/{subject}/avatar/avatar.glb",
         ply="results/{subject}/avatar/canonical.ply",
         model="results/{subject}/avatar/avatar.pt",
-        motion=report("results/{subject}/avatar/motion.gif", category="avatar",
+        motion=report("results/{subject}/avatar/motion.gif", caption="../report/avatar.rst",
+                      category="avatar",
                       labels={"subject": "{subject}", "figure": "motion"}),
         motion_turntable="results/{subject}/avatar/motion_turntable.png",
         turntable=report("results/{subject}/avatar/canonical_turntable.png",
-                         category="avatar",
+                         caption="../report/avatar.rst", category="avatar",
                          labels={"subject": "{subject}", "figure": "canonical"}),
-        loss="results/{subject}/avatar/loss_curve.png",
+        loss=report("results/{subject}/avatar/loss_curve.png", caption="../report/avatar.rst",
+                    category="avatar", labels={"subject": "{subject}", "figure": "loss"}),
         record="results/{subject}/avatar/avatar.json",
     params:
         # without `subjects`: choosing which subjects get avatars reruns none of the others

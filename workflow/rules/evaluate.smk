@@ -7,9 +7,11 @@ rule evaluate:
     input:
         checkpoints=evaluation_checkpoints(config["evaluate"]),
     output:
-        table=report("results/eval/benchmark.md", category="evaluation"),
+        table=report("results/eval/benchmark.md", caption="../report/evaluation.rst",
+                     category="evaluation", labels={"figure": "table"}),
         csv="results/eval/benchmark.csv",
-        picture=report("results/eval/test_nfp_frame.png", category="evaluation"),
+        picture=report("results/eval/test_nfp_frame.png", caption="../report/evaluation.rst",
+                       category="evaluation", labels={"figure": "test-nfp frame"}),
     params:
         settings=config["evaluate"],
     log:

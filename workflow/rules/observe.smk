@@ -9,10 +9,13 @@ rule observe:
     output:
         frames=directory("results/{subject}/frames"),
         segment=directory("results/{subject}/segment"),
-        segment_sheet=report("results/{subject}/segment_sheet.png", category="segment"),
+        segment_sheet=report("results/{subject}/segment_sheet.png",
+                             caption="../report/segment_sheet.rst", category="segment",
+                             labels={"subject": "{subject}", "figure": "crops"}),
         landmarks="results/{subject}/landmarks.json",
         fit=directory("results/{subject}/fit"),
-        fit_sheet=report("results/{subject}/fit_sheet.png", category="fit"),
+        fit_sheet=report("results/{subject}/fit_sheet.png", caption="../report/fit_sheet.rst",
+                         category="fit", labels={"subject": "{subject}", "figure": "fits"}),
     params:
         frames=config["frames"],
         segment=config["segment"],

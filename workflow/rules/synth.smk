@@ -27,7 +27,8 @@ rule synth_sheet:
     input:
         "results/synth/{split}/shard_{shard}.zip",
     output:
-        report("results/synth/{split}/shard_{shard}.png", category="synth"),
+        report("results/synth/{split}/shard_{shard}.png", caption="../report/synth.rst",
+               category="synth", labels={"split": "{split}", "shard": "{shard}"}),
     log:
         "logs/synth_sheet/{split}_{shard}.log",
     conda:

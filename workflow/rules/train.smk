@@ -10,7 +10,8 @@ rule train_implicit:
         fitted_val=fitted_split_files("val", "train_implicit"),
     output:
         checkpoint="results/train/implicit/implicit.pt",
-        curve=report("results/train/implicit/loss.png", category="training"),
+        curve=report("results/train/implicit/loss.png", caption="../report/training.rst",
+                     category="training", labels={"network": "implicit", "figure": "loss"}),
     params:
         settings=config["train_implicit"],
         train_dir="results/train/implicit_train",
@@ -43,8 +44,11 @@ rule train_normals:
     output:
         weights=("results/train/normals/normals.pt" if config["train_normals"]["prior"]
                  else "results/train/normals/normals_noprior.pt"),
-        curve=report("results/train/normals/loss.png", category="training"),
-        grid=report("results/train/normals/val_grid.png", category="training"),
+        curve=report("results/train/normals/loss.png", caption="../report/training.rst",
+                     category="training", labels={"network": "normals", "figure": "loss"}),
+        grid=report("results/train/normals/val_grid.png", caption="../report/training.rst",
+                    category="training",
+                    labels={"network": "normals", "figure": "validation"}),
         history="results/train/normals/history.json",
     params:
         settings=config["train_normals"],
