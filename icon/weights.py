@@ -24,12 +24,19 @@ GLOBAL = _ROOT / "implicit" / "weights" / "global.pt"
 LIFTER = _ROOT / "hps" / "weights" / "lifter.pt"
 
 
+#: the ``evaluate`` config keys naming checkpoints, and the packaged file of each
+EVALUATION_KEYS = {"implicit": IMPLICIT, "implicit_nobodynormal": IMPLICIT_NOBODYNORMAL,
+                   "implicit_7d": IMPLICIT_7D, "global_model": GLOBAL}
+
+
 def evaluation_checkpoints(settings: Mapping[str, Any] | None = None) -> list[str]:
-    """The checkpoint files the evaluation's rows read that exist now (the ``evaluate``
-    config section's paths, the packaged ones where null): the evaluate rule's inputs, so
-    that a retrained network reruns the evaluation; a missing one makes its row say so."""
+    """The checkpoint files the evaluation's rows read (the evaluate rule's inputs, so that
+    a retrained network reruns the evaluation): every path the ``evaluate`` config
+    section names, whether it exists yet or not (a training rule may make it, e.g.
+    results/train/implicit/implicit.pt, and then runs first), and the packaged ones
+    where a key is null and the file is there (a missing one makes its row say so)."""
     s = dict(settings or {})
-    paths = [s.get("implicit") or IMPLICIT, s.get("implicit_nobodynormal") or IMPLICIT_NOBODYNORMAL,
-             s.get("implicit_7d") or IMPLICIT_7D, s.get("global_model") or GLOBAL,
-             NORMALS, NORMALS_NOPRIOR]
-    return [str(p) for p in paths if Path(p).is_file()]
+    named = [str(s[k]) for k in EVALUATION_KEYS if s.get(k)]
+    packaged = [str(p) for k, p in EVALUATION_KEYS.items() if not s.get(k)]
+    packaged += [str(NORMALS), str(NORMALS_NOPRIOR)]
+    return named + [p for p in packaged if Path(p).is_file()]

@@ -157,6 +157,16 @@ def test_fitted_bodies_are_inputs_of_the_trainings_only_when_used(tmp_path: Path
             assert job_counts(result.stdout).get("fitted_bodies") == expected, (target, prob)
 
 
+def test_the_evaluation_waits_for_a_training_it_names(tmp_path: Path) -> None:
+    synth = {"shards": {"train": 1, "val": 1, "test-fp": 0, "test-nfp": 0}}
+    workdir, config = workdir_with_config(
+        tmp_path, synth=synth, evaluate={"implicit": "results/train/implicit/implicit.pt"})
+    result = snakemake("-n", "evaluate", "--directory", workdir, "--configfile", config)
+    assert result.returncode == 0, result.stdout + result.stderr
+    jobs = job_counts(result.stdout)
+    assert jobs.get("train_implicit") == 1 and jobs.get("evaluate") == 1, jobs
+
+
 def test_missing_input_folder_is_a_clear_error(tmp_path: Path) -> None:
     workdir, config = workdir_with_config(tmp_path, input_dir=str(tmp_path / "nope"))
     result = snakemake("-n", "--directory", workdir, "--configfile", config)
