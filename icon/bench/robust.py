@@ -77,8 +77,9 @@ TINY_CONFIG: dict[str, Any] = {
 }
 #: the subjects that finish before the bad input arrives (their outputs must survive)
 GOOD = ("good_images", "good_video")
-#: the corpus cases run on to the body fit (the others stop at the landmarks, where the
-#: handling of input ends): those whose failure shows only there
+#: the corpus cases run on to their meshes (the others stop at the observe job, where the
+#: handling of input ends): those whose failure shows only there (a subject with nobody
+#: to fit keeps its crops and fails in the meshes job)
 FIT_CASES = ("no_person", "tiny_person", "one_frame")
 
 
@@ -429,12 +430,12 @@ def fit_targets(subjects: list[str]) -> list[str]:
     return [f"results/{s}/fit_sheet.png" for s in subjects]
 
 
-def corpus_targets(subjects: list[str], fit: tuple[str, ...]) -> list[str]:
-    """The targets of the corpus run: every subject's crops, their sheet and landmarks
-    (where input handling ends), and the body fit of the subjects in ``fit``."""
-    return [t for s in subjects for t in (f"results/{s}/segment_sheet.png",
-                                          f"results/{s}/landmarks.json")] + fit_targets(
-        [s for s in subjects if s in fit])
+def corpus_targets(subjects: list[str], meshes: tuple[str, ...]) -> list[str]:
+    """The targets of the corpus run: every subject's observe job (crops, landmarks, fit
+    and their sheets: where input handling ends), and the meshes of the subjects in
+    ``meshes``."""
+    return fit_targets(subjects) + [f"results/{s}/mesh_sheet.png" for s in subjects
+                                    if s in meshes]
 
 
 #: JSON keys that record wall-clock time (the stages' reports keep them): the one part of
