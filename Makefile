@@ -12,6 +12,9 @@ DEMO_INPUT := resources/demo/input/demo.mp4
 STAMP_SYS := $(VENV)/.sysdeps
 STAMP_PY := $(VENV)/.installed
 STAMP_CACHE := $(ICON_CACHE_DIR)/anny/.ready
+# the Khronos glTF-Validator (npm), pinned: the tests check every GLB kind with it
+GLTF_VALIDATOR_VERSION := 2.0.0-dev.3.10
+STAMP_GLTF := $(ICON_CACHE_DIR)/node/.gltf-validator-$(GLTF_VALIDATOR_VERSION)
 
 .PHONY: setup demo report test lint bench clean-results help
 
@@ -22,7 +25,7 @@ help:
 	@echo "make lint   ruff + snakemake --lint"
 	@echo "make bench  renderer benchmark (JSON on the last line)"
 
-setup: $(STAMP_CACHE)
+setup: $(STAMP_CACHE) $(STAMP_GLTF)
 
 # open3d needs libusb-1.0 (a Debian package); installed when missing and we are root.
 $(STAMP_SYS):
@@ -49,6 +52,18 @@ $(STAMP_CACHE): $(STAMP_PY)
 	$(BIN)/icon setup-cache
 	@touch $@
 
+# Optional: without npm (or the network) the GLB validator tests skip, saying so; the
+# set-up never fails here and tries again next time (the stamp is left out).
+$(STAMP_GLTF):
+	@if ! command -v npm >/dev/null 2>&1; then \
+	  echo "npm not found: skipping gltf-validator (the GLB validator tests will skip)"; \
+	elif npm install --prefix $(ICON_CACHE_DIR)/node --no-audit --no-fund --save-exact \
+	    gltf-validator@$(GLTF_VALIDATOR_VERSION); then \
+	  touch $@; \
+	else \
+	  echo "npm install gltf-validator failed: the GLB validator tests will skip" >&2; \
+	fi
+
 $(DEMO_INPUT): icon/stages/demo.py icon/synth/garments.py | $(STAMP_CACHE)
 	$(BIN)/icon demo-input $(dir $(DEMO_INPUT))
 
@@ -62,7 +77,7 @@ report: $(STAMP_CACHE)
 	$(BIN)/snakemake --cores $(CORES) --report results/report.html
 	@echo "report: results/report.html"
 
-test: $(STAMP_CACHE)
+test: $(STAMP_CACHE) $(STAMP_GLTF)
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP_PY)

@@ -14,7 +14,9 @@
   costs precision in the darkest tones (sRGB levels below ~13 share linear levels 0-1).
   ``colour_space="srgb"`` stores the sRGB values unconverted, bit-exact, as trimesh does
   by itself (viewers show them too light). trimesh's loader returns ``COLOR_0`` as stored,
-  without converting back.
+  without converting back. The vertex and index bufferViews carry their ``target``
+  (ARRAY_BUFFER / ELEMENT_ARRAY_BUFFER), which trimesh leaves out; the Khronos
+  glTF-Validator then reports no issue at all (``tests/test_glb_check.py``).
 
 Every writer goes through :func:`icon.io.atomic_path`: an interrupted write never leaves
 a half-written file under the target name.
@@ -124,6 +126,31 @@ def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
     return Path(path)
 
 
+#: glTF bufferView targets (glTF 2.0 specification, section 5.11)
+_ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
+
+
+def _set_view_targets(tree: dict) -> None:
+    """Give the bufferViews of the meshes' vertex attributes and indices their ``target``
+    (a ``tree_postprocessor`` for trimesh's glTF export, which sets none: the validator's
+    BUFFER_VIEW_TARGET_MISSING hint). A view claimed by both kinds (trimesh shares views
+    of byte-identical data) is left without one."""
+    accessors, views = tree.get("accessors", []), tree.get("bufferViews", [])
+    wanted: dict[int, set[int]] = {}
+    for mesh in tree.get("meshes", []):
+        for prim in mesh.get("primitives", []):
+            uses = [(a, _ARRAY_BUFFER) for a in prim.get("attributes", {}).values()]
+            if "indices" in prim:
+                uses.append((prim["indices"], _ELEMENT_ARRAY_BUFFER))
+            for acc, target in uses:
+                view = accessors[acc].get("bufferView")
+                if view is not None:
+                    wanted.setdefault(view, set()).add(target)
+    for view, targets in wanted.items():
+        if len(targets) == 1:
+            views[view]["target"] = targets.pop()
+
+
 def write_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
               colours: np.ndarray | None = None, *, gltf_axes: bool = True,
               colour_space: str = "linear") -> Path:
@@ -152,5 +179,5 @@ def write_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
             [c, np.full((len(c), 1), 255, dtype=np.uint8)], axis=1)
         mesh.visual = trimesh.visual.ColorVisuals(mesh, vertex_colors=rgba)
     with atomic_path(path) as tmp:
-        mesh.export(str(tmp), file_type="glb")
+        mesh.export(str(tmp), file_type="glb", tree_postprocessor=_set_view_targets)
     return Path(path)
