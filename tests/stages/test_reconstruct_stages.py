@@ -306,12 +306,31 @@ def test_reconstruction_hugs_the_body_given_its_own_normals(body, frame, raw) ->
 # ---------------------------------------------------------------- clean
 
 
+def test_clean_removes_the_specks_beside_the_person(tmp_path) -> None:
+    """A raw surface with two far-away specks: clean keeps the person, removes both."""
+    import trimesh
+
+    from icon.post.export import write_ply
+
+    person = trimesh.creation.icosphere(subdivisions=3, radius=0.5)
+    specks = [trimesh.creation.icosphere(subdivisions=1, radius=0.02).apply_translation(t)
+              for t in ((1.0, 0.0, 0.0), (0.0, 1.2, 0.0))]
+    mesh = trimesh.util.concatenate([person, *specks])
+    raw = tmp_path / "raw.ply"
+    write_ply(raw, np.asarray(mesh.vertices), np.asarray(mesh.faces))
+    record = stage.clean_frame(raw, tmp_path / "mesh", {"remesh_edge_m": None,
+                                                        "smooth_iterations": 0})
+    assert record["components_removed"] == 2 and record["watertight"] is True
+    assert record["output"]["faces"] == len(person.faces)
+
+
 def test_clean_writes_a_watertight_mesh_in_three_formats(cleaned) -> None:
     from icon.post.export import GLTF_FROM_BODY
 
     out, record = cleaned
     assert sorted(p.name for p in out.iterdir()) == sorted(stage.CLEAN_FILES)
-    assert record["watertight"] is True and record["components_removed"] >= 0
+    # the reconstruction already kept its largest piece: nothing for clean to remove
+    assert record["watertight"] is True and record["components_removed"] == 0
     assert read_json(out / stage.CLEAN_RECORD) == record
     ply, obj, glb = (_mesh(out / n) for n in (stage.MESH_PLY, stage.MESH_OBJ, stage.MESH_GLB))
     assert len(ply.faces) == record["output"]["faces"] == len(obj.faces) == len(glb.faces)
