@@ -17,8 +17,8 @@ then:
 
 Figures (last line, JSON): ``body_err_before_cm`` / ``body_err_after_cm``: mean per-vertex
 distance of the body mesh to the ground-truth body (same topology), cm;
-``chamfer_cm_noloop`` / ``chamfer_cm_loop`` / ``p2s_cm_loop`` against the ground-truth
-clothed mesh (:func:`icon.metrics.surface.surface_metrics`); ``normal_err_loop``: the
+``chamfer_cm_noloop`` / ``chamfer_cm_loop`` / ``p2s_cm_loop`` of the cleaned meshes
+(both the same way) against the ground-truth clothed mesh (:func:`icon.metrics.surface.surface_metrics`); ``normal_err_loop``: the
 paper's normal error (:func:`icon.metrics.normals.normal_error`, 4 views at 512^2);
 ``sec_per_frame``: segmentation (MediaPipe on the render) + landmarks and body fit (one
 frame) + refinement + reconstruction + cleaning + colours, i.e. the whole chain's
@@ -105,7 +105,9 @@ def run(subjects: int = 3, seed: int = 0, loop_normals: str | None = None,
             plain = refine_with_networks(body, noisy, camera, rgb, mask, net, noloop_settings)
             rec0 = reconstruct(implicit, plain.vertices, faces,
                                View(camera, plain.cloth_front, plain.cloth_back))
-            add("chamfer_noloop", surface_metrics(gt_mesh, (rec0.vertices, rec0.faces)).chamfer_cm)
+            clean0 = clean_mesh(rec0.vertices, rec0.faces)  # scored as the loop's: cleaned
+            add("chamfer_noloop",
+                surface_metrics(gt_mesh, (clean0.vertices, clean0.faces)).chamfer_cm)
 
             t0 = time.perf_counter()
             refined = refine_with_networks(body, noisy, camera, rgb, mask, net, loop_settings)
