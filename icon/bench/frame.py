@@ -18,8 +18,9 @@ then:
 Figures (last line, JSON): ``body_err_before_cm`` / ``body_err_after_cm``: mean per-vertex
 distance of the body mesh to the ground-truth body (same topology), cm;
 ``chamfer_cm_noloop`` / ``chamfer_cm_loop`` / ``p2s_cm_loop`` of the cleaned meshes
-(both the same way) against the ground-truth clothed mesh (:func:`icon.metrics.surface.surface_metrics`); ``normal_err_loop``: the
-paper's normal error (:func:`icon.metrics.normals.normal_error`, 4 views at 512^2);
+(both the same way) against the ground-truth clothed mesh
+(:func:`icon.metrics.surface.surface_metrics`); ``normal_err_loop``: the paper's normal
+error (:func:`icon.metrics.normals.normal_error`, 4 views at 512^2);
 ``sec_per_frame``: segmentation (MediaPipe on the render) + landmarks and body fit (one
 frame) + refinement + reconstruction + cleaning + colours, i.e. the whole chain's
 compute (the fit's result is timed only: the loop starts from the perturbed body so that
