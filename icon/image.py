@@ -10,6 +10,34 @@ from __future__ import annotations
 import numpy as np
 
 
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """sRGB-encoded colour values -> linear light (IEC 61966-2-1 transfer function).
+
+    Args:
+        c: (...) sRGB-encoded values in [0, 1] (any shape; channels are independent).
+
+    Returns:
+        (...) float64 linear values in [0, 1]: ``c / 12.92`` up to 0.04045, else
+        ``((c + 0.055) / 1.055) ** 2.4``.
+    """
+    c = np.asarray(c, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def linear_to_srgb(c: np.ndarray) -> np.ndarray:
+    """Linear light -> sRGB-encoded values (inverse of :func:`srgb_to_linear`).
+
+    Args:
+        c: (...) linear values; clipped to [0, 1] first.
+
+    Returns:
+        (...) float64 sRGB-encoded values in [0, 1]: ``12.92 c`` up to 0.0031308, else
+        ``1.055 c ** (1 / 2.4) - 0.055``.
+    """
+    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
+    return np.where(c <= 0.0031308, c * 12.92, 1.055 * c ** (1 / 2.4) - 0.055)
+
+
 def bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """Sample (H, W, C) at continuous pixel coordinates uv (N, 2) (u right, v down; pixel
     centres at +0.5), clamping at the border.

@@ -1,10 +1,10 @@
-"""Image sampling and mask resizing (icon.image)."""
+"""Image sampling, mask resizing and the sRGB transfer function (icon.image)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from icon.image import bilinear, resize_mask
+from icon.image import bilinear, linear_to_srgb, resize_mask, srgb_to_linear
 
 
 def test_bilinear_on_a_ramp():
@@ -20,3 +20,20 @@ def test_resize_mask_averages_the_covered_area():
     assert small.dtype == np.float32 and small.shape == (2, 2)
     np.testing.assert_array_equal(small, [[1, 0], [0, 0]])
     np.testing.assert_allclose(resize_mask(mask, 1), [[0.25]])
+
+
+def test_srgb_to_linear_known_values():
+    # IEC 61966-2-1: 0.5 -> 0.2140, sRGB 128/255 -> 0.2159, the knee 0.04045 -> 0.0031308
+    c = np.array([0.0, 0.04045, 0.5, 128 / 255, 1.0])
+    expected = [0.0, 0.04045 / 12.92, 0.21404114048223255, 0.21586050011389926, 1.0]
+    lin = srgb_to_linear(c)
+    assert lin.dtype == np.float64
+    np.testing.assert_allclose(lin, expected, rtol=1e-12, atol=0)
+    # middle grey: linear 0.18 is sRGB 0.4614; values outside [0, 1] clip
+    np.testing.assert_allclose(linear_to_srgb(np.array([0.18, -0.5, 2.0])),
+                               [0.4613561295004, 0.0, 1.0], rtol=1e-12)
+
+
+def test_srgb_round_trip():
+    c = np.random.default_rng(0).random((64, 3))
+    np.testing.assert_allclose(linear_to_srgb(srgb_to_linear(c)), c, atol=1e-12)

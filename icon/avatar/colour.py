@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from icon.body.model import BodyModel, BodyParams
+from icon.image import linear_to_srgb, srgb_to_linear
 
 #: neighbours averaged per vertex, and how far they may be (metres, canonical space)
 DEFAULT_K = 8
@@ -76,7 +77,6 @@ def canonical_colours(avatar, body: BodyModel, canonical_vertices: np.ndarray, f
     from scipy.spatial import cKDTree
 
     from icon.avatar.canonical import canonical_body
-    from icon.avatar.export import linear_to_srgb, srgb_to_linear
 
     canonical = canonical_body(body, avatar.body_shape.to(body.device, body.dtype))
     points, colours, seen = [], [], []

@@ -163,21 +163,27 @@ class SubjectPoser:
 
     def __init__(self, body: BodyModel, split: str = "train", index: int = 5, seed: int = 0):
         from icon.synth.garments import Hair, sample_outfit
-        from icon.synth.generate import HAIR_STYLES_BUILT, STREAM_HAIR, STREAM_OUTFIT, split_rng
+        from icon.synth.generate import (
+            HAIR_STYLES_BUILT,
+            STREAM_HAIR,
+            STREAM_OUTFIT,
+            split_stream_rng,
+        )
         from icon.synth.subjects import sample_split_subject
 
         self.body = body
         who = sample_split_subject(split, index, seed=seed, body=body)
         self.subject = who
         self.shape = np.asarray(who.phenotype, dtype=np.float32)
-        self.outfit = sample_outfit(split_rng(split, index, seed, STREAM_OUTFIT))
+        self.outfit = sample_outfit(split_stream_rng(split, index, seed, STREAM_OUTFIT))
         spec = who.hair
         self.hair = None
         if spec is not None and spec.style in HAIR_STYLES_BUILT:
             self.hair = Hair(style=HAIR_STYLES_BUILT[spec.style], length_m=float(spec.length_m),
                              thickness_m=float(spec.thickness_m),
                              rgb=np.asarray(spec.rgb, dtype=np.float32),
-                             seed=int(split_rng(split, index, seed, STREAM_HAIR).integers(2**31)))
+                             seed=int(split_stream_rng(split, index, seed, STREAM_HAIR)
+                                      .integers(2**31)))
         rest = BodyParams(shape=torch.as_tensor(self.shape[None], dtype=body.dtype),
                           global_orient=torch.zeros(1, 3, dtype=body.dtype),
                           body_pose=torch.zeros(1, body.num_joints, 3, dtype=body.dtype),

@@ -10,10 +10,11 @@ cross-checked against trimesh's decoding.
 
 Frames. The body frame (metres, Z up, the body faces -Y, the subject's left +X) becomes
 the glTF frame (metres, Y up, the model faces +Z, its left +X) by the rotation
-:data:`GLTF_FROM_BODY` (-90 degrees about X): ``p_gltf = GLTF_FROM_BODY @ p_body``. It is
-baked into the vertices and joint positions, so the file needs no correcting root node.
-A rotation ``R_body`` becomes ``GLTF_FROM_BODY @ R_body @ GLTF_FROM_BODY.T``, i.e. the same
-angle about the rotated axis (:func:`gltf_rotation_from_body_rotvec`).
+:data:`~icon.render.camera.GLTF_FROM_BODY` (-90 degrees about X):
+``p_gltf = GLTF_FROM_BODY @ p_body``. It is baked into the vertices and joint positions,
+so the file needs no correcting root node. A rotation ``R_body`` becomes
+``GLTF_FROM_BODY @ R_body @ GLTF_FROM_BODY.T``, i.e. the same angle about the rotated axis
+(:func:`gltf_rotation_from_body_rotvec`).
 
 Skeleton. Joint node ``c`` has translation ``p_c - p_parent`` (``p`` the zero-pose joint
 positions; the root's own position) and scale 1. By default its rotation is identity, so
@@ -59,13 +60,9 @@ from typing import Any
 
 import numpy as np
 
+from icon.image import linear_to_srgb, srgb_to_linear
 from icon.io import atomic_path
-
-#: body frame (Z up, faces -Y, left +X) -> glTF frame (Y up, faces +Z, left +X):
-#: -90 degrees about X, ``(x, y, z) -> (x, z, -y)``.
-GLTF_FROM_BODY = np.array([[1.0, 0.0, 0.0],
-                           [0.0, 0.0, 1.0],
-                           [0.0, -1.0, 0.0]])  # fmt: skip
+from icon.render.camera import GLTF_FROM_BODY
 
 #: joints per vertex by default: one ``JOINTS_0`` / ``WEIGHTS_0`` set, the one every viewer
 #: reads (more go to ``JOINTS_1`` / ``WEIGHTS_1``, ..., 4 per set)
@@ -111,18 +108,6 @@ def gltf_rotation_from_body_rotvec(rotvec: np.ndarray) -> np.ndarray:
     the axis ``GLTF_FROM_BODY @ a`` (a proper rotation maps axes to axes).
     """
     return quaternion_from_rotvec(np.asarray(rotvec, dtype=np.float64) @ GLTF_FROM_BODY.T)
-
-
-def srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    """sRGB-encoded values in [0, 1] -> linear (IEC 61966-2-1)."""
-    c = np.asarray(c, dtype=np.float64)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
-
-def linear_to_srgb(c: np.ndarray) -> np.ndarray:
-    """Linear values in [0, 1] -> sRGB-encoded (inverse of :func:`srgb_to_linear`)."""
-    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
-    return np.where(c <= 0.0031308, c * 12.92, 1.055 * c ** (1 / 2.4) - 0.055)
 
 
 def top_influences(weights: np.ndarray,

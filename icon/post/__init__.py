@@ -13,7 +13,7 @@ Meshes are numpy arrays: vertices (V, 3) float in the body frame (metres, Z up, 
 
 from icon.post.clean import CleanResult, CleanSettings, clean_mesh
 from icon.post.colour import UNSEEN_RULES, diffuse_colours, vertex_colours, visible_vertices
-from icon.post.export import GLB_COLOUR_SPACES, GLTF_FROM_BODY, write_glb, write_obj, write_ply
+from icon.post.export import GLB_COLOUR_SPACES, write_glb, write_obj, write_ply
 from icon.post.views import (
     contact_sheet,
     overlay_image,
@@ -23,7 +23,7 @@ from icon.post.views import (
     turntable_png,
 )
 
-__all__ = ["GLB_COLOUR_SPACES", "GLTF_FROM_BODY", "UNSEEN_RULES", "CleanResult",
+__all__ = ["GLB_COLOUR_SPACES", "UNSEEN_RULES", "CleanResult",
            "CleanSettings", "clean_mesh", "contact_sheet", "diffuse_colours", "overlay_image",
            "overlay_png", "turntable_cameras", "turntable_image", "turntable_png",
            "vertex_colours", "visible_vertices", "write_glb", "write_obj", "write_ply"]

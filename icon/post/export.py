@@ -6,12 +6,13 @@
   body frame as given.
 - **GLB**: binary glTF 2.0 (written by trimesh), colours as the ``COLOR_0`` attribute.
   glTF fixes its axes (+Y up, the asset's front towards +Z), so the body frame (Z up,
-  facing -Y) is turned by :data:`GLTF_FROM_BODY` unless ``gltf_axes=False``; any glTF
-  viewer then shows the person upright and facing the viewer. glTF also fixes the
-  colour space of ``COLOR_0``: linear. Our colours are sRGB-encoded (they come from
-  images), so they are converted (``colour_space="linear"``, the default; Blender and
-  three.js then show the image's colours) and stored as 8-bit normalised values, which
-  costs precision in the darkest tones (sRGB levels below ~13 share linear levels 0-1).
+  facing -Y) is turned by :data:`~icon.render.camera.GLTF_FROM_BODY` unless
+  ``gltf_axes=False``; any glTF viewer then shows the person upright and facing the
+  viewer. glTF also fixes the colour space of ``COLOR_0``: linear. Our colours are
+  sRGB-encoded (they come from images), so they are converted
+  (``colour_space="linear"``, the default; Blender and three.js then show the image's
+  colours) and stored as 8-bit normalised values, which costs precision in the darkest
+  tones (sRGB levels below ~13 share linear levels 0-1).
   ``colour_space="srgb"`` stores the sRGB values unconverted, bit-exact, as trimesh does
   by itself (viewers show them too light). trimesh's loader returns ``COLOR_0`` as stored,
   without converting back. The vertex and index bufferViews carry their ``target``
@@ -29,20 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
+from icon.image import srgb_to_linear
 from icon.io import atomic_path, write_bytes
-from icon.render.camera import FRONT_VIEW
+from icon.render.camera import GLTF_FROM_BODY
 
-#: body (X, Y, Z) -> glTF (X, Z, -Y): Z up becomes +Y up, facing -Y becomes facing +Z.
-#: The same rotation as the front camera's (a glTF viewer's default camera looks down -Z).
-GLTF_FROM_BODY = FRONT_VIEW.copy()
 #: accepted ``colour_space`` values of :func:`write_glb`
 GLB_COLOUR_SPACES = ("linear", "srgb")
-
-
-def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    """sRGB-encoded values in [0, 1] -> linear (IEC 61966-2-1)."""
-    c = np.asarray(c, dtype=np.float64)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
 def _check(vertices, faces, colours) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -157,8 +150,8 @@ def write_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
     """Binary glTF (GLB) with vertex colours (``COLOR_0``), via trimesh.
 
     Args: as :func:`write_obj` (colours sRGB-encoded; alpha kept, never converted), plus
-        gltf_axes: turn the body frame into glTF's axes (:data:`GLTF_FROM_BODY`); False
-            writes the vertices as given.
+        gltf_axes: turn the body frame into glTF's axes
+            (:data:`~icon.render.camera.GLTF_FROM_BODY`); False writes the vertices as given.
         colour_space: "linear" (glTF's, converted from sRGB) or "srgb" (unconverted);
             see the module docstring.
     """
@@ -174,7 +167,7 @@ def write_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
     if c is not None:
         if colour_space == "linear":
             c = c.copy()
-            c[:, :3] = np.rint(_srgb_to_linear(c[:, :3] / 255.0) * 255.0).astype(np.uint8)
+            c[:, :3] = np.rint(srgb_to_linear(c[:, :3] / 255.0) * 255.0).astype(np.uint8)
         rgba = c if c.shape[1] == 4 else np.concatenate(
             [c, np.full((len(c), 1), 255, dtype=np.uint8)], axis=1)
         mesh.visual = trimesh.visual.ColorVisuals(mesh, vertex_colors=rgba)

@@ -39,6 +39,12 @@ import torch
 #: body (X, Y, Z) -> camera (X, Z, -Y): looking at the body's front.
 FRONT_VIEW = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
+#: (3, 3) float64 rotation, body frame (metres, Z up, faces -Y, left +X) -> glTF frame
+#: (metres, Y up, faces +Z, left +X): -90 degrees about X, ``(x, y, z) -> (x, z, -y)``,
+#: ``p_gltf = GLTF_FROM_BODY @ p_body``. The same rotation as :data:`FRONT_VIEW` (a glTF
+#: viewer's default camera looks down -Z at the front), used by every ``.glb`` writer.
+GLTF_FROM_BODY = FRONT_VIEW.copy()
+
 #: The paper's image size.
 DEFAULT_IMAGE_SIZE = 512
 

@@ -94,8 +94,17 @@ def data_settings(cloth: str | None, look: str | None) -> dict:
     return {k: v for k, v in (("cloth", cloth), ("look", look)) if v is not None}
 
 
-def split_rng(split: str, index: int, seed: int, stream: int) -> np.random.Generator:
-    """A random generator for one stream of one subject; stable across runs and machines."""
+def split_stream_rng(split: str, index: int, seed: int, stream: int) -> np.random.Generator:
+    """The random generator of numbered stream ``stream`` (``STREAM_*``) of subject
+    ``index`` of ``split``; stable across runs and machines.
+
+    The key is ``SeedSequence([seed, crc32(split), index, stream])``. It is NOT the same
+    stream family as :func:`icon.synth.poses.split_kind_rng` (keyed by
+    ``sha256(kind/split)``, which draws the pose and the subject of the same sample). The
+    two were written apart and hash differently; every generated data set (outfits,
+    drapes, hair, views, looks, occupancy samples) depends on this one's exact draws, so
+    merging them would change every synthetic subject. Do not unify without regenerating.
+    """
     key = zlib.crc32(split.encode("utf-8"))
     return np.random.default_rng(np.random.SeedSequence([seed, key, index, stream]))
 
@@ -137,16 +146,16 @@ def make_subject(body, split: str, index: int, seed: int, settings: SynthSetting
                              transl=torch.zeros_like(params.transl))
     with torch.no_grad():
         out, rest = body(params), body(rest_params)
-    outfit = sample_outfit(split_rng(split, index, seed, STREAM_OUTFIT))
+    outfit = sample_outfit(split_stream_rng(split, index, seed, STREAM_OUTFIT))
     if settings.cloth == "drape":
-        outfit = drape_outfit(outfit, split_rng(split, index, seed, STREAM_DRAPE))
+        outfit = drape_outfit(outfit, split_stream_rng(split, index, seed, STREAM_DRAPE))
     spec = who.hair
     hair = None
     if spec is not None and spec.style in HAIR_STYLES_BUILT:
         style = HAIR_STYLES_BUILT[spec.style]
         hair = Hair(style=style, length_m=float(spec.length_m), thickness_m=float(spec.thickness_m),
                     rgb=np.asarray(spec.rgb, dtype=np.float32),
-                    seed=int(split_rng(split, index, seed, STREAM_HAIR).integers(2**31)))
+                    seed=int(split_stream_rng(split, index, seed, STREAM_HAIR).integers(2**31)))
     clothed = ClothedBody(body, out.vertices[0].numpy(), rest.vertices[0].numpy(),
                           out.joints[0].numpy(), rest.joints[0].numpy(),
                           out.joint_transforms[0, 0, :3, :3].numpy(), outfit, hair,
@@ -295,8 +304,8 @@ def subject_views(body, split: str, index: int, seed: int = 0,
     subject = make_subject(body, split, index, seed, settings)
     return [SyntheticView(subject, images, meta, OrthoCamera.from_dict(meta["camera"]))
             for images, meta in render_views(subject, body.faces.numpy(), settings,
-                                             split_rng(split, index, seed, STREAM_VIEWS),
-                                             split_rng(split, index, seed, STREAM_LOOK))]
+                                             split_stream_rng(split, index, seed, STREAM_VIEWS),
+                                             split_stream_rng(split, index, seed, STREAM_LOOK))]
 
 
 def occupancy_samples(subject: Subject, settings: SynthSettings,
@@ -342,13 +351,14 @@ def generate_shard(path: str | Path, *, split: str, shard: int, subjects_per_sha
         t0 = time.perf_counter()
         subject = make_subject(body, split, index, seed, settings)
         points, inside = occupancy_samples(subject, settings,
-                                           split_rng(split, index, seed, STREAM_OCCUPANCY))
+                                           split_stream_rng(split, index, seed, STREAM_OCCUPANCY))
         s = writer.add_subject({"mesh_vertices": subject.mesh_vertices.astype(np.float32),
                                 "mesh_faces": subject.mesh_faces.astype(np.int32),
                                 "mesh_colors": subject.mesh_colors, "occ_points": points,
                                 "occ_inside": inside}, subject.meta)
-        views = render_views(subject, faces, settings, split_rng(split, index, seed, STREAM_VIEWS),
-                             split_rng(split, index, seed, STREAM_LOOK))
+        views = render_views(subject, faces, settings,
+                             split_stream_rng(split, index, seed, STREAM_VIEWS),
+                             split_stream_rng(split, index, seed, STREAM_LOOK))
         for images, meta in views:
             writer.add_sample(images, dict(meta, subject=s, subject_index=index))
         log.info("%s subject %d: %s, %d views, %.1f s", split, index, subject.meta["pose_family"],

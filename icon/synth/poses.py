@@ -57,7 +57,7 @@ all hard poses, so test-nfp is also harder than test-fp, as in the paper's bench
 
 Sample ``index`` of a split has family ``families_for_split(split)[index % n]``
 (:func:`split_family`) and its own random stream
-``SeedSequence([seed, sha256(kind/split), index])`` (see :func:`split_rng`), so the same
+``SeedSequence([seed, sha256(kind/split), index])`` (see :func:`split_kind_rng`), so the same
 (split, index, seed) always gives identical parameters and splits never share a stream.
 """
 
@@ -134,13 +134,17 @@ def check_split(split: str) -> None:
         raise ValueError(f"unknown split {split!r}; expected one of {SPLITS}")
 
 
-def split_rng(kind: str, split: str, index: int, seed: int = 0) -> np.random.Generator:
+def split_kind_rng(kind: str, split: str, index: int, seed: int = 0) -> np.random.Generator:
     """The random stream of sample ``index`` of ``split`` for one kind of draw.
 
     ``kind`` names what is drawn ("pose", "subject", ...), so that different samplers of
     the same sample are independent. The key is ``SeedSequence([seed, h, index])`` with
     ``h`` the first 8 bytes of ``sha256(f"{kind}/{split}")`` (stable across processes and
     Python versions, unlike ``hash()``).
+
+    Not the same streams as :func:`icon.synth.generate.split_stream_rng` (numbered streams,
+    keyed by ``crc32(split)``, for outfits, hair, views and occupancy): both families key
+    the synthetic data sets and the pinned draws of the tests, so they stay apart.
     """
     check_split(split)
     if index < 0 or seed < 0:
@@ -1297,12 +1301,12 @@ def sample_split_pose(body: BodyModel, split: str, index: int, seed: int = 0, *,
                       shape: np.ndarray | torch.Tensor | None = None,
                       tol_m: float = DEFAULT_TOLERANCE_M) -> PoseSample:
     """Sample ``index`` of ``split``: family :func:`split_family`, drawn from
-    :func:`split_rng` ("pose", split, index, seed). Deterministic.
+    :func:`split_kind_rng` ("pose", split, index, seed). Deterministic.
 
     ``shape`` (the subject's phenotype) takes part in the draw only through rejection
     and ground contact, so the same subject always gets the same pose.
     """
-    rng = split_rng(_STREAM_KIND, split, index, seed)
+    rng = split_kind_rng(_STREAM_KIND, split, index, seed)
     return sample_pose(body, split_family(split, index), rng, shape=shape, tol_m=tol_m)
 
 

@@ -23,7 +23,7 @@ with a little noise. Hair (:class:`HairSpec`) is a style a later geometry step c
 (a cap, hair to the chin, hair past the shoulders, a ponytail, or none) with a length and
 a thickness in metres and a natural colour that greys with age.
 
-Splits use the same seed streams as the poses (:func:`icon.synth.poses.split_rng` with
+Splits use the same seed streams as the poses (:func:`icon.synth.poses.split_kind_rng` with
 kind "subject"), independent of the pose of the same sample.
 """
 
@@ -34,7 +34,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from icon.synth.poses import SPLITS, split_rng
+from icon.image import linear_to_srgb, srgb_to_linear
+from icon.synth.poses import SPLITS, split_kind_rng
 
 if TYPE_CHECKING:
     from icon.body.model import BodyModel
@@ -155,23 +156,14 @@ _SKIN_BRIGHTNESS_SD = 0.04
 _SKIN_CHANNEL_SD = 0.015
 
 
-def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
-
-def _linear_to_srgb(c: np.ndarray) -> np.ndarray:
-    c = np.clip(c, 0.0, 1.0)
-    return np.where(c <= 0.0031308, c * 12.92, 1.055 * c ** (1 / 2.4) - 0.055)
-
-
 def skin_colour(tone: float) -> np.ndarray:
     """(3,) sRGB of ``tone`` in [0, 1] (0 very light, 1 very dark) along
     :data:`SKIN_PALETTE`, interpolated in linear RGB."""
-    palette = _srgb_to_linear(np.asarray(SKIN_PALETTE))
+    palette = srgb_to_linear(np.asarray(SKIN_PALETTE))
     x = float(np.clip(tone, 0.0, 1.0)) * (len(palette) - 1)
     i = min(int(x), len(palette) - 2)
     t = x - i
-    return _linear_to_srgb((1 - t) * palette[i] + t * palette[i + 1])
+    return linear_to_srgb((1 - t) * palette[i] + t * palette[i + 1])
 
 
 # ------------------------------------------------------------------ hair
@@ -343,6 +335,6 @@ def sample_subject(rng: np.random.Generator, body: BodyModel | None = None) -> S
 def sample_split_subject(split: str, index: int, seed: int = 0,
                          body: BodyModel | None = None) -> SubjectSample:
     """Subject ``index`` of ``split`` (one of :data:`SPLITS`), from its own seed stream
-    :func:`~icon.synth.poses.split_rng` ("subject", split, index, seed). Deterministic
+    :func:`~icon.synth.poses.split_kind_rng` ("subject", split, index, seed). Deterministic
     (for a given ``body``, see :func:`sample_subject`)."""
-    return sample_subject(split_rng("subject", split, index, seed), body=body)
+    return sample_subject(split_kind_rng("subject", split, index, seed), body=body)

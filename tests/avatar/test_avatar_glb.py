@@ -10,7 +10,6 @@ import torch
 
 from icon.avatar.animate import canonical_mesh, skin_vertices
 from icon.avatar.export import (
-    GLTF_FROM_BODY,
     body_node_rotations,
     gltf_pose_from_body_params,
     pose_glb_skin,
@@ -20,6 +19,7 @@ from icon.avatar.export import (
     write_rigged_glb,
 )
 from icon.avatar.train import AvatarSettings, build_avatar
+from icon.render.camera import GLTF_FROM_BODY
 
 #: the plane (body frame, metres) that splits the test body into front (y below) and back
 CENTRE_Y = -0.03

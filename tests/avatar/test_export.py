@@ -10,7 +10,6 @@ import pytest
 import torch
 
 from icon.avatar.export import (
-    GLTF_FROM_BODY,
     _glb_bytes,
     _parse_glb,
     gltf_pose_from_body_params,
@@ -26,6 +25,7 @@ from icon.avatar.export import (
     write_rigged_glb,
 )
 from icon.body.model import lbs
+from icon.render.camera import GLTF_FROM_BODY
 
 
 def to_body(points: np.ndarray) -> np.ndarray:

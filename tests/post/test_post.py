@@ -11,7 +11,6 @@ import trimesh
 from icon.geometry.topology import keep_faces, mesh_topology
 from icon.io import read_image
 from icon.post import (
-    GLTF_FROM_BODY,
     CleanSettings,
     clean_mesh,
     contact_sheet,
@@ -28,7 +27,7 @@ from icon.post import (
 )
 from icon.post.colour import FALLBACK_COLOUR
 from icon.post.views import TURNTABLE_BACKGROUND
-from icon.render.camera import OrthoCamera
+from icon.render.camera import GLTF_FROM_BODY, OrthoCamera
 
 RED, BLUE = (220, 30, 30), (30, 40, 210)
 

@@ -94,8 +94,8 @@ def test_glb_reads_back_coloured_and_poses(built, body):
     posed = pose_glb_skin(data, *gltf_pose_from_body_params(body, params))
     with torch.no_grad():
         naked = body(params).vertices[0].numpy()
-    from icon.avatar.export import GLTF_FROM_BODY
     from icon.metrics.surface import surface_metrics
+    from icon.render.camera import GLTF_FROM_BODY
 
     m = surface_metrics((naked, body.faces.numpy()), (posed @ GLTF_FROM_BODY, data["faces"]),
                         n=4000)

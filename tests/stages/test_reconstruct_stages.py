@@ -307,7 +307,7 @@ def test_reconstruction_hugs_the_body_given_its_own_normals(body, frame, raw) ->
 
 
 def test_clean_writes_a_watertight_mesh_in_three_formats(cleaned) -> None:
-    from icon.post.export import GLTF_FROM_BODY
+    from icon.render.camera import GLTF_FROM_BODY
 
     out, record = cleaned
     assert sorted(p.name for p in out.iterdir()) == sorted(stage.CLEAN_FILES)

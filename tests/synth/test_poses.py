@@ -57,7 +57,7 @@ def test_split_separation_by_family():
 
 def test_split_streams_are_stable_and_independent():
     def first(kind, split, index, seed=0):
-        return P.split_rng(kind, split, index, seed).integers(0, 2**62, size=4)
+        return P.split_kind_rng(kind, split, index, seed).integers(0, 2**62, size=4)
 
     np.testing.assert_array_equal(first("pose", "train", 7), first("pose", "train", 7))
     draws = {tuple(first(kind, split, i, seed)) for kind in ("pose", "subject")
@@ -66,9 +66,9 @@ def test_split_streams_are_stable_and_independent():
     # stable across processes: sha256-keyed, not hash()-keyed
     key = int.from_bytes(hashlib.sha256(b"pose/train").digest()[:8], "little")
     expected = np.random.default_rng(np.random.SeedSequence([0, key, 0])).integers(0, 2**31)
-    assert P.split_rng("pose", "train", 0).integers(0, 2**31) == expected
+    assert P.split_kind_rng("pose", "train", 0).integers(0, 2**31) == expected
     with pytest.raises(ValueError):
-        P.split_rng("pose", "train", -1)
+        P.split_kind_rng("pose", "train", -1)
 
 
 def test_split_pose_deterministic_and_distinct(body):
