@@ -325,7 +325,7 @@ def test_clean_removes_the_specks_beside_the_person(tmp_path) -> None:
 
 
 def test_clean_writes_a_watertight_mesh_in_three_formats(cleaned) -> None:
-    from icon.post.export import GLTF_FROM_BODY
+    from icon.render.camera import GLTF_FROM_BODY
 
     out, record = cleaned
     assert sorted(p.name for p in out.iterdir()) == sorted(stage.CLEAN_FILES)
