@@ -3,7 +3,8 @@
 Figures (last line, JSON):
 - ``raycast_ms``: front + back normal maps by ray casting, per view, scene built once per
   mesh (as data synthesis renders many views of one mesh); ``raycast_build_ms`` is the
-  per-mesh scene construction, reported apart.
+  per-mesh scene construction, measured directly: the caster made and its BVH built (by
+  one ray, open3d building it at the first query).
 - ``diff_fwd_bwd_ms``: differentiable front + back normal maps and silhouette, forward and
   backward (through a scalar loss on all three) for one mesh.
 - ``mask_iou``: differentiable silhouette (> 0.5) vs ray-cast mask.
@@ -31,6 +32,14 @@ def _posed_body():
     return out.vertices[0].numpy(), body.faces.numpy()
 
 
+def _built(caster) -> None:
+    """Make open3d build the caster's BVH (it does so lazily, at the first query): cast
+    one ray, whose own cost is negligible."""
+    import open3d as o3d
+
+    caster.scene.cast_rays(o3d.core.Tensor(np.array([[0, 0, -10, 0, 0, 1]], np.float32)))
+
+
 def _median_ms(fn, repeats: int) -> float:
     fn()
     times = []
@@ -50,8 +59,7 @@ def run(size: int = 512, repeats: int = 15) -> dict:
     cam = OrthoCamera.fit(verts, image_size=size)
     caster = RayCaster(verts, faces, size=size)
     raycast_ms = _median_ms(lambda: caster.render_pair(cam), repeats)
-    build_ms = _median_ms(lambda: RayCaster(verts, faces, size=size).render("front", cam),
-                          repeats) - raycast_ms / 2
+    build_ms = _median_ms(lambda: _built(RayCaster(verts, faces, size=size)), repeats)
     front, back = caster.render_pair(cam)
 
     renderer = DiffRenderer(torch.from_numpy(faces), size=size)
@@ -75,7 +83,7 @@ def run(size: int = 512, repeats: int = 15) -> dict:
         errs.append(np.degrees(np.arccos(cos)))
     return {
         "bench": "render", "size": size, "threads": torch.get_num_threads(),
-        "raycast_ms": round(raycast_ms, 2), "raycast_build_ms": round(max(build_ms, 0.0), 2),
+        "raycast_ms": round(raycast_ms, 2), "raycast_build_ms": round(build_ms, 2),
         "diff_fwd_bwd_ms": round(diff_ms, 2), "mask_iou": round(iou, 5),
         "normal_err_deg": round(float(np.concatenate(errs).mean()), 4),
         "vertices": int(len(verts)), "faces": int(len(faces)),
