@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from mesh_helpers import bar
 
 from icon.glb_check import (
     ValidatorUnavailable,
@@ -34,15 +35,6 @@ def assert_clean(path) -> dict:
     assert not any(counts.values()), f"{path.name}: {counts}\n{format_messages(report)}"
     return report
 
-
-def _bar():
-    """A bar along body +X from 0 to 2 m skinned to 2 joints (as in tests/avatar/test_export.py)."""
-    xs = np.linspace(0.0, 2.0, 5)
-    vertices = np.array([[x, dy, dz] for x in xs for dy, dz in ((0, 0), (0, 0.1), (0.1, 0))])
-    faces = np.array([[3 * i + a, 3 * i + b, 3 * (i + 1) + a]
-                      for i in range(4) for a, b in ((0, 1), (1, 2), (2, 0))])
-    weights = np.stack([vertices[:, 0] < 1.0, vertices[:, 0] >= 1.0], 1).astype(float)
-    return vertices, faces, weights, ["base", "tip"], [-1, 0], np.array([[0.0, 0, 0], [1, 0, 0]])
 
 
 # ---- icon.post.export.write_glb: the per-frame meshes ----------------------------------
@@ -76,7 +68,7 @@ def test_rigged_bar_glb_passes_the_khronos_validator(tmp_path):
     sets), non-identity bind rotations."""
     from icon.avatar.export import write_rigged_glb
 
-    v, f, w, names, parents, rest = _bar()
+    v, f, w, names, parents, rest = bar()
     colours = np.linspace(0.0, 1.0, 4 * len(v)).reshape(-1, 4)
     path = write_rigged_glb(tmp_path / "bar.glb", v, f, w, names, parents, rest, colours,
                             influences=8, joint_rest_rotations=np.array([[0, 0, 0.3],
@@ -122,7 +114,7 @@ def test_the_validator_finds_a_broken_file(tmp_path):
     """Not vacuous: a POSITION accessor whose min/max do not match its data is an error."""
     from icon.avatar.export import _glb_bytes, _parse_glb, write_rigged_glb
 
-    path = write_rigged_glb(tmp_path / "bar.glb", *_bar())
+    path = write_rigged_glb(tmp_path / "bar.glb", *bar())
     header, binary = _parse_glb(path.read_bytes())
     position = header["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
     header["accessors"][position]["max"] = [9.0, 9.0, 9.0]

@@ -8,6 +8,7 @@ import struct
 import numpy as np
 import pytest
 import torch
+from mesh_helpers import bar
 
 from icon.avatar.export import (
     _glb_bytes,
@@ -34,18 +35,9 @@ def to_body(points: np.ndarray) -> np.ndarray:
 
 
 # ---- a tiny two-bone chain: exact values ----------------------------------------------
-def _bar():
-    """A bar along body +X from 0 to 2 m, 2 joints (heads at x = 0 and x = 1)."""
-    xs = np.linspace(0.0, 2.0, 5)
-    vertices = np.array([[x, dy, dz] for x in xs for dy, dz in ((0, 0), (0, 0.1), (0.1, 0))])
-    faces = np.array([[3 * i + a, 3 * i + b, 3 * (i + 1) + a]
-                      for i in range(4) for a, b in ((0, 1), (1, 2), (2, 0))])
-    weights = np.stack([vertices[:, 0] < 1.0, vertices[:, 0] >= 1.0], 1).astype(float)
-    return vertices, faces, weights, ["base", "tip"], [-1, 0], np.array([[0.0, 0, 0], [1, 0, 0]])
-
 
 def test_bar_round_trip_and_pose(tmp_path):
-    v, f, w, names, parents, rest = _bar()
+    v, f, w, names, parents, rest = bar()
     colours = np.linspace(0.0, 1.0, 3 * len(v)).reshape(-1, 3)
     path = write_rigged_glb(tmp_path / "bar.glb", v, f, w, names, parents, rest, colours)
     validate_glb(path)
@@ -95,7 +87,7 @@ def test_invalid_skeletons_are_refused(parents):
 
 
 def test_validation_finds_a_missing_position_bound(tmp_path):
-    v, f, w, names, parents, rest = _bar()
+    v, f, w, names, parents, rest = bar()
     path = write_rigged_glb(tmp_path / "bar.glb", v, f, w, names, parents, rest)
     header, binary = _parse_glb(path.read_bytes())
     del header["accessors"][header["meshes"][0]["primitives"][0]["attributes"]["POSITION"]]["min"]

@@ -3,32 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
-import trimesh
+from mesh_helpers import join, sphere, trimesh_watertight
 
 from icon.geometry.topology import face_components, keep_faces, largest_component, mesh_topology
 
 
-def _sphere(subdivisions: int = 3, radius: float = 0.5, centre=(0.0, 0.0, 0.0)):
-    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
-    return np.asarray(m.vertices) + np.asarray(centre), np.asarray(m.faces, dtype=np.int64)
-
-
-def _join(*meshes):
-    vs, fs, n = [], [], 0
-    for v, f in meshes:
-        vs.append(v)
-        fs.append(f + n)
-        n += len(v)
-    return np.concatenate(vs), np.concatenate(fs)
-
-
-def _trimesh_watertight(v, f) -> bool:
-    m = trimesh.Trimesh(v, f, process=False)
-    return bool(m.is_watertight and m.is_winding_consistent)
-
-
 def test_mesh_topology_counts_match_trimesh() -> None:
-    v, f = _sphere(2)
+    v, f = sphere(2)
     closed = mesh_topology(f)
     assert closed.watertight and closed.holes == 0
     # open a hole: the fan of faces around vertex 0 (5 or 6 faces, one boundary loop)
@@ -44,14 +25,14 @@ def test_mesh_topology_counts_match_trimesh() -> None:
     extra = np.concatenate([f, [[f[0, 0], f[0, 1], len(v)]]])
     assert mesh_topology(extra).non_manifold_edges == 1
     for faces, verts in ((f, v), (hf, hv), (flipped, v)):
-        assert mesh_topology(faces).watertight == _trimesh_watertight(verts, faces)
+        assert mesh_topology(faces).watertight == trimesh_watertight(verts, faces)
 
 
 def test_face_components_are_ordered_by_size() -> None:
-    small = _sphere(1, 0.1, (2.0, 0, 0))
-    big = _sphere(3, 0.5)
-    mid = _sphere(2, 0.3, (-2.0, 0, 0))
-    v, f = _join(small, big, mid)
+    small = sphere(1, 0.1, (2.0, 0, 0))
+    big = sphere(3, 0.5)
+    mid = sphere(2, 0.3, (-2.0, 0, 0))
+    v, f = join(small, big, mid)
     label, n = face_components(f, len(v))
     assert n == 3
     sizes = np.bincount(label)

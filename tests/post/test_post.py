@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 import trimesh
+from mesh_helpers import join, sphere, trimesh_watertight
 
 from icon.geometry.topology import keep_faces, mesh_topology
 from icon.io import read_image
@@ -32,23 +33,7 @@ from icon.render.camera import GLTF_FROM_BODY, OrthoCamera
 RED, BLUE = (220, 30, 30), (30, 40, 210)
 
 
-def _sphere(subdivisions: int = 3, radius: float = 0.5, centre=(0.0, 0.0, 0.0)):
-    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
-    return np.asarray(m.vertices) + np.asarray(centre), np.asarray(m.faces, dtype=np.int64)
 
-
-def _join(*meshes):
-    vs, fs, n = [], [], 0
-    for v, f in meshes:
-        vs.append(v)
-        fs.append(f + n)
-        n += len(v)
-    return np.concatenate(vs), np.concatenate(fs)
-
-
-def _trimesh_watertight(v, f) -> bool:
-    m = trimesh.Trimesh(v, f, process=False)
-    return bool(m.is_watertight and m.is_winding_consistent)
 
 
 # ---------------------------------------------------------------- clean_mesh
@@ -56,13 +41,13 @@ def _trimesh_watertight(v, f) -> bool:
 
 def test_floater_is_removed_and_the_person_is_watertight(posed_body) -> None:
     v, f = posed_body
-    floater = _sphere(2, 0.05, v.max(0) + 0.3)  # a blob beside the head
-    dv, df = _join((v, f), floater)
+    floater = sphere(2, 0.05, v.max(0) + 0.3)  # a blob beside the head
+    dv, df = join((v, f), floater)
     res = clean_mesh(dv, df)
     # anny's body plus its 3 small parts (eyes etc.), and the floater: only the body stays
     parts = trimesh.Trimesh(v, f, process=False).split(only_watertight=False)
     person = max(parts, key=lambda p: len(p.faces))
-    assert res.watertight and _trimesh_watertight(res.vertices, res.faces)
+    assert res.watertight and trimesh_watertight(res.vertices, res.faces)
     assert res.components_removed == (len(parts) - 1) + 1  # the small parts and the floater
     assert len(res.faces) == len(person.faces) and len(res.vertices) == len(person.vertices)
     assert np.all(res.vertices.max(0) <= v.max(0) + 1e-9)  # nothing of the floater
@@ -74,8 +59,8 @@ def test_floater_is_removed_and_the_person_is_watertight(posed_body) -> None:
 
 
 def test_min_component_fraction_keeps_big_pieces() -> None:
-    big, mid, small = _sphere(3, 0.5), _sphere(3, 0.2, (2, 0, 0)), _sphere(1, 0.05, (-2, 0, 0))
-    v, f = _join(big, mid, small)
+    big, mid, small = sphere(3, 0.5), sphere(3, 0.2, (2, 0, 0)), sphere(1, 0.05, (-2, 0, 0))
+    v, f = join(big, mid, small)
     frac = 0.05  # small has 80 of 2640 faces (3%), mid 1280 (48%)
     res = clean_mesh(v, f, CleanSettings(keep_largest=False, min_component_fraction=frac))
     assert res.components_removed == 1 and len(res.faces) == len(big[1]) + len(mid[1])
@@ -85,12 +70,12 @@ def test_min_component_fraction_keeps_big_pieces() -> None:
 
 
 def test_fill_holes_closes_a_small_hole_only() -> None:
-    v, f = _sphere(3)
+    v, f = sphere(3)
     fan = np.any(f == 7, axis=1)
     hv, hf, _ = keep_faces(v, f, ~fan)
     assert not clean_mesh(hv, hf).watertight  # no filling by default
     res = clean_mesh(hv, hf, CleanSettings(fill_holes=30))
-    assert res.watertight and _trimesh_watertight(res.vertices, res.faces)
+    assert res.watertight and trimesh_watertight(res.vertices, res.faces)
     assert res.report["steps"][-1]["holes"] == [1, 0]
     # a cap of ~50 boundary edges stays open when only holes up to 10 edges are filled
     cap = np.all(v[f][:, :, 2] > 0.35, axis=1)
@@ -101,7 +86,7 @@ def test_fill_holes_closes_a_small_hole_only() -> None:
 
 
 def test_repair_merges_duplicated_vertices() -> None:
-    v, f = _sphere(2)
+    v, f = sphere(2)
     # a "triangle soup": every face with its own three vertices
     soup_v, soup_f = v[f].reshape(-1, 3), np.arange(3 * len(f)).reshape(-1, 3)
     assert not mesh_topology(soup_f).watertight
@@ -110,7 +95,7 @@ def test_repair_merges_duplicated_vertices() -> None:
 
 
 def test_taubin_smoothing_denoises_without_shrinking() -> None:
-    v, f = _sphere(4, 0.5)
+    v, f = sphere(4, 0.5)
     rng = np.random.default_rng(0)
     noisy = v + rng.normal(scale=0.005, size=v.shape)
     res = clean_mesh(noisy, f, CleanSettings(smooth_iterations=10, smoother="taubin"))
@@ -124,7 +109,7 @@ def test_taubin_smoothing_denoises_without_shrinking() -> None:
 
 
 def test_remesh_reaches_the_target_edge_length() -> None:
-    v, f = _sphere(3, 0.5)
+    v, f = sphere(3, 0.5)
     target = 0.05
     res = clean_mesh(v, f, CleanSettings(remesh_edge_m=target, remesh_iterations=5))
     edges = trimesh.Trimesh(res.vertices, res.faces, process=False).edges_unique_length
@@ -139,7 +124,7 @@ def test_bad_settings_and_inputs_are_rejected() -> None:
         CleanSettings(fill_holes=-1)
     with pytest.raises(ValueError, match="min_component_fraction"):
         CleanSettings(min_component_fraction=1.5)
-    v, f = _sphere(1)
+    v, f = sphere(1)
     with pytest.raises(ValueError, match="do not exist"):
         clean_mesh(v, f + len(v))
     with pytest.raises(ValueError, match=r"\(V, 3\)"):
@@ -162,14 +147,14 @@ def _front_camera(v, size: int = 256) -> OrthoCamera:
 
 
 def test_visibility_matches_the_analytic_answer_and_occlusion() -> None:
-    v, f = _sphere(4, 0.5)
+    v, f = sphere(4, 0.5)
     cam = _front_camera(v)
     seen = visible_vertices(v, f, cam)
     toward = cam.rotate_normals(v / 0.5)[:, 2]  # camera-frame normal z of the sphere
     assert seen[toward > 0.05].all() and not seen[toward < -0.05].any()
     # a small sphere hidden right behind the big one (the body faces -Y: behind is +Y)
-    hidden = _sphere(2, 0.1, (0.0, 0.8, 0.0))
-    jv, jf = _join((v, f), hidden)
+    hidden = sphere(2, 0.1, (0.0, 0.8, 0.0))
+    jv, jf = join((v, f), hidden)
     seen2 = visible_vertices(jv, jf, cam)
     assert not seen2[len(v):].any()
     clear = np.abs(toward) > 0.05  # away from the silhouette, where grazing rays decide
@@ -177,7 +162,7 @@ def test_visibility_matches_the_analytic_answer_and_occlusion() -> None:
 
 
 def test_two_colour_image_lands_on_the_right_vertices() -> None:
-    v, f = _sphere(4, 0.5)
+    v, f = sphere(4, 0.5)
     cam = _front_camera(v)
     colours, seen = vertex_colours(v, f, _two_colour_image(), cam)
     u = cam.to_pixels(v)[:, 0]
@@ -190,7 +175,7 @@ def test_two_colour_image_lands_on_the_right_vertices() -> None:
 
 
 def test_unseen_vertices_take_the_front_pixel_on_their_ray() -> None:
-    v, f = _sphere(4, 0.5)
+    v, f = sphere(4, 0.5)
     cam = _front_camera(v)
     colours, seen = vertex_colours(v, f, _two_colour_image(), cam, unseen="ray")
     u = cam.to_pixels(v)[:, 0]
@@ -202,7 +187,7 @@ def test_unseen_vertices_take_the_front_pixel_on_their_ray() -> None:
 
 
 def test_unseen_vertices_diffuse_from_the_seen_ones() -> None:
-    v, f = _sphere(4, 0.5)
+    v, f = sphere(4, 0.5)
     cam = _front_camera(v)
     colours, seen = vertex_colours(v, f, _two_colour_image(), cam, unseen="diffuse")
     back = ~seen
@@ -216,9 +201,9 @@ def test_unseen_vertices_diffuse_from_the_seen_ones() -> None:
 
 
 def test_mask_limits_the_seen_vertices_and_a_lost_piece_gets_the_fallback() -> None:
-    v, f = _sphere(4, 0.5)
-    far = _sphere(1, 0.1, (5.0, 0.0, 0.0))  # off the image
-    jv, jf = _join((v, f), far)
+    v, f = sphere(4, 0.5)
+    far = sphere(1, 0.1, (5.0, 0.0, 0.0))  # off the image
+    jv, jf = join((v, f), far)
     cam = _front_camera(v)
     mask = np.zeros((256, 256), dtype=bool)
     mask[:, :128] = True  # only the left half is the person
@@ -233,7 +218,7 @@ def test_mask_limits_the_seen_vertices_and_a_lost_piece_gets_the_fallback() -> N
 
 
 def test_diffuse_colours_keeps_known_values() -> None:
-    v, f = _sphere(2)
+    v, f = sphere(2)
     known = v[:, 0] < 0
     values = np.where(known[:, None], 100.0, -1.0) * np.ones((len(v), 3))
     out = diffuse_colours(values, known, f)
@@ -242,7 +227,7 @@ def test_diffuse_colours_keeps_known_values() -> None:
 
 
 def test_colour_inputs_are_checked() -> None:
-    v, f = _sphere(1)
+    v, f = sphere(1)
     cam = _front_camera(v)
     with pytest.raises(ValueError, match="uint8"):
         vertex_colours(v, f, np.zeros((256, 256, 3)), cam)
@@ -267,7 +252,7 @@ def _srgb_to_linear_u8(c: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize("writer, ext", [(write_obj, "obj"), (write_ply, "ply"),
                                          (write_glb, "glb")])
 def test_exports_round_trip(tmp_path, writer, ext) -> None:
-    v, f = _sphere(3)
+    v, f = sphere(3)
     v = v + np.array([0.1, -0.2, 0.9])  # no symmetry to hide an axis swap
     rng = np.random.default_rng(0)
     colours = rng.integers(0, 256, size=(len(v), 3), dtype=np.uint8)
@@ -283,7 +268,7 @@ def test_exports_round_trip(tmp_path, writer, ext) -> None:
 
 
 def test_glb_colours_are_linear_by_default(tmp_path) -> None:
-    v, f = _sphere(2)
+    v, f = sphere(2)
     colours = np.random.default_rng(1).integers(0, 256, size=(len(v), 4), dtype=np.uint8)
     write_glb(tmp_path / "lin.glb", v, f, colours)
     m = trimesh.load(tmp_path / "lin.glb", force="mesh", process=False)
@@ -308,7 +293,7 @@ def test_glb_is_upright_in_gltf_axes_and_float_colours_convert(tmp_path) -> None
 
 
 def test_a_failed_export_leaves_the_old_file(tmp_path) -> None:
-    v, f = _sphere(1)
+    v, f = sphere(1)
     path = write_ply(tmp_path / "m.ply", v, f)
     before = path.read_bytes()
     with pytest.raises(ValueError, match="colours"):
@@ -322,7 +307,7 @@ def test_a_failed_export_leaves_the_old_file(tmp_path) -> None:
 
 
 def test_overlay_blends_only_over_the_mesh(tmp_path) -> None:
-    v, f = _sphere(3, 0.5)
+    v, f = sphere(3, 0.5)
     cam = _front_camera(v, size=128)
     frame = _two_colour_image(200)  # any size: the camera is resolution-independent
     out = overlay_image(frame, v, f, cam)
