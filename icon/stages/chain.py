@@ -145,10 +145,8 @@ class _Models:
     """The body model and networks of the meshes job, loaded when a stage first needs
     them (a rerun whose stages are all restored loads nothing)."""
 
-    def __init__(self, normals: str | None, loop_normals: str | None,
-                 implicit: str | None, loop_variant: str) -> None:
-        self._paths = {"normals": normals, "loop": loop_normals, "implicit": implicit}
-        self._variant = loop_variant
+    def __init__(self, paths: Mapping[str, str | None]) -> None:
+        self._paths = paths  # "normals", "loop" (the image-only pair), "implicit"
         self._loaded: dict[str, Any] = {}
 
     def get(self, what: str) -> Any:
@@ -164,7 +162,7 @@ class _Models:
             else:
                 from icon.normals.predict import load_normals
 
-                variant = self._variant if what == "loop" else "prior"
+                variant = "noprior" if what == "loop" else "prior"
                 self._loaded[what] = load_normals(self._paths[what], variant=variant)
         return self._loaded[what]
 
@@ -174,7 +172,7 @@ def _mesh_frames(root: Path, frames: list[str], settings: dict[str, Any],
     """Refine, reconstruct, clean and colour ``frames`` of the subject folder ``root`` in
     this process (see :func:`mesh_subject`); the memo's runs."""
     refine, reconstruct, clean = settings["refine"], settings["reconstruct"], settings["clean"]
-    models = _Models(paths["normals"], paths["loop"], paths["implicit"], "noprior")
+    models = _Models(paths)
     m = Memo(root / MEMO_DIR, enabled=memo)
     segment, fit = root / SEGMENT, root / FIT
     for frame in frames:
