@@ -42,7 +42,7 @@ normals:
 
 # Normal-guided body refinement (stage refine; icon.refine.loop.RefineSettings).
 refine:
-  iterations: 50       # loss evaluations (0: no loop, the body stays as fitted)
+  iterations: 12       # loss evaluations (0: no loop, the body stays as fitted; val)
   size: 256            # loop resolution, pixels (a multiple of 32)
   lambda_normal: 6.0   # weight of the front + back normal terms (chosen on val)
   lambda_silhouette: 160.0  # chosen on the val split: icon.bench.refine_tune
@@ -55,6 +55,7 @@ refine:
   optimize: [shape, global_orient, body_pose, transl]
   snapshot_every: 5    # frames of loop.gif (0: fitted and refined only)
   loop_normals: noprior  # loop targets: noprior (image only; val) or prior (G_f / G_b)
+  mirror_normals: true  # average each normal map with the mirrored inputs' (val)
 
 # Implicit reconstruction of the clothed surface (stage reconstruct).
 reconstruct:

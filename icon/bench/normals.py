@@ -15,6 +15,9 @@ ground-truth clothed normals inside the ground-truth mask, averaged over images:
 - ``*_filled``: that perturbed body also fattened into its clothes
   (:func:`icon.body.perturb.fill_clothes` at fraction 1): a fit to the clothed silhouette
   fills loose clothes, which the body under them does not;
+- ``mirror_*`` (with ``--mirror``): the same predictions averaged with those of the
+  mirrored inputs (:func:`icon.normals.predict.predict_normals_torch`, ``mirror``), and
+  ``infer_ms_mirror`` their time;
 - ``infer_ms``: G_front + G_back on one 512^2 image (median of ``repeats``), float32;
   ``infer_ms_bf16`` with bfloat16 autocast where the CPU supports it (else null).
 """
@@ -33,11 +36,18 @@ def add_arguments(parser) -> None:
     synthetic_data_arguments(parser)
     parser.add_argument("--normals", dest="normals_checkpoint", default=None,
                         help="G_front / G_back checkpoint (default: the packaged one)")
+    parser.add_argument("--subjects", type=int, default=4, help="subjects per split")
+    parser.add_argument("--splits", nargs="+", default=["test-fp", "test-nfp"],
+                        help="splits to measure (val: for choosing settings)")
+    parser.add_argument("--mirror", action="store_true",
+                        help="also score the mirror-averaged predictions (mirror_* figures)")
 
 
 def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
         cloth: str | None = None, look: str | None = None,
-        normals_checkpoint: str | None = None) -> dict:
+        normals_checkpoint: str | None = None,
+        splits: tuple[str, ...] | list[str] = ("test-fp", "test-nfp"),
+        mirror: bool = False) -> dict:
     from icon.body import BodyParams, load_body_model
     from icon.body.perturb import clothes_gap, fill_clothes, perturb_params
     from icon.normals.data import decode_maps
@@ -62,7 +72,7 @@ def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
         errs.setdefault(key, []).append(value)
         per_split.setdefault(split, {}).setdefault(key, []).append(value)
 
-    for split in ("test-fp", "test-nfp"):
+    for split in splits:
         for index in range(subjects):
             rendered = subject_views(body, split, index, seed, settings)
             params = BodyParams.from_numpy(rendered[0].subject.meta["body_params"])
@@ -93,27 +103,30 @@ def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
                     for name, net in nets.items():
                         if name == "noprior" and suffix:
                             continue  # no body input: perturbing it changes nothing
-                        front, back = predict_normals_torch(net, rgb, mask, b["front"], b["back"])
                         prefix = "err" if name == "prior" else "noprior"
-                        for side, pred in (("front", front), ("back", back)):
-                            add(f"{prefix}_{side}_deg{suffix}", split,
-                                float(angular_error_deg(pred, target[side], mask)))
+                        for mirrored in (False, True)[:1 + mirror]:
+                            front, back = predict_normals_torch(net, rgb, mask, b["front"],
+                                                                b["back"], mirror=mirrored)
+                            for side, pred in (("front", front), ("back", back)):
+                                add(f"{'mirror_' * mirrored}{prefix}_{side}_deg{suffix}", split,
+                                    float(angular_error_deg(pred, target[side], mask)))
                 if example is None:
                     example = (rgb, mask, bodies[""]["front"], bodies[""]["back"])
 
     net = nets["prior"]
     infer = {}
-    for precision in ("fp32", "bf16"):
+    for precision, mirrored in (("fp32", False), ("bf16", False), ("fp32", True))[:2 + mirror]:
+        key = precision + "_mirror" * mirrored
         if precision == "bf16" and not bf16_supported("cpu"):
-            infer[precision] = None
+            infer[key] = None
             continue
-        predict_normals_torch(net, *example, precision=precision)
+        predict_normals_torch(net, *example, precision=precision, mirror=mirrored)
         times = []
         for _ in range(repeats):
             t0 = time.perf_counter()
-            predict_normals_torch(net, *example, precision=precision)
+            predict_normals_torch(net, *example, precision=precision, mirror=mirrored)
             times.append(time.perf_counter() - t0)
-        infer[precision] = round(1000 * float(np.median(times)), 1)
+        infer[key] = round(1000 * float(np.median(times)), 1)
 
     out = {"bench": "normals", "subjects_per_split": subjects, "views": views,
            "images": len(errs["err_front_deg"])}
@@ -121,15 +134,18 @@ def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
         out[key] = round(float(np.mean(values)), 2)
     for split, d in per_split.items():
         for key in ("err_front_deg", "err_back_deg", "baseline_front_deg", "baseline_back_deg"):
-            out[f"{key}_{split.split('-')[1]}"] = round(float(np.mean(d[key])), 2)
-    out["ratio_front"] = round(out["err_front_deg"] / out["baseline_front_deg"], 3)
-    out["ratio_back"] = round(out["err_back_deg"] / out["baseline_back_deg"], 3)
-    for suffix in ("_perturbed", "_filled"):
-        for side in ("front", "back"):
-            out[f"ratio_{side}{suffix}"] = round(out[f"err_{side}_deg{suffix}"]
-                                                / out[f"baseline_{side}_deg{suffix}"], 3)
+            out[f"{key}_{split.split('-')[-1]}"] = round(float(np.mean(d[key])), 2)
+    for prefix in ("", "mirror_")[:1 + mirror]:
+        for suffix in ("", "_perturbed", "_filled"):
+            for side in ("front", "back"):
+                out[f"{prefix}ratio_{side}{suffix}"] = round(
+                    out[f"{prefix}err_{side}_deg{suffix}"]
+                    / out[f"baseline_{side}_deg{suffix}"], 3)
     out["normals_checkpoint"] = normals_checkpoint or "packaged"
     out["infer_ms"] = infer["fp32"]
     out["infer_ms_bf16"] = infer["bf16"]
+    if mirror:
+        out["infer_ms_mirror"] = infer["fp32_mirror"]
+    out["splits"] = list(splits)
     out["targets"] = {"ratio_front": 0.7, "ratio_back": 0.8, "infer_ms": 500}
     return out

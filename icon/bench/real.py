@@ -125,6 +125,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lifter", default=None,
                         help="the fit's landmark lifter: packaged, a lifter.pt, or none "
                              "(MediaPipe's world landmarks); default: the workflow's")
+    parser.add_argument("--no-mirror", dest="mirror", action="store_false",
+                        help="predict the normal maps without the mirror average "
+                             "(refine.mirror_normals false)")
     parser.add_argument("--shared", dest="shared", default=None,
                         help="the shared data folder (default $ICON_SHARED_DIR or ../shared)")
 
@@ -155,7 +158,8 @@ class _Front:
 def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
         implicit_checkpoint: str | None = None, out_dir: str | Path = DEFAULT_OUT,
         shared: str | Path | None = None, *, resolution: int | None = None,
-        scan_fit_iterations: int | None = None, lifter: str | None = None) -> dict:
+        scan_fit_iterations: int | None = None, lifter: str | None = None,
+        mirror: bool = True) -> dict:
     """Run the bench (see the module docstring); returns the JSON dict.
 
     Args:
@@ -169,6 +173,8 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
             :class:`~icon.hps.scan_fit.ScanFitSettings`'); for quick checks only.
         lifter: the fit's ``hps.lifter`` ("none": MediaPipe's world landmarks; default:
             the workflow's).
+        mirror: ``refine.mirror_normals`` (every normal map the mirror average, as the
+            workflow's default; False: the networks' single answer).
     """
     from icon.paths import shared_dir
 
@@ -180,12 +186,12 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
         print(reason, file=sys.stderr, flush=True)
         return {"bench": "real", "skipped": True, "reason": reason}
     return _run(folder, views, normals_checkpoint, implicit_checkpoint, Path(out_dir), started,
-                resolution, scan_fit_iterations, lifter)
+                resolution, scan_fit_iterations, lifter, mirror)
 
 
 def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: Path,
          started: float, resolution: int | None, scan_fit_iterations: int | None,
-         lifter: str | None = None) -> dict:
+         lifter: str | None = None, mirror: bool = True) -> dict:
     from icon.body import load_body_model
     from icon.config import validate_config
     from icon.eval.scan import read_scan
@@ -202,6 +208,7 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
         cfg["reconstruct"]["resolution"] = int(resolution)
     if lifter is not None:
         cfg["hps"]["lifter"] = None if lifter.lower() == "none" else lifter
+    cfg["refine"]["mirror_normals"] = bool(mirror)
     out_dir.mkdir(parents=True, exist_ok=True)
     gt = (scan.vertices, scan.faces)
 
@@ -229,6 +236,7 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
               "loop_normals": RefineSettings().loop_normals, "lifter": cfg["hps"]["lifter"],
               "w_bones": cfg["hps"]["w_bones"],
               "lambda_normal": RefineSettings().lambda_normal,
+              "mirror_normals": cfg["refine"]["mirror_normals"],
               "out_dir": str(out_dir)}
     keys = ("real_chamfer_cm", "real_p2s_cm", "real_body_chamfer_cm", "real_body_p2s_cm",
             "real_fit_chamfer_cm", "real_fit_p2s_cm", "real_normal_front_deg",
@@ -464,8 +472,8 @@ def _score_view(body, scan, front: _Front, gt_body, net, implicit, cfg, out_dir:
 
     # ---- our chain: refine, reconstruct, clean
     t0 = time.perf_counter()
-    refined = refine_with_networks(body, fit.params, fit.camera, rgb, mask, net,
-                                   RefineSettings())
+    loop = RefineSettings(mirror_normals=cfg["refine"]["mirror_normals"])
+    refined = refine_with_networks(body, fit.params, fit.camera, rgb, mask, net, loop)
     seconds["refine"] = time.perf_counter() - t0
     ours, seconds["reconstruct"], seconds["clean"] = mesh_of(
         refined.vertices, View(fit.camera, refined.cloth_front, refined.cloth_back))
@@ -518,7 +526,7 @@ def _score_view(body, scan, front: _Front, gt_body, net, implicit, cfg, out_dir:
 
     # ---- the ground-truth body: exact camera, scan's mask, no alignment
     gt_front, gt_back = predict_from_body(net, rgb, front.scan_mask, gt_body.vertices, faces,
-                                          camera)
+                                          camera, mirror=loop.mirror_normals)
     gt_mesh, seconds["reconstruct_gtbody"], _ = mesh_of(
         gt_body.vertices, View(camera, gt_front, gt_back))
     m = surface_metrics(gt, (gt_mesh.vertices, gt_mesh.faces))

@@ -14,6 +14,12 @@ read the body they are given) or ``noprior`` (the image-only pair, predicted onc
 Figure: mean per-vertex body error to the ground-truth body, cm (the quantity the loop
 improves; the implicit reconstruction follows the body).
 
+``--iterations 10 20 30 40 50`` also scores the body after each of those numbers of loop
+iterations (``body_err_by_iterations_cm``, per pair of weights), from one run of the
+largest: the loop has no schedule that depends on its length, so the body after k
+iterations of a longer run is the body a k-iteration run returns (its snapshots,
+:attr:`~icon.refine.loop.RefineSettings.snapshot_every`).
+
 Last line: ``body_err_normals_cm`` / ``body_err_no_normals_cm`` at the default weights
 (``lambda_normal`` the default's when it is among ``lambda_normals``, else the first), the
 error of every pair of weights (``body_err_cm``), and the best pair with normals
@@ -43,12 +49,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--loop-checkpoint", dest="loop_checkpoint", default=None,
                         help="the image-only pair for --loop-normals noprior (default: the "
                         "packaged normals_noprior.pt)")
+    parser.add_argument("--iterations", type=int, nargs="+", default=None,
+                        help="also score the body after these numbers of loop iterations")
     parser.add_argument("--seed", type=int, default=0)
 
 
 def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
         lambda_normals: tuple[float, ...] | None = None, loop_normals: str | None = None,
-        loop_checkpoint: str | None = None) -> dict:
+        loop_checkpoint: str | None = None,
+        iterations: tuple[int, ...] | None = None) -> dict:
     from icon.body import load_body_model
     from icon.body.perturb import perturb_params
     from icon.normals.predict import load_normals
@@ -63,6 +72,14 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
         values = (*values, defaults.lambda_silhouette)
     lambda_normals = tuple(float(v) for v in (lambda_normals or (defaults.lambda_normal,)))
     weights = (*lambda_normals, 0.0)
+    lengths = {}
+    if iterations:
+        counts = sorted({int(k) for k in iterations})
+        if counts[0] < 1:
+            raise ValueError(f"--iterations must be >= 1, got {counts[0]}")
+        lengths = {"iterations": counts[-1], "snapshot_every": int(np.gcd.reduce(counts)),
+                   "patience": defaults.patience}
+    by_length: dict[tuple[float, float], dict[int, list[float]]] = {}
     body = load_body_model("anny")
     net = load_normals()
     loop_net = load_normals(loop_checkpoint) if loop_checkpoint and loop_normals == "noprior" \
@@ -81,11 +98,19 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
         for value in values:
             for normal in weights:
                 loop = dataclasses.replace(defaults, lambda_silhouette=value,
-                                           lambda_normal=normal, loop_normals=loop_normals)
+                                           lambda_normal=normal, loop_normals=loop_normals,
+                                           **lengths)
                 refined = refine_with_networks(body, noisy, camera, rgb, mask, net, loop,
                                                loop_net=loop_net)
                 after.setdefault((value, normal), []).append(
                     100 * float(np.linalg.norm(refined.vertices - gt_v, axis=1).mean()))
+                if lengths:
+                    res = refined.result
+                    taken = dict(zip(res.snapshot_iterations, res.snapshots))
+                    for k in counts:  # a run stopped early returns its last body
+                        v = taken.get(k, res.snapshots[-1])
+                        by_length.setdefault((value, normal), {}).setdefault(k, []).append(
+                            100 * float(np.linalg.norm(v - gt_v, axis=1).mean()))
         print(f"val frame {index}: before {before[-1]:.2f} cm, after " + ", ".join(
             f"{k[0]:g}/{k[1]:g} {v[-1]:.2f}" for k, v in after.items()), flush=True)
 
@@ -107,6 +132,10 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
                         for v in values for n in weights},
         "per_frame_after_cm": {f"silhouette {k[0]:g}, normal {k[1]:g}": [round(x, 2) for x in v]
                                for k, v in after.items()},
+        "body_err_by_iterations_cm": {
+            f"silhouette {k[0]:g}, normal {k[1]:g}": {
+                str(n): round(float(np.mean(e)), 3) for n, e in d.items()}
+            for k, d in by_length.items()},
         "best_lambda_silhouette": best[0], "best_lambda_normal": best[1],
         "default_lambda_silhouette": default, "default_lambda_normal": defaults.lambda_normal,
         "targets": {"body_err_normals_cm": "<= 0.9 x body_err_no_normals_cm and <= 7"},

@@ -53,21 +53,50 @@ def _tensor(image: np.ndarray, device) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(np.moveaxis(image, -1, 0)))[None].to(device)
 
 
+def mirror_maps(x: torch.Tensor, normals: bool = False) -> torch.Tensor:
+    """(B, C, H, W) images or maps mirrored left to right; ``normals``: (B, 3, H, W) unit
+    normals in the camera frame, whose x component (image right) is negated as well."""
+    x = torch.flip(x, dims=(-1,))
+    if normals:
+        x = torch.cat([-x[:, :1], x[:, 1:]], 1)
+    return x
+
+
 @torch.no_grad()
 def predict_normals_torch(net: NormalPair, rgb: torch.Tensor, mask: torch.Tensor,
                           body_front: torch.Tensor | None, body_back: torch.Tensor | None,
-                          precision: str = "fp32") -> tuple[torch.Tensor, torch.Tensor]:
-    """Batched tensors in and out, as :meth:`NormalPair.forward` (no gradients)."""
+                          precision: str = "fp32",
+                          mirror: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+    """Batched tensors in and out, as :meth:`NormalPair.forward` (no gradients).
+
+    ``mirror``: also predict from the mirrored inputs (image, mask and body maps flipped
+    left to right, the normals' x negated), mirror that prediction back and average the
+    two unit normals per pixel (renormalised). The networks were trained with random
+    flips, so both are predictions of the same map whose errors partly differ; it costs a
+    second pass (the two run as one batch)."""
     device = str(rgb.device)
+    n = rgb.shape[0]
+    if mirror:
+        rgb = torch.cat([rgb, mirror_maps(rgb)])
+        mask = torch.cat([mask, mirror_maps(mask)])
+        body_front, body_back = (None if b is None else torch.cat([b, mirror_maps(b, True)])
+                                 for b in (body_front, body_back))
     with autocast(device, precision):
         front, back = net(rgb, mask, body_front, body_back)
-    return front.float(), back.float()
+    front, back = front.float(), back.float()
+    if mirror:
+        front, back = (torch.nn.functional.normalize(m[:n] + mirror_maps(m[n:], True),
+                                                     dim=1, eps=1e-6) * mask[:n]
+                       for m in (front, back))
+    return front, back
 
 
 def predict_normals(net: NormalPair, rgb: np.ndarray, mask: np.ndarray,
                     body_front: np.ndarray | None = None, body_back: np.ndarray | None = None,
-                    precision: str = "fp32") -> tuple[np.ndarray, np.ndarray]:
-    """Clothed normal maps front and back of one image (see the module docstring)."""
+                    precision: str = "fp32", mirror: bool = False
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Clothed normal maps front and back of one image (see the module docstring;
+    ``mirror``: see :func:`predict_normals_torch`)."""
     h, w = mask.shape
     if rgb.shape != (h, w, 3):
         raise ValueError(f"rgb has shape {rgb.shape}, the mask {mask.shape}")
@@ -78,21 +107,24 @@ def predict_normals(net: NormalPair, rgb: np.ndarray, mask: np.ndarray,
     t_mask = torch.from_numpy(mask.astype(np.float32))[None, None].to(device)
     bodies = [None if b is None else _tensor(b.astype(np.float32), device)
               for b in (body_front, body_back)]
-    front, back = predict_normals_torch(net, t_rgb, t_mask, *bodies, precision=precision)
+    front, back = predict_normals_torch(net, t_rgb, t_mask, *bodies, precision=precision,
+                                        mirror=mirror)
     return (np.moveaxis(front[0].cpu().numpy(), 0, -1), np.moveaxis(back[0].cpu().numpy(), 0, -1))
 
 
 def predict_from_body(net: NormalPair, rgb: np.ndarray, mask: np.ndarray,
                       body_vertices: np.ndarray, faces: np.ndarray, camera,
-                      precision: str = "fp32") -> tuple[np.ndarray, np.ndarray]:
+                      precision: str = "fp32", mirror: bool = False
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`predict_normals` with the body's normal maps ray-cast here: ``body_vertices``
     (V, 3) body frame, metres, seen through ``camera`` (an
     :class:`~icon.render.camera.OrthoCamera`) at the image's resolution."""
     from icon.render.raycast import RayCaster
 
     front, back = RayCaster(body_vertices, faces, size=mask.shape[0]).render_pair(camera)
-    return predict_normals(net, rgb, mask, front.normal, back.normal, precision=precision)
+    return predict_normals(net, rgb, mask, front.normal, back.normal, precision=precision,
+                           mirror=mirror)
 
 
 __all__ = ["NormalNet", "NormalPair", "load_normals", "predict_from_body", "predict_normals",
-           "predict_normals_torch"]
+           "predict_normals_torch", "mirror_maps"]

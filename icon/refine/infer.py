@@ -93,10 +93,12 @@ def refine_with_networks(body, params, camera, rgb: np.ndarray, mask: np.ndarray
         def predict(body_front: torch.Tensor, body_back: torch.Tensor):
             front, back = predict_normals_torch(loop_net, loop_rgb, loop_mask,
                                                 body_front[None].float(),
-                                                body_back[None].float())
+                                                body_back[None].float(),
+                                                mirror=settings.mirror_normals)
             return front[0], back[0]
     else:  # the targets do not depend on the body: predicted once
-        front, back = predict_normals_torch(loop_net, loop_rgb, loop_mask, None, None)
+        front, back = predict_normals_torch(loop_net, loop_rgb, loop_mask, None, None,
+                                            mirror=settings.mirror_normals)
         targets = (front[0], back[0])
 
         def predict(body_front: torch.Tensor, body_back: torch.Tensor):
@@ -107,6 +109,7 @@ def refine_with_networks(body, params, camera, rgb: np.ndarray, mask: np.ndarray
         vertices = body(result.params).vertices[0].cpu().numpy().astype(np.float64)
     t1 = time.perf_counter()
     cloth_front, cloth_back = predict_from_body(net, rgb, mask, vertices,
-                                                body.faces.cpu().numpy(), camera)
+                                                body.faces.cpu().numpy(), camera,
+                                                mirror=settings.mirror_normals)
     return FrameRefinement(result, vertices, cloth_front, cloth_back,
                            {"loop": t1 - t0, "final_normals": time.perf_counter() - t1})

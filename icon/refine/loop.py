@@ -75,7 +75,17 @@ class RefineSettings:
     """Settings of :func:`refine_body`.
 
     Attributes:
-        iterations: at most this many loss evaluations (the paper: 50).
+        iterations: at most this many loss evaluations (the paper: 50; here 12). Chosen
+            on the VALIDATION split (``python -m icon.bench refine_tune --iterations``,
+            8 val frames, bodies perturbed at the paper's scale, 10.57 cm mean vertex
+            error before, the mirror-averaged image-only targets at lambda_normal 6):
+            8.27 / 7.72 / 7.45 / 7.39 / 7.14 / 7.12 / 7.23 / 7.58 / 8.20 / 8.42 / 8.29 cm
+            after 2 / 4 / 6 / 8 / 10 / 12 / 14 / 16 / 20 / 24 / 30 iterations (8.80 after
+            50, the networks' single answers). The first iterations correct the pose
+            and shape; after that the silhouette term swells the body into the clothed
+            silhouette and the error grows again. Without normal terms the least is 7.77
+            (10 iterations); lambda_normal 12 / 24 reach 7.30 / 7.26 at 8 and then grow
+            faster, so 6 stays. It also cuts the loop's time by three quarters.
         lambda_normal: weight of the normal terms (the paper: 2.0; here 6.0 with the
             image-only targets, see ``loop_normals``).
         lambda_silhouette: weight of the silhouette term (the paper: 1.0; here 160). Our
@@ -138,9 +148,18 @@ class RefineSettings:
             pair) 9.41 / 9.05 / 8.31 cm at lambda_normal 2 / 4 / 6 (6 frames: 7.60 / - /
             7.06, and 8.40 at 12). So "noprior" at 6.0: the normal terms now take 13 % off
             the silhouette-only error, where the prior networks' took 1 %.
+        mirror_normals: every clothed normal map (the loop's targets and the final maps)
+            is the average of the prediction and that of the mirrored inputs
+            (:func:`icon.normals.predict.predict_normals_torch`, ``mirror``). Chosen on
+            the VALIDATION split (``python -m icon.bench normals --splits val --mirror``,
+            24 val images of generator-2 people): G_front / G_back from the true body
+            12.91 / 13.67 -> 12.66 / 13.51 deg front / back, from a perturbed body 17.31 /
+            18.54 -> 17.17 / 18.43, perturbed and filled 17.57 / 18.89 -> 17.39 / 18.75,
+            the image-only pair 18.59 / 21.40 -> 18.34 / 21.34: smaller in every case,
+            for a second pass of the networks (~0.3 s a frame).
     """
 
-    iterations: int = 50
+    iterations: int = 12
     lambda_normal: float = 6.0
     lambda_silhouette: float = 160.0
     front_weight: float = 1.0
@@ -153,6 +172,7 @@ class RefineSettings:
     optimize: tuple[str, ...] = PARAM_FIELDS
     snapshot_every: int = 0
     loop_normals: str = "noprior"
+    mirror_normals: bool = True
 
     def __post_init__(self) -> None:
         if self.loop_normals not in LOOP_NORMALS:

@@ -61,6 +61,32 @@ def test_pixels_off_the_mask_do_not_change_the_prediction_inside():
         assert torch.allclose(a, b, atol=1e-6)
 
 
+def test_mirror_average_is_exactly_mirror_equivariant():
+    """The average of a prediction and its mirrored twin commutes with mirroring the input
+    (image, mask, body maps), though the network itself does not."""
+    from icon.normals.predict import mirror_maps, predict_normals_torch
+
+    torch.manual_seed(0)
+    rgb, mask, body = _inputs()
+    net = NormalPair().eval()
+    back = -body
+    m_in = (mirror_maps(rgb), mirror_maps(mask), mirror_maps(body, True),
+            mirror_maps(back, True))
+    plain = predict_normals_torch(net, rgb, mask, body, back)
+    plain_m = predict_normals_torch(net, *m_in)
+    assert (plain_m[0] - mirror_maps(plain[0], True)).abs().max() > 1e-3  # not equivariant
+    avg = predict_normals_torch(net, rgb, mask, body, back, mirror=True)
+    avg_m = predict_normals_torch(net, *m_in, mirror=True)
+    for a, b in zip(avg, avg_m, strict=True):
+        assert torch.allclose(mirror_maps(a, True), b, atol=1e-5)
+        norm = a.norm(dim=1, keepdim=True)
+        assert torch.allclose(norm[mask > 0], torch.ones(1), atol=1e-4)
+        assert (a * (1 - mask)).abs().max() == 0
+    x = torch.randn(1, 3, 4, 5)
+    assert torch.equal(mirror_maps(mirror_maps(x, True), True), x)
+    assert torch.equal(mirror_maps(x, True)[0, 0, :, 0], -x[0, 0, :, -1])
+
+
 def test_angular_error_of_a_known_rotation():
     _, mask, body = _inputs(b=1)
     n = F.normalize(torch.randn(1, 3, 64, 64), dim=1)

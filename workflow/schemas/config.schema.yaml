@@ -208,12 +208,14 @@ properties:
     properties:
       iterations:
         description: >
-          At most this many loss evaluations (the paper: 50). 0 = no loop: the body stays
-          as fitted and the final normals are predicted once (the "w/o refinement"
-          variant).
+          At most this many loss evaluations (the paper: 50; here 12, chosen on the val
+          split: the body's error is least after 10-12 iterations and grows after, as it
+          swells into the clothed silhouette; see icon/refine/loop.py RefineSettings). 0 =
+          no loop: the body stays as fitted and the final normals are predicted once (the
+          "w/o refinement" variant).
         type: integer
         minimum: 0
-        default: 50
+        default: 12
       size:
         description: >
           Render resolution of the loop, pixels (the crop, its mask and the body maps are
@@ -293,6 +295,14 @@ properties:
         type: string
         enum: [prior, noprior]
         default: noprior
+      mirror_normals:
+        description: >
+          Predict every clothed normal map (the loop's targets and the final maps) as the
+          average of the networks' answer and their answer for the mirrored image, mask
+          and body maps, mirrored back. Smaller errors in every case on the val split
+          (see icon/refine/loop.py RefineSettings), for a second pass of the networks.
+        type: boolean
+        default: true
 
   reconstruct:
     description: >
