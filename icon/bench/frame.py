@@ -44,10 +44,12 @@ def add_arguments(parser) -> None:
                         "RefineSettings')")
     parser.add_argument("--lambda-normal", dest="lambda_normal", type=float, default=None,
                         help="weight of the normal terms (default: RefineSettings')")
+    parser.add_argument("--iterations", type=int, default=None,
+                        help="the loop's iterations (default: RefineSettings')")
 
 
 def run(subjects: int = 3, seed: int = 0, loop_normals: str | None = None,
-        lambda_normal: float | None = None) -> dict:
+        lambda_normal: float | None = None, iterations: int | None = None) -> dict:
 
     from icon.body import load_body_model
     from icon.body.perturb import perturb_params
@@ -74,6 +76,8 @@ def run(subjects: int = 3, seed: int = 0, loop_normals: str | None = None,
         loop_settings = dataclasses.replace(loop_settings, loop_normals=loop_normals)
     if lambda_normal is not None:
         loop_settings = dataclasses.replace(loop_settings, lambda_normal=float(lambda_normal))
+    if iterations is not None:
+        loop_settings = dataclasses.replace(loop_settings, iterations=int(iterations))
     noloop_settings = RefineSettings(iterations=1, optimize=(), patience=None)
     rng = np.random.default_rng(seed)
     pose = create_segmenter()

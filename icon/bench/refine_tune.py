@@ -20,6 +20,14 @@ largest: the loop has no schedule that depends on its length, so the body after 
 iterations of a longer run is the body a k-iteration run returns (its snapshots,
 :attr:`~icon.refine.loop.RefineSettings.snapshot_every`).
 
+``--clothed`` (with ``--iterations``) also reconstructs the clothed surface from the body
+after each of those lengths, at the default weights (final normals predicted from that
+body as :func:`~icon.refine.infer.refine_with_networks` does, the packaged implicit
+function, default reconstruction and cleaning) and scores its Chamfer distance to the
+ground-truth clothed mesh (``chamfer_cm_by_iterations``): what the user gets, which the
+body's vertex error does not measure (a body that swells into the clothed silhouette is
+further from the true body but can be a better scaffold for the clothes).
+
 Last line: ``body_err_normals_cm`` / ``body_err_no_normals_cm`` at the default weights
 (``lambda_normal`` the default's when it is among ``lambda_normals``, else the first), the
 error of every pair of weights (``body_err_cm``), and the best pair with normals
@@ -51,16 +59,23 @@ def add_arguments(parser) -> None:
                         "packaged normals_noprior.pt)")
     parser.add_argument("--iterations", type=int, nargs="+", default=None,
                         help="also score the body after these numbers of loop iterations")
+    parser.add_argument("--clothed", action="store_true",
+                        help="with --iterations: also score the clothed reconstruction")
     parser.add_argument("--seed", type=int, default=0)
 
 
 def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
         lambda_normals: tuple[float, ...] | None = None, loop_normals: str | None = None,
         loop_checkpoint: str | None = None,
-        iterations: tuple[int, ...] | None = None) -> dict:
+        iterations: tuple[int, ...] | None = None, clothed: bool = False) -> dict:
     from icon.body import load_body_model
     from icon.body.perturb import perturb_params
-    from icon.normals.predict import load_normals
+    from icon.implicit.features import View
+    from icon.implicit.reconstruct import reconstruct
+    from icon.implicit.train import load_implicit
+    from icon.metrics.surface import surface_metrics
+    from icon.normals.predict import load_normals, predict_from_body
+    from icon.post.clean import clean_mesh
     from icon.refine.infer import refine_with_networks
     from icon.refine.loop import RefineSettings
     from icon.synth.generate import subject_views
@@ -80,7 +95,12 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
         lengths = {"iterations": counts[-1], "snapshot_every": int(np.gcd.reduce(counts)),
                    "patience": defaults.patience}
     by_length: dict[tuple[float, float], dict[int, list[float]]] = {}
+    if clothed and not lengths:
+        raise ValueError("--clothed scores the lengths of --iterations: give them")
+    implicit = load_implicit() if clothed else None
+    chamfer: dict[int, list[float]] = {}
     body = load_body_model("anny")
+    faces = body.faces.numpy()
     net = load_normals()
     loop_net = load_normals(loop_checkpoint) if loop_checkpoint and loop_normals == "noprior" \
         else None  # None: refine_with_networks picks by loop_normals
@@ -111,6 +131,16 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
                         v = taken.get(k, res.snapshots[-1])
                         by_length.setdefault((value, normal), {}).setdefault(k, []).append(
                             100 * float(np.linalg.norm(v - gt_v, axis=1).mean()))
+                        if clothed and value == defaults.lambda_silhouette and \
+                                normal == defaults.lambda_normal:
+                            v = v.astype(np.float64)
+                            maps = predict_from_body(net, rgb, mask, v, faces, camera,
+                                                     mirror=loop.mirror_normals)
+                            rec = reconstruct(implicit, v, faces, View(camera, *maps))
+                            cleaned = clean_mesh(rec.vertices, rec.faces)
+                            chamfer.setdefault(k, []).append(surface_metrics(
+                                (view.subject.mesh_vertices, view.subject.mesh_faces),
+                                (cleaned.vertices, cleaned.faces)).chamfer_cm)
         print(f"val frame {index}: before {before[-1]:.2f} cm, after " + ", ".join(
             f"{k[0]:g}/{k[1]:g} {v[-1]:.2f}" for k, v in after.items()), flush=True)
 
@@ -136,6 +166,8 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
             f"silhouette {k[0]:g}, normal {k[1]:g}": {
                 str(n): round(float(np.mean(e)), 3) for n, e in d.items()}
             for k, d in by_length.items()},
+        "chamfer_cm_by_iterations": {str(k): round(float(np.mean(e)), 3)
+                                     for k, e in chamfer.items()},
         "best_lambda_silhouette": best[0], "best_lambda_normal": best[1],
         "default_lambda_silhouette": default, "default_lambda_normal": defaults.lambda_normal,
         "targets": {"body_err_normals_cm": "<= 0.9 x body_err_no_normals_cm and <= 7"},
