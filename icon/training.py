@@ -28,16 +28,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from icon.io import atomic_path, write_image
+from icon.io import atomic_path
+from icon.plots import line_plot
 
 log = logging.getLogger(__name__)
 
 #: the name of the resumable state in a train folder
 CHECKPOINT_NAME = "checkpoint.pt"
-
-#: line colours (BGR) of :func:`curve_png`, in order
-_COLOURS = ((200, 90, 40), (40, 80, 220), (60, 160, 60), (160, 60, 160), (30, 160, 200),
-            (90, 90, 90), (0, 0, 0), (40, 200, 230))
 
 
 def pick_device(device: str | None = None) -> str:
@@ -206,39 +203,13 @@ def resume_checkpoint(path: str | Path, model, opt, sched, device: str,
 
 
 def curve_png(history: list[dict], series: dict[str, str], path: str | Path, *,
-              title: str, log_scale: bool = True, size=(300, 500)) -> None:
+              title: str, log_scale: bool = True) -> Path:
     """Plot ``history[i][key]`` against ``history[i]["step"]`` for each ``label: key`` of
-    ``series`` (rows lacking a key are skipped) into a small PNG with a legend."""
-    import cv2
-
-    h, w = size
-    img = np.full((h, w, 3), 255, np.uint8)
-    lines = []
+    ``series`` (rows lacking a key, or holding None, are skipped) and write it atomically
+    as PNG with a legend (:func:`icon.plots.line_plot`; a log value axis unless
+    ``log_scale`` is False)."""
+    curves = {}
     for label, key in series.items():
         rows = [r for r in history if r.get(key) is not None]
-        if len(rows) >= 2:
-            steps = np.array([r["step"] for r in rows], float)
-            v = np.array([r[key] for r in rows], float)
-            lines.append((label, steps, np.log10(np.maximum(v, 1e-9)) if log_scale else v))
-    if lines:
-        s_lo = min(s[0] for _, s, _ in lines)
-        s_hi = max(s[-1] for _, s, _ in lines)
-        lo = min(v.min() for *_, v in lines)
-        hi = max(v.max() for *_, v in lines)
-        pad = 0.05 * max(hi - lo, 1e-6)
-        lo, hi = lo - pad, hi + pad
-        for k, (label, steps, v) in enumerate(lines):
-            colour = _COLOURS[k % len(_COLOURS)]
-            pts = np.stack([40 + (steps - s_lo) / max(s_hi - s_lo, 1) * (w - 60),
-                            h - 30 - (v - lo) / max(hi - lo, 1e-9) * (h - 70)], 1)
-            cv2.polylines(img, [pts.astype(np.int32)], False, colour, 2, cv2.LINE_AA)
-            cv2.putText(img, label, (w - 150, 40 + 16 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
-                        colour, 1, cv2.LINE_AA)
-        for value, y in ((hi - pad, 40), (lo + pad, h - 30)):  # the y range, labelled
-            text = f"{10 ** value:.3g}" if log_scale else f"{value:.3g}"
-            cv2.putText(img, text, (2, y), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1,
-                        cv2.LINE_AA)
-        cv2.putText(img, f"{'log10 ' if log_scale else ''}{title} vs step "
-                    f"({int(s_lo)}-{int(s_hi)})", (10, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
-                    (0, 0, 0), 1, cv2.LINE_AA)
-    write_image(path, np.ascontiguousarray(img[..., ::-1]))
+        curves[label] = ([r["step"] for r in rows], [r[key] for r in rows])
+    return line_plot(curves, path, title=title, xlabel="step", log_y=log_scale)

@@ -57,6 +57,7 @@ import torch
 from icon.body.model import BodyModel, BodyParams
 from icon.determinism import deterministic
 from icon.image import resize_mask
+from icon.plots import line_plot
 from icon.render.camera import OrthoCamera, encode_normals
 from icon.render.diff import DiffMaps, DiffRenderer
 
@@ -426,9 +427,9 @@ def refine_body(body: BodyModel, params: BodyParams, camera: OrthoCamera,
 OVERLAY_ALPHA = 0.6
 #: colour (RGB) of the person mask's outline in overlays
 MASK_OUTLINE_COLOR = (255, 220, 0)
-#: colour (RGB) per loss term in the loss curve
-CURVE_COLORS = {"total": (20, 20, 20), "normal_front": (31, 119, 180),
-                "normal_back": (214, 39, 40), "silhouette": (44, 160, 44)}
+#: matplotlib colour per loss term in the loss curve
+CURVE_COLORS = {"total": "black", "normal_front": "tab:blue", "normal_back": "tab:red",
+                "silhouette": "tab:green"}
 #: the loss curve's lowest plotted value (terms at exactly 0 sit on it)
 CURVE_FLOOR = 1e-4
 
@@ -442,61 +443,22 @@ def _put_text(img: np.ndarray, text: str, org: tuple[int, int], scale: float,
             cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, col, thick, cv2.LINE_AA)
 
 
-def _tick_step(n: int, ticks: int = 6) -> int:
-    """A round step (1, 2 or 5 x 10^k) giving at most ``ticks`` ticks over ``n`` values."""
-    decade = 1
-    while True:
-        for m in (1, 2, 5):
-            if math.ceil(n / (m * decade)) <= ticks:
-                return m * decade
-        decade *= 10
-
-
 def loss_curve_png(history: LossHistory, path: str | os.PathLike, *, width: int = 640,
                    height: int = 400) -> Path:
-    """Plot every loss term per iteration (log scale) and write it atomically as PNG.
+    """Plot every loss term per iteration (log scale) and write it atomically as PNG
+    (:func:`icon.plots.line_plot`).
 
     Args:
         history: :attr:`RefineResult.history`.
         path: the PNG to write.
+        width, height: the picture's size in pixels.
     """
-    import cv2
-
-    from icon.io import write_image
-
     if len(history) == 0:
         raise ValueError("loss_curve_png: the history is empty")
-    series = {k: np.maximum(np.asarray(v, dtype=np.float64), CURVE_FLOOR)
-              for k, v in history.as_dict().items()}
-    lo = math.floor(math.log10(min(v.min() for v in series.values())))
-    hi = math.ceil(math.log10(max(v.max() for v in series.values())))
-    hi = max(hi, lo + 1)
-    img = np.full((height, width, 3), 255, dtype=np.uint8)
-    left, right, top, bottom = 60, 20, 30, 40
-    pw, ph = width - left - right, height - top - bottom
-    n = len(history)
-
-    def xy(i: float, value: float) -> tuple[int, int]:
-        x = left + (i / max(n - 1, 1)) * pw
-        y = top + (hi - math.log10(value)) / (hi - lo) * ph
-        return round(x), round(y)
-
-    for d in range(lo, hi + 1):  # decade grid and labels
-        _, y = xy(0, 10.0**d)
-        cv2.line(img, (left, y), (left + pw, y), (225, 225, 225), 1)
-        _put_text(img, f"1e{d}", (6, y + 4), 0.4, (60, 60, 60), None)
-    for i in range(0, n, _tick_step(n)):
-        x, _ = xy(i, 10.0**lo)
-        _put_text(img, str(i), (x - 6, top + ph + 16), 0.4, (60, 60, 60), None)
-    cv2.rectangle(img, (left, top), (left + pw, top + ph), (120, 120, 120), 1)
-    for k, (name, values) in enumerate(series.items()):
-        col = CURVE_COLORS[name]
-        pts = np.array([xy(i, v) for i, v in enumerate(values)], dtype=np.int32)
-        cv2.polylines(img, [pts.reshape(-1, 1, 2)], False, col, 2, cv2.LINE_AA)
-        _put_text(img, name, (left + 10 + 130 * k, 20), 0.45, col, None)
-    _put_text(img, "iteration", (left + pw // 2 - 30, height - 8), 0.45, (60, 60, 60), None)
-    write_image(path, img)
-    return Path(path)
+    series = {k: (np.arange(len(v)), v) for k, v in history.as_dict().items()}
+    return line_plot(series, path, title="refinement loss", xlabel="iteration",
+                     ylabel="loss (log scale)", floor=CURVE_FLOOR, colours=CURVE_COLORS,
+                     size=(width, height))
 
 
 def _normal_rgb(maps) -> tuple[np.ndarray, np.ndarray]:
