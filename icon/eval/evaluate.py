@@ -561,20 +561,15 @@ PICTURE_ROWS = ("ours_gt_body", "ours_br", "global")
 def comparison_png(frame_meshes: dict[str, tuple[np.ndarray, np.ndarray]], path: str | Path,
                    rows: tuple[str, ...] = PICTURE_ROWS, size: int = 256) -> Path:
     """Turntables (4 views) of the ground truth and ``rows`` of one frame, stacked and
-    labelled; ``frame_meshes`` maps row keys (and "gt") to (vertices, faces)."""
-    import cv2
-
+    labelled (:func:`icon.tiles.tile_grid`); ``frame_meshes`` maps row keys (and "gt") to
+    (vertices, faces)."""
     from icon.io import write_image
     from icon.post.views import turntable_image
+    from icon.tiles import tile_grid
 
-    tiles = []
-    for key in ("gt", *rows):
-        if key not in frame_meshes:
-            continue
-        tile = turntable_image(*frame_meshes[key], size=size).copy()
-        cv2.putText(tile, key, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
-        tiles.append(tile)
-    write_image(path, np.concatenate(tiles, axis=0))
+    keys = [key for key in ("gt", *rows) if key in frame_meshes]
+    tiles = [turntable_image(*frame_meshes[key], size=size) for key in keys]
+    write_image(path, tile_grid(tiles, columns=1, labels=keys))
     return Path(path)
 
 

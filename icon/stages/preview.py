@@ -1,7 +1,9 @@
-"""Contact sheets: one picture per subject that shows what a stage produced."""
+"""Contact sheets: one picture per subject that shows what a stage produced (tiled and
+labelled by :mod:`icon.tiles`)."""
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -9,12 +11,14 @@ import numpy as np
 
 from icon.io import read_image, write_image
 from icon.stages.segment import read_segment_index
+from icon.tiles import as_rgb, fit_tile, tile_grid
 
 #: RGB of the checkerboard behind transparent pixels, and of skipped-frame tiles
 CHECKER = ((205, 205, 205), (170, 170, 170))
 SKIPPED_TILE = (60, 30, 30)
-LABEL_COLOR = (255, 255, 255)
 CHECKER_CELL = 16
+#: tiles per sample row of the shard sheet (RGB, mask, four normal maps)
+SHARD_COLUMNS = 6
 
 
 def _checker(size: int) -> np.ndarray:
@@ -23,14 +27,11 @@ def _checker(size: int) -> np.ndarray:
     return board.astype(np.uint8)
 
 
-def _label(tile: np.ndarray, text: str) -> None:
-    import cv2
-
-    scale = tile.shape[0] / 400.0
-    org = (6, int(30 * scale) + 4)
-    for color, thickness in (((0, 0, 0), 4), (LABEL_COLOR, 1)):
-        cv2.putText(tile, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, color, thickness,
-                    cv2.LINE_AA)
+def _skipped(size: int) -> np.ndarray:
+    """A (size, size, 3) tile of :data:`SKIPPED_TILE`, for a frame without a picture."""
+    tile = np.empty((size, size, 3), dtype=np.uint8)
+    tile[:] = SKIPPED_TILE
+    return tile
 
 
 def segment_contact_sheet(segment_dir: str | os.PathLike, out_path: str | os.PathLike, *,
@@ -53,32 +54,27 @@ def segment_contact_sheet(segment_dir: str | os.PathLike, out_path: str | os.Pat
     records = index["frames"]
     if not records:
         raise ValueError(f"{segment_dir}: the segment index lists no frames")
-    rows = -(-len(records) // columns)
-    sheet = np.zeros((rows * tile, min(columns, len(records)) * tile, 3), dtype=np.uint8)
     board = _checker(tile)
-    for i, rec in enumerate(records):
-        r, c = divmod(i, columns)
+    tiles, labels = [], []
+    for rec in records:
         if rec["kept"]:
             rgba = read_image(segment_dir / f"{rec['frame']}.png", keep_alpha=True)
             rgba = cv2.resize(rgba, (tile, tile), interpolation=cv2.INTER_AREA)
             alpha = rgba[..., 3:4].astype(np.float32) / 255.0
-            img = (rgba[..., :3] * alpha + board * (1.0 - alpha)).astype(np.uint8)
-            _label(img, rec["frame"])
+            tiles.append((rgba[..., :3] * alpha + board * (1.0 - alpha)).astype(np.uint8))
+            labels.append(rec["frame"])
         else:
-            img = np.empty((tile, tile, 3), dtype=np.uint8)
-            img[:] = SKIPPED_TILE
-            _label(img, f"{rec['frame']} skipped")
-        sheet[r * tile:(r + 1) * tile, c * tile:(c + 1) * tile] = img
-    write_image(out_path, sheet)
+            tiles.append(_skipped(tile))
+            labels.append(f"{rec['frame']} skipped")
+    write_image(out_path, tile_grid(tiles, columns=columns, labels=labels))
     return Path(out_path)
 
 
 def shard_contact_sheet(shard_path: str | os.PathLike, out_path: str | os.PathLike, *,
                         max_rows: int = 12, tile: int = 160) -> Path:
     """One row per sample (up to ``max_rows``, spread over the shard): RGB, mask, clothed
-    normals front and back, body normals front and back. Written atomically as PNG."""
-    import cv2
-
+    normals front and back, body normals front and back; the RGB tile labelled with the
+    pose family and the view's yaw. Written atomically as PNG."""
     from icon.synth.shards import Shard
 
     shard = Shard(shard_path)
@@ -86,18 +82,18 @@ def shard_contact_sheet(shard_path: str | os.PathLike, out_path: str | os.PathLi
     if n == 0:
         raise ValueError(f"{shard_path}: the shard holds no samples")
     picks = np.unique(np.linspace(0, n - 1, min(n, max_rows)).astype(int))
-    rows = []
+    tiles, labels = [], []
     for i in picks:
         s = shard.sample(int(i))
-        mask = np.repeat((s["mask"].astype(np.uint8) * 255)[..., None], 3, axis=2)
-        tiles = [s["rgb"], mask, s["normal_front"], s["normal_back"], s["body_normal_front"],
-                 s["body_normal_back"]]
-        tiles = [cv2.resize(t, (tile, tile), interpolation=cv2.INTER_AREA) for t in tiles]
+        mask = s["mask"].astype(np.uint8) * 255
+        row = [s["rgb"], mask, s["normal_front"], s["normal_back"], s["body_normal_front"],
+               s["body_normal_back"]]
+        tiles += [fit_tile(as_rgb(t), tile, tile) for t in row]
         meta = shard.manifest["subjects"][s["meta"]["subject"]]
-        _label(tiles[0], f"{meta['pose_family']} {s['meta']['yaw'] * 57.2958:.0f}deg")
-        rows.append(np.concatenate(tiles, axis=1))
+        labels += [f"{meta['pose_family']} {math.degrees(s['meta']['yaw']):.0f}deg"]
+        labels += [""] * (len(row) - 1)
     shard.close()
-    write_image(out_path, np.concatenate(rows, axis=0))
+    write_image(out_path, tile_grid(tiles, columns=SHARD_COLUMNS, labels=labels))
     return Path(out_path)
 
 
@@ -117,34 +113,25 @@ def fit_contact_sheet(fit_dir: str | os.PathLike, out_path: str | os.PathLike, *
         columns: tiles per row.
         tile: tile side in pixels.
     """
-    import cv2
-
     from icon.stages.hps import OVERLAY_SUFFIX, SOURCE_USER, read_fit_index
 
     fit_dir = Path(fit_dir)
     index = read_fit_index(fit_dir)
     records = index["frames"]
     if not records and index.get("error"):  # icon.stages.hps.write_failed_fit
-        img = np.empty((tile, tile, 3), dtype=np.uint8)
-        img[:] = SKIPPED_TILE
-        _label(img, "no frame fitted")
-        write_image(out_path, img)
+        write_image(out_path, tile_grid([_skipped(tile)], labels=["no frame fitted"]))
         return Path(out_path)
     if not records:
         raise ValueError(f"{fit_dir}: the fit index lists no frames")
-    rows = -(-len(records) // columns)
-    sheet = np.zeros((rows * tile, min(columns, len(records)) * tile, 3), dtype=np.uint8)
-    for i, rec in enumerate(records):
-        r, c = divmod(i, columns)
+    tiles, labels = [], []
+    for rec in records:
         if rec["ok"]:
             img = read_image(fit_dir / f"{rec['frame']}{OVERLAY_SUFFIX}")
-            img = cv2.resize(img, (tile, tile), interpolation=cv2.INTER_AREA)
+            tiles.append(fit_tile(img, tile, tile))
             user = rec.get("source") == SOURCE_USER
-            _label(img, f"{rec['frame']} user" if user else rec["frame"])
+            labels.append(f"{rec['frame']} user" if user else rec["frame"])
         else:
-            img = np.empty((tile, tile, 3), dtype=np.uint8)
-            img[:] = SKIPPED_TILE
-            _label(img, f"{rec['frame']} not fitted")
-        sheet[r * tile:(r + 1) * tile, c * tile:(c + 1) * tile] = img
-    write_image(out_path, sheet)
+            tiles.append(_skipped(tile))
+            labels.append(f"{rec['frame']} not fitted")
+    write_image(out_path, tile_grid(tiles, columns=columns, labels=labels))
     return Path(out_path)

@@ -519,8 +519,8 @@ def mesh_sheet(coloured_dirs: Sequence[str | os.PathLike], out_path: str | os.Pa
         labels: one text per frame (default: the folders' names, i.e. the frame ids).
         tile_height: pixels of each frame's row.
     """
-    from icon.post.views import contact_sheet
     from icon.refine.infer import resize_square
+    from icon.tiles import contact_sheet
 
     dirs = [Path(d) for d in coloured_dirs]
     if not dirs:

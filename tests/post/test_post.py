@@ -14,7 +14,6 @@ from icon.io import read_image
 from icon.post import (
     CleanSettings,
     clean_mesh,
-    contact_sheet,
     diffuse_colours,
     overlay_image,
     overlay_png,
@@ -343,28 +342,3 @@ def test_turntable_views_share_a_scale_and_mirror(tmp_path, posed_body) -> None:
     for c in cams:  # every view holds the whole mesh
         uv = c.to_pixels(v)
         assert uv.min() >= 0 and uv.max() <= 160
-
-
-def test_contact_sheet_grid(tmp_path) -> None:
-    a = np.zeros((64, 96, 3), dtype=np.uint8)
-    b = np.full((32, 48), 200, dtype=np.uint8)
-    path_c = tmp_path / "c.png"
-    from icon.io import write_image
-
-    write_image(path_c, np.full((128, 192, 3), (10, 200, 30), dtype=np.uint8))
-    out = contact_sheet([a, b, path_c], tmp_path / "sheet.png", columns=2,
-                        labels=["a", "b", "c"])
-    sheet = read_image(out)
-    assert sheet.shape == (2 * 64, 2 * 96, 3)
-    np.testing.assert_array_equal(sheet[40:64, 60:96], 0)  # tile a, away from its label
-    np.testing.assert_array_equal(sheet[40:64, 150:], 200)  # tile b, resized up
-    assert np.all(sheet[100:, 60:96] == [10, 200, 30])  # tile c, resized down
-    np.testing.assert_array_equal(sheet[64:, 96:], 40)  # the empty cell
-    # a tall image in a wide cell keeps its shape: scaled to the cell's height, centred
-    tall = np.full((128, 32, 3), 255, dtype=np.uint8)
-    sheet2 = read_image(contact_sheet([a, tall], tmp_path / "sheet2.png"))
-    cell = sheet2[:, 96:]
-    assert cell.shape == (64, 96, 3)
-    assert np.all(cell[:, 40:56] == 255) and np.all(cell[:, :36] == 40)
-    with pytest.raises(ValueError, match="labels"):
-        contact_sheet([a], tmp_path / "x.png", labels=["a", "b"])
