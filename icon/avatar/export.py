@@ -60,6 +60,7 @@ from typing import Any
 
 import numpy as np
 
+from icon.geometry.check import check_mesh
 from icon.image import linear_to_srgb, srgb_to_linear
 from icon.io import atomic_path
 from icon.render.camera import GLTF_FROM_BODY
@@ -266,19 +267,11 @@ def write_rigged_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.nd
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
     """
-    vertices = np.asarray(vertices, dtype=np.float64)
-    faces = np.asarray(faces)
+    vertices, faces = check_mesh(vertices, faces, allow_empty=False)
     skin_weights = np.asarray(skin_weights)
     rest = np.asarray(joint_rest_positions, dtype=np.float64)
     names = [str(n) for n in joint_names]
     n_vert, n_joint = len(vertices), len(names)
-    if vertices.ndim != 2 or vertices.shape[1] != 3 or n_vert == 0:
-        raise ValueError(f"vertices must be (V, 3) with V > 0, got {vertices.shape}")
-    if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
-        raise ValueError(f"faces must be (F, 3) with F > 0, got {faces.shape}")
-    if faces.min() < 0 or faces.max() >= n_vert:
-        raise ValueError(f"face indices must lie in [0, {n_vert}), "
-                         f"got [{faces.min()}, {faces.max()}]")
     if skin_weights.shape != (n_vert, n_joint):
         raise ValueError(f"skin_weights must be (V, J) = ({n_vert}, {n_joint}), "
                          f"got {skin_weights.shape}")
@@ -291,8 +284,8 @@ def write_rigged_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.nd
         raise ValueError(f"at most 65536 joints fit JOINTS_0, got {n_joint}")
     if influences < 4 or influences % 4:
         raise ValueError(f"influences must be a positive multiple of 4, got {influences}")
-    if not (np.isfinite(vertices).all() and np.isfinite(rest).all()):
-        raise ValueError("vertices and joint positions must be finite")
+    if not np.isfinite(rest).all():
+        raise ValueError("joint positions must be finite")
     if joint_rest_rotations is None:
         quats = np.tile([0.0, 0.0, 0.0, 1.0], (n_joint, 1))
     else:

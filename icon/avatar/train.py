@@ -64,6 +64,7 @@ from icon.avatar.canonical import (
 from icon.avatar.shape import UNSEEN_WEIGHT, CanonicalShape, igr_losses, visibility_weights
 from icon.body.model import BodyModel, BodyParams
 from icon.determinism import deterministic
+from icon.geometry.check import check_mesh
 
 log = logging.getLogger(__name__)
 
@@ -167,10 +168,7 @@ def _check_inputs(meshes, params, visibility) -> BodyParams:
         raise ValueError(f"{len(meshes)} meshes, {len(params)} params and {len(visibility)} "
                          "visibility arrays: one of each per frame")
     for i, ((v, faces), vis) in enumerate(zip(meshes, visibility, strict=True)):
-        if np.asarray(v).ndim != 2 or np.asarray(v).shape[1] != 3:
-            raise ValueError(f"frame {i}: vertices must be (V, 3)")
-        if np.asarray(faces).ndim != 2 or np.asarray(faces).shape[1] != 3:
-            raise ValueError(f"frame {i}: faces must be (F, 3)")
+        check_mesh(v, faces, name=f"frame {i}")
         if np.asarray(vis).shape != (len(v),):
             raise ValueError(f"frame {i}: visibility must be (V,) = ({len(v)},), got "
                              f"{np.asarray(vis).shape}")

@@ -1,2 +1,3 @@
-"""Geometry on triangle meshes: normals, edges, smoothing (:mod:`icon.geometry.mesh`) and
+"""Geometry on triangle meshes: the input check every mesh-taking function shares
+(:mod:`icon.geometry.check`), normals, edges, smoothing (:mod:`icon.geometry.mesh`) and
 closest-point / inside queries for many points (:mod:`icon.geometry.query`)."""

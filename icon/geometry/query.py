@@ -12,6 +12,8 @@ import dataclasses
 
 import numpy as np
 
+from icon.geometry.check import check_mesh
+
 
 @dataclasses.dataclass
 class ClosestPoints:
@@ -58,8 +60,9 @@ class MeshQuery:
     def __init__(self, vertices: np.ndarray, faces: np.ndarray):
         import open3d as o3d
 
-        self.vertices = np.ascontiguousarray(vertices, dtype=np.float32)
-        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
+        v, f = check_mesh(vertices, faces)  # open3d takes out-of-range indices silently
+        self.vertices = np.ascontiguousarray(v, dtype=np.float32)
+        self.faces = np.ascontiguousarray(f)
         self._o3d = o3d
         self.scene = o3d.t.geometry.RaycastingScene()
         self.scene.add_triangles(o3d.core.Tensor(self.vertices),

@@ -37,6 +37,7 @@ import numpy as np
 import torch
 
 from icon.body.model import BodyModel, BodyParams
+from icon.geometry.check import check_mesh
 from icon.geometry.query import MeshQuery
 from icon.render.camera import OrthoCamera
 
@@ -161,10 +162,10 @@ def fit_body_to_scan(body: BodyModel, scan_vertices: np.ndarray, scan_faces: np.
     """
     from scipy.spatial import cKDTree
 
-    from icon.metrics.surface import check_mesh, sample_surface
+    from icon.metrics.surface import sample_surface
 
     s = settings or ScanFitSettings()
-    sv, sf = check_mesh(scan_vertices, scan_faces)
+    sv, sf = check_mesh(scan_vertices, scan_faces, name="scan", allow_empty=False)
     if init.batch_size != 1:
         raise ValueError(f"fit_body_to_scan fits one body, got a batch of {init.batch_size}")
     dt = body.dtype

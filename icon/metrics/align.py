@@ -39,8 +39,9 @@ import dataclasses
 
 import numpy as np
 
+from icon.geometry.check import check_mesh
 from icon.geometry.query import MeshQuery
-from icon.metrics.surface import check_mesh, sample_surface
+from icon.metrics.surface import sample_surface
 from icon.render.camera import OrthoCamera
 
 #: ICP stops when the mean point-to-surface distance changes by less than this (metres).
@@ -210,7 +211,7 @@ def icp_align(rec_v: np.ndarray, gt_v: np.ndarray, gt_f: np.ndarray,
         transform from the reconstruction's frame to the ground truth's.
     """
     rec = _points(rec_v, "rec_v")
-    gt_vertices, gt_faces = check_mesh(gt_v, gt_f)
+    gt_vertices, gt_faces = check_mesh(gt_v, gt_f, name="gt", allow_empty=False)
     rng = np.random.default_rng(seed)
     source = rec
     if max_points is not None and len(rec) > max_points:
@@ -220,7 +221,8 @@ def icp_align(rec_v: np.ndarray, gt_v: np.ndarray, gt_f: np.ndarray,
     if symmetric:
         if rec_f is None:
             raise ValueError("symmetric ICP needs the reconstruction's faces (rec_f)")
-        rec_vertices, rec_faces = check_mesh(rec, rec_f)
+        rec_vertices, rec_faces = check_mesh(rec, rec_f, name="reconstruction",
+                                             allow_empty=False)
         rec_query = MeshQuery(rec_vertices, rec_faces)
         gt_points = sample_surface(gt_vertices, gt_faces, len(source), rng)
     transform = init if init is not None else initial_similarity(rec, gt_vertices, with_scale)

@@ -41,7 +41,7 @@ import math
 
 import numpy as np
 
-from icon.metrics.surface import check_mesh
+from icon.geometry.check import check_mesh
 from icon.render.camera import OrthoCamera, yaw_view
 from icon.render.raycast import RayCaster, RenderMaps
 
@@ -111,8 +111,8 @@ def normal_metrics(gt_v: np.ndarray, gt_f: np.ndarray, rec_v: np.ndarray, rec_f:
         views: camera yaws, degrees.
         size: image size, pixels.
     """
-    gt_v, gt_f = check_mesh(gt_v, gt_f)
-    rec_v, rec_f = check_mesh(rec_v, rec_f)
+    gt_v, gt_f = check_mesh(gt_v, gt_f, name="gt", allow_empty=False)
+    rec_v, rec_f = check_mesh(rec_v, rec_f, name="reconstruction", allow_empty=False)
     views = tuple(float(v) for v in views)
     if not views:
         raise ValueError("at least one view is needed")

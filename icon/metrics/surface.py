@@ -27,6 +27,7 @@ from typing import Protocol
 
 import numpy as np
 
+from icon.geometry.check import check_mesh
 from icon.geometry.query import MeshQuery
 
 #: Mesh units are metres; the metrics are reported in centimetres.
@@ -50,31 +51,18 @@ class HasMesh(Protocol):
 MeshLike = tuple[np.ndarray, np.ndarray] | HasMesh
 
 
-def check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Validate a triangle mesh and return it as ((V, 3) float64, (F, 3) int64) arrays."""
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise ValueError(f"vertices must be (V, 3), got {v.shape}")
-    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
-        raise ValueError(f"faces must be a non-empty (F, 3), got {f.shape}")
-    if f.min() < 0 or f.max() >= len(v):
-        raise ValueError("faces index vertices that do not exist")
-    return v, f
-
-
 def mesh_arrays(mesh: MeshLike) -> tuple[np.ndarray, np.ndarray]:
     """(vertices, faces) of a ``(vertices, faces)`` pair or an object with those attributes."""
     if isinstance(mesh, tuple):
         vertices, faces = mesh
     else:
         vertices, faces = mesh.vertices, mesh.faces
-    return check_mesh(vertices, faces)
+    return check_mesh(vertices, faces, allow_empty=False)
 
 
 def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(F,) float64 triangle areas (units of the vertices, squared)."""
-    v, f = check_mesh(vertices, faces)
+    v, f = check_mesh(vertices, faces, allow_empty=False)
     tri = v[f]
     return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
 
@@ -96,7 +84,7 @@ def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int,
     Returns:
         (n, 3) float64 points in the frame and units of ``vertices``.
     """
-    v, f = check_mesh(vertices, faces)
+    v, f = check_mesh(vertices, faces, allow_empty=False)
     if n < 1:
         raise ValueError(f"n must be positive, got {n}")
     cdf = np.cumsum(face_areas(v, f))
@@ -127,7 +115,7 @@ def point_to_surface(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"points must be (N, 3), got {pts.shape}")
     if query is None:
-        query = MeshQuery(*check_mesh(vertices, faces))
+        query = MeshQuery(*check_mesh(vertices, faces, allow_empty=False))
     closest = query.closest(pts, sign=False).points.astype(np.float64)
     return np.linalg.norm(pts - closest, axis=1)
 
@@ -149,7 +137,9 @@ def p2s_cm(gt_v: np.ndarray, gt_f: np.ndarray, rec_v: np.ndarray, rec_f: np.ndar
         n: points sampled on the ground-truth surface.
         seed: sampling seed (``numpy.random.default_rng(seed)``).
     """
-    return _directed_cm(check_mesh(gt_v, gt_f), check_mesh(rec_v, rec_f), n, seed)
+    gt = check_mesh(gt_v, gt_f, name="gt", allow_empty=False)
+    rec = check_mesh(rec_v, rec_f, name="reconstruction", allow_empty=False)
+    return _directed_cm(gt, rec, n, seed)
 
 
 def chamfer_cm(gt_v: np.ndarray, gt_f: np.ndarray, rec_v: np.ndarray, rec_f: np.ndarray,
@@ -160,7 +150,8 @@ def chamfer_cm(gt_v: np.ndarray, gt_f: np.ndarray, rec_v: np.ndarray, rec_f: np.
     from ``default_rng(seed)``; symmetric in its two meshes exactly. Arguments as
     :func:`p2s_cm`.
     """
-    gt, rec = check_mesh(gt_v, gt_f), check_mesh(rec_v, rec_f)
+    gt = check_mesh(gt_v, gt_f, name="gt", allow_empty=False)
+    rec = check_mesh(rec_v, rec_f, name="reconstruction", allow_empty=False)
     return 0.5 * (_directed_cm(gt, rec, n, seed) + _directed_cm(rec, gt, n, seed))
 
 

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from icon.geometry.check import check_mesh
 from icon.geometry.topology import face_components, keep_faces, mesh_topology
 
 #: smoothing filters by name
@@ -97,23 +98,6 @@ class CleanResult:
     watertight: bool
     components_removed: int
     report: dict[str, Any]
-
-
-def _check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces)
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise ValueError(f"vertices must be (V, 3), got {v.shape}")
-    if f.ndim != 2 or f.shape[1] != 3:
-        raise ValueError(f"faces must be (F, 3), got {f.shape}")
-    if not np.issubdtype(f.dtype, np.integer):
-        raise ValueError(f"faces must be integers, got {f.dtype}")
-    f = f.astype(np.int64)
-    if len(f) and (f.min() < 0 or f.max() >= len(v)):
-        raise ValueError("faces index vertices that do not exist")
-    if not np.all(np.isfinite(v)):
-        raise ValueError("vertices contain NaN or infinity")
-    return v, f
 
 
 def _meshset(vertices: np.ndarray, faces: np.ndarray):
@@ -207,7 +191,7 @@ def clean_mesh(vertices: np.ndarray, faces: np.ndarray,
         :class:`CleanResult`; vertex order is not kept (a step may re-index).
     """
     settings = settings or CleanSettings()
-    v, f = _check_mesh(vertices, faces)
+    v, f = check_mesh(vertices, faces)
     t_all = time.perf_counter()
     report: dict[str, Any] = {"settings": dataclasses.asdict(settings),
                               "input": _counts(v, f), "steps": []}

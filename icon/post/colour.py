@@ -34,6 +34,7 @@ import dataclasses
 
 import numpy as np
 
+from icon.geometry.check import check_mesh
 from icon.geometry.mesh import smooth_vertex_values, vertex_adjacency
 from icon.image import bilinear
 from icon.render.camera import OrthoCamera
@@ -60,12 +61,7 @@ class _Projection:
 
 
 def _check_inputs(vertices, faces, image_rgb, camera, mask):
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise ValueError(f"vertices must be (V, 3), got {v.shape}")
-    if f.ndim != 2 or f.shape[1] != 3:
-        raise ValueError(f"faces must be (F, 3), got {f.shape}")
+    v, f = check_mesh(vertices, faces)
     img = np.asarray(image_rgb)
     if img.ndim != 3 or img.shape[2] < 3 or img.dtype != np.uint8:
         raise ValueError(f"image_rgb must be (H, W, 3) uint8, got {img.shape} {img.dtype}")

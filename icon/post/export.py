@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from icon.geometry.check import check_mesh
 from icon.image import srgb_to_linear
 from icon.io import atomic_path, write_bytes
 from icon.render.camera import GLTF_FROM_BODY
@@ -39,15 +40,7 @@ GLB_COLOUR_SPACES = ("linear", "srgb")
 
 
 def _check(vertices, faces, colours) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces)
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise ValueError(f"vertices must be (V, 3), got {v.shape}")
-    if f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.integer):
-        raise ValueError(f"faces must be (F, 3) int, got {f.shape} {f.dtype}")
-    f = f.astype(np.int64)
-    if len(f) and (f.min() < 0 or f.max() >= len(v)):
-        raise ValueError("faces index vertices that do not exist")
+    v, f = check_mesh(vertices, faces)
     return v, f, _colours_u8(colours, len(v))
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from icon.geometry.check import check_mesh
 from icon.io import write_image
 from icon.render.camera import OrthoCamera, yaw_view
 from icon.tiles import contact_sheet as contact_sheet  # re-export (icon.bench.real)
@@ -35,16 +36,6 @@ LIGHT_DIR = (-0.3, 0.5, 1.0)
 #: turntable background (RGB in [0, 1]) and NDC margin around the person
 TURNTABLE_BACKGROUND = (1.0, 1.0, 1.0)
 TURNTABLE_MARGIN = 0.05
-
-
-def _check_mesh(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise ValueError(f"vertices must be (V, 3), got {v.shape}")
-    if f.ndim != 2 or f.shape[1] != 3:
-        raise ValueError(f"faces must be (F, 3), got {f.shape}")
-    return v, f
 
 
 def overlay_image(image_rgb: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
@@ -61,7 +52,7 @@ def overlay_image(image_rgb: np.ndarray, vertices: np.ndarray, faces: np.ndarray
     """
     from icon.render.raycast import RayCaster, albedo_from_vertex_colors, shade
 
-    v, f = _check_mesh(vertices, faces)
+    v, f = check_mesh(vertices, faces)
     img = np.asarray(image_rgb)
     if img.ndim != 3 or img.shape[0] != img.shape[1] or img.shape[2] < 3:
         raise ValueError(f"image_rgb must be (S, S, 3), got {img.shape}")
@@ -120,7 +111,7 @@ def turntable_image(vertices: np.ndarray, faces: np.ndarray,
     """
     from icon.render.raycast import RayCaster, albedo_from_vertex_colors, shade
 
-    v, f = _check_mesh(vertices, faces)
+    v, f = check_mesh(vertices, faces)
     if colours is not None and len(colours) != len(v):
         raise ValueError(f"colours must have one row per vertex ({len(v)}), got {len(colours)}")
     caster = RayCaster(v, f, size=size)

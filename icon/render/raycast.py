@@ -18,6 +18,7 @@ import dataclasses
 
 import numpy as np
 
+from icon.geometry.check import check_mesh
 from icon.geometry.mesh import vertex_normals_np
 from icon.render.camera import OrthoCamera, encode_normals, pixel_centers_ndc
 
@@ -73,14 +74,9 @@ class RayCaster:
                  vertex_normals: np.ndarray | None = None):
         import open3d as o3d
 
-        self.vertices = np.ascontiguousarray(vertices, dtype=np.float32)
-        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
-        if self.vertices.ndim != 2 or self.vertices.shape[1] != 3:
-            raise ValueError(f"vertices must be (V, 3), got {self.vertices.shape}")
-        if self.faces.ndim != 2 or self.faces.shape[1] != 3:
-            raise ValueError(f"faces must be (F, 3), got {self.faces.shape}")
-        if len(self.faces) and (self.faces.min() < 0 or self.faces.max() >= len(self.vertices)):
-            raise ValueError("faces index vertices that do not exist")
+        v, f = check_mesh(vertices, faces)
+        self.vertices = np.ascontiguousarray(v, dtype=np.float32)
+        self.faces = np.ascontiguousarray(f)
         self.size = int(size)
         if vertex_normals is None:
             vertex_normals = vertex_normals_np(self.vertices, self.faces)
