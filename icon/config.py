@@ -1,9 +1,11 @@
 """Load and validate the workflow configuration.
 
-The schema lives in ``workflow/schemas/config.schema.yaml`` (JSON Schema written in YAML,
-with a description and a default for every key, ``additionalProperties: false`` at every
-level). :func:`validate_config` fills the defaults and checks the result; every problem
-is reported with the dotted path of the key it concerns, for example::
+The schema is package data, ``icon/schemas/config.schema.yaml`` (JSON Schema written in
+YAML, with a description and a default for every key, ``additionalProperties: false`` at
+every level), so that it travels with the package into a wheel; the workflow reads the same
+file through ``workflow/schemas/config.schema.yaml``, a symbolic link to it.
+:func:`validate_config` fills the defaults and checks the result; every problem is reported
+with the dotted path of the key it concerns, for example::
 
     config key 'frames.strid' is not allowed (allowed keys: stride, fps, max_frames, max_side)
     config key 'segment.margin' = -1: must be >= 0
@@ -22,10 +24,8 @@ import yaml
 
 from icon.errors import UserError
 
-#: The schema shipped with the workflow (the package is installed from the checkout).
-DEFAULT_SCHEMA_PATH = (
-    Path(__file__).resolve().parent.parent / "workflow" / "schemas" / "config.schema.yaml"
-)
+#: The schema shipped inside the package (editable install or wheel alike).
+DEFAULT_SCHEMA_PATH = Path(__file__).resolve().parent / "schemas" / "config.schema.yaml"
 
 #: How JSON-schema type names read in an error message.
 _TYPE_WORDS = {
@@ -55,8 +55,8 @@ def load_schema(schema_path: str | os.PathLike | None = None) -> dict[str, Any]:
     """Read the config schema (default: :data:`DEFAULT_SCHEMA_PATH`)."""
     path = Path(schema_path) if schema_path is not None else DEFAULT_SCHEMA_PATH
     if not path.is_file():
-        raise ConfigError(f"config schema {path} not found (is the package installed from "
-                          "the checkout? pass schema_path explicitly)")
+        raise ConfigError(f"config schema {path} not found (an incomplete installation of "
+                          "the icon package? pass schema_path explicitly)")
     return yaml.safe_load(path.read_text(encoding="utf-8"))
 
 
