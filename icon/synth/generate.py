@@ -99,7 +99,7 @@ def split_stream_rng(split: str, index: int, seed: int, stream: int) -> np.rando
     ``index`` of ``split``; stable across runs and machines.
 
     The key is ``SeedSequence([seed, crc32(split), index, stream])``. It is NOT the same
-    stream family as :func:`icon.synth.poses.split_kind_rng` (keyed by
+    stream family as :func:`icon.synth.splits.split_kind_rng` (keyed by
     ``sha256(kind/split)``, which draws the pose and the subject of the same sample). The
     two were written apart and hash differently; every generated data set (outfits,
     drapes, hair, views, looks, occupancy samples) depends on this one's exact draws, so

@@ -23,7 +23,7 @@ with a little noise. Hair (:class:`HairSpec`) is a style a later geometry step c
 (a cap, hair to the chin, hair past the shoulders, a ponytail, or none) with a length and
 a thickness in metres and a natural colour that greys with age.
 
-Splits use the same seed streams as the poses (:func:`icon.synth.poses.split_kind_rng` with
+Splits use the same seed streams as the poses (:func:`icon.synth.splits.split_kind_rng` with
 kind "subject"), independent of the pose of the same sample.
 """
 
@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from icon.image import linear_to_srgb, srgb_to_linear
-from icon.synth.poses import SPLITS, split_kind_rng
+from icon.synth.splits import SPLITS, split_kind_rng
 
 if TYPE_CHECKING:
     from icon.body.model import BodyModel
@@ -335,6 +335,6 @@ def sample_subject(rng: np.random.Generator, body: BodyModel | None = None) -> S
 def sample_split_subject(split: str, index: int, seed: int = 0,
                          body: BodyModel | None = None) -> SubjectSample:
     """Subject ``index`` of ``split`` (one of :data:`SPLITS`), from its own seed stream
-    :func:`~icon.synth.poses.split_kind_rng` ("subject", split, index, seed). Deterministic
+    :func:`~icon.synth.splits.split_kind_rng` ("subject", split, index, seed). Deterministic
     (for a given ``body``, see :func:`sample_subject`)."""
     return sample_subject(split_kind_rng("subject", split, index, seed), body=body)

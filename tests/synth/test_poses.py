@@ -1,25 +1,20 @@
-"""Pose families, self-intersection rejection and seed-fixed splits (icon.synth.poses)."""
+"""Pose families, their valid poses and their seed-fixed splits (icon.synth.poses)."""
 
 from __future__ import annotations
 
-import hashlib
 import json
-import math
 
 import numpy as np
 import pytest
 import torch
-from scipy.spatial import cKDTree
 
 from icon.body.parts import part_index
 from icon.synth import poses as P
+from icon.synth.self_intersection import is_self_intersecting
+from icon.synth.splits import SPLITS
 
 #: a heavy, muscular, tall adult man: the hardest shape for contacts
 HEAVY = np.array([0.0, 0.67, 1.0, 1.0, 0.6, 0.5], dtype=np.float32)
-
-
-def _deg(*xyz: float) -> torch.Tensor:
-    return torch.tensor([math.radians(v) for v in xyz])
 
 
 def _posed(body, sample: P.PoseSample, shape=None) -> np.ndarray:
@@ -46,29 +41,13 @@ def test_family_sets():
 
 
 def test_split_separation_by_family():
-    for split in P.SPLITS:
+    for split in SPLITS:
         families = {P.split_family(split, i) for i in range(2000)}
         if split == "test-nfp":
             assert families == set(P.HELD_OUT_FAMILIES)
         else:
             assert not families & set(P.HELD_OUT_FAMILIES)
     assert {P.split_family("train", i) for i in range(100)} == set(P.TRAINING_FAMILIES)
-
-
-def test_split_streams_are_stable_and_independent():
-    def first(kind, split, index, seed=0):
-        return P.split_kind_rng(kind, split, index, seed).integers(0, 2**62, size=4)
-
-    np.testing.assert_array_equal(first("pose", "train", 7), first("pose", "train", 7))
-    draws = {tuple(first(kind, split, i, seed)) for kind in ("pose", "subject")
-             for split in P.SPLITS for i in range(200) for seed in (0, 1)}
-    assert len(draws) == 2 * len(P.SPLITS) * 200 * 2, "streams must never coincide"
-    # stable across processes: sha256-keyed, not hash()-keyed
-    key = int.from_bytes(hashlib.sha256(b"pose/train").digest()[:8], "little")
-    expected = np.random.default_rng(np.random.SeedSequence([0, key, 0])).integers(0, 2**31)
-    assert P.split_kind_rng("pose", "train", 0).integers(0, 2**31) == expected
-    with pytest.raises(ValueError):
-        P.split_kind_rng("pose", "train", -1)
 
 
 def test_split_pose_deterministic_and_distinct(body):
@@ -99,7 +78,7 @@ def test_every_family_gives_valid_poses(body, family):
         assert sample.body_pose.dtype == np.float32
         packed = body.pack(sample.to_params(body, shape))[0].numpy()
         assert np.all(packed >= lower - 1e-6) and np.all(packed <= upper + 1e-6)
-        assert not P.is_self_intersecting(body, sample.to_params(body, shape))
+        assert not is_self_intersecting(body, sample.to_params(body, shape))
         rest = body.default_params(1)
         if shape is not None:
             rest.shape = torch.as_tensor(shape)[None]
@@ -140,50 +119,8 @@ def test_families_look_like_their_names(body):
     assert bend["spine01"][1] < -0.2, "chest far in front of the pelvis"
 
 
-def test_self_intersection_rejects_penetration_and_accepts_contact(body):
-    j = body.joint_names.index
-    rest = body.default_params(1)
-    assert not P.is_self_intersecting(body, rest)
-
-    forearm_in_chest = body.default_params(1)  # arm rotated inwards, elbow flexed into it
-    forearm_in_chest.body_pose[0, j("upperarm01.L")] = _deg(0, 40, -69)
-    forearm_in_chest.body_pose[0, j("lowerarm01.L")] = _deg(-76, -5, -69)
-    assert P.is_self_intersecting(body, forearm_in_chest)
-    depths = P.penetration_depths(body, forearm_in_chest)
-    assert depths[("lower_arm_l", "torso")] > 0.04
-
-    thighs_crossed = body.default_params(1)
-    thighs_crossed.body_pose[0, j("upperleg01.L")] = _deg(0, 29, 0)
-    thighs_crossed.body_pose[0, j("upperleg01.R")] = _deg(0, -29, 0)
-    assert P.is_self_intersecting(body, thighs_crossed)
-    assert P.penetration_depths(body, thighs_crossed)[("upper_leg_l", "upper_leg_r")] > 0.03
-
-    # contact poses pass although the hands (akimbo) and forearms (crossed) touch the body
-    labels = body.part_labels.numpy()
-    torso = labels == part_index("torso")
-    for family, part in (("akimbo", "hand"), ("arms_crossed", "lower_arm")):
-        sample = P.sample_pose(body, family, np.random.default_rng(0),
-                               check_intersections=False)
-        assert not P.is_self_intersecting(body, sample.to_params(body))
-        verts = _posed(body, sample)
-        limb = np.isin(labels, [part_index(f"{part}_l"), part_index(f"{part}_r")])
-        gap = cKDTree(verts[torso]).query(verts[limb])[0].min()
-        assert gap < 0.02, f"{family}: {part} within 2 cm of the torso"
-    with pytest.raises(ValueError, match="one pose"):
-        P.is_self_intersecting(body, body.default_params(2))
-
-
 def test_bounded_retries_fail_clearly(body):
     with pytest.raises(RuntimeError, match="'kick' gave no valid pose in 2 attempts"):
         P.sample_pose(body, "kick", np.random.default_rng(0), tol_m=-1.0, max_attempts=2)
     with pytest.raises(ValueError, match="unknown pose family"):
         P.sample_pose(body, "moonwalk", np.random.default_rng(0))
-
-
-def test_mirror_swaps_sides(body):
-    pose = np.zeros((body.num_joints, 3))
-    pose[body.joint_names.index("upperarm01.L")] = [0.1, -0.5, 0.3]
-    mirrored, orient = P._mirror_pose(body.joint_names, pose, np.array([0.1, 0.2, 0.3]))
-    np.testing.assert_allclose(mirrored[body.joint_names.index("upperarm01.R")], [0.1, 0.5, -0.3])
-    np.testing.assert_allclose(orient, [0.1, -0.2, -0.3])
-    assert not mirrored[body.joint_names.index("upperarm01.L")].any()
