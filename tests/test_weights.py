@@ -11,7 +11,8 @@ from icon import weights
 def test_packaged_files_exist_and_naming_them_imports_no_torch() -> None:
     for path in (weights.NORMALS, weights.NORMALS_NOPRIOR, weights.IMPLICIT, weights.LIFTER):
         assert path.is_file(), path
-    code = "import sys, icon.weights, icon.stages.reconstruct; print('torch' in sys.modules)"
+    code = ("import sys, icon.weights, icon.stages.refine, icon.stages.reconstruct, "
+            "icon.stages.clean, icon.stages.colour; print('torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "False"

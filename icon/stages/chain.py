@@ -4,10 +4,12 @@
 Each job is one process: Python, torch and the networks start once per subject instead of
 once per stage and frame (a photo went through eleven jobs, most of whose time was
 start-up). The stages themselves are the functions of :mod:`icon.stages.frames`,
-:mod:`~icon.stages.segment`, :mod:`~icon.stages.hps` and :mod:`~icon.stages.reconstruct`,
-unchanged; a :class:`~icon.stages.memo.Memo` under ``<subject>/.memo`` keeps every
-finished stage, so that a changed setting reruns only the stages it affects (and a killed
-job restarts at the stage it was in).
+:mod:`~icon.stages.segment`, :mod:`~icon.stages.hps`, :mod:`~icon.stages.refine`,
+:mod:`~icon.stages.reconstruct`, :mod:`~icon.stages.clean`, :mod:`~icon.stages.colour` and
+the contact sheets of :mod:`~icon.stages.preview`, unchanged; a
+:class:`~icon.stages.memo.Memo` under ``<subject>/.memo`` keeps every finished stage, so
+that a changed setting reruns only the stages it affects (and a killed job restarts at the
+stage it was in).
 
 Layout of a subject folder (``results/<subject>``), one folder per stage as before::
 
@@ -31,6 +33,8 @@ from pathlib import Path
 from typing import Any
 
 from icon import weights
+from icon.stages.clean import clean_frame
+from icon.stages.colour import colour_frame
 from icon.stages.frames import extract_frames
 from icon.stages.hps import (
     FitError,
@@ -41,20 +45,17 @@ from icon.stages.hps import (
 )
 from icon.stages.joblog import LOG_FORMAT
 from icon.stages.memo import Memo
-from icon.stages.preview import fit_contact_sheet, segment_contact_sheet
-from icon.stages.reconstruct import (
+from icon.stages.per_frame import (
     MESH_OVERLAY,
+    MESH_PLY,
     NORMAL_BACK,
     NORMAL_FRONT,
     REFINED_BODY,
     TURNTABLE,
-    clean_frame,
-    colour_frame,
-    mesh_sheet,
-    reconstruct_frame,
-    refine_frame,
-    refine_settings,
 )
+from icon.stages.preview import fit_contact_sheet, mesh_sheet, segment_contact_sheet
+from icon.stages.reconstruct import reconstruct_frame
+from icon.stages.refine import refine_frame, refine_settings
 from icon.stages.segment import segment_frames
 
 log = logging.getLogger(__name__)
@@ -204,7 +205,7 @@ def _mesh_frames(root: Path, frames: list[str], settings: dict[str, Any],
               compute=lambda raw=raw, cleaned=cleaned: clean_frame(raw, cleaned,
                                                                    settings=clean))
         m.run("colour", frame, settings=None,
-              inputs=[cleaned / "mesh.ply", crop, refined / REFINED_BODY],
+              inputs=[cleaned / MESH_PLY, crop, refined / REFINED_BODY],
               outputs=[coloured],
               compute=lambda c=cleaned, crop=crop, r=refined, o=coloured: colour_frame(
                   c, crop, r, o))
@@ -228,7 +229,8 @@ def mesh_subject(subject_dir: str | os.PathLike, *,
                  implicit_checkpoint: str | os.PathLike | None = None,
                  memo: bool = True, workers: int = 1) -> dict[str, Any]:
     """The clothed mesh of every fitted frame of a subject (refine, reconstruct, clean,
-    colour; the stage functions of :mod:`icon.stages.reconstruct`) and its contact sheet.
+    colour; the stage functions of :mod:`icon.stages.refine`, :mod:`~icon.stages.reconstruct`,
+    :mod:`~icon.stages.clean` and :mod:`~icon.stages.colour`) and its contact sheet.
 
     Args:
         subject_dir: the subject's results folder, with the outputs of

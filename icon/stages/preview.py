@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from icon.io import read_image, write_image
+from icon.stages.per_frame import MESH_OVERLAY, TURNTABLE
 from icon.stages.segment import read_segment_index
 
 #: RGB of the checkerboard behind transparent pixels, and of skipped-frame tiles
@@ -148,3 +151,32 @@ def fit_contact_sheet(fit_dir: str | os.PathLike, out_path: str | os.PathLike, *
         sheet[r * tile:(r + 1) * tile, c * tile:(c + 1) * tile] = img
     write_image(out_path, sheet)
     return Path(out_path)
+
+
+def mesh_sheet(coloured_dirs: Sequence[str | os.PathLike], out_path: str | os.PathLike, *,
+               labels: Sequence[str] | None = None, tile_height: int = 192) -> Path:
+    """One picture of a subject's meshes: per frame, the mesh over its crop next to its
+    turntable, in a roughly square grid.
+
+    Args:
+        coloured_dirs: output folders of :func:`~icon.stages.colour.colour_frame`, in frame
+            order.
+        out_path: the PNG to write (atomically).
+        labels: one text per frame (default: the folders' names, i.e. the frame ids).
+        tile_height: pixels of each frame's row.
+    """
+    from icon.post.views import contact_sheet
+    from icon.refine.infer import resize_square
+
+    dirs = [Path(d) for d in coloured_dirs]
+    if not dirs:
+        raise ValueError("mesh_sheet: no frames")
+    tiles = []
+    for d in dirs:
+        turntable = read_image(d / TURNTABLE)
+        overlay = resize_square(read_image(d / MESH_OVERLAY), turntable.shape[0])
+        tiles.append(np.concatenate([overlay, turntable], axis=1))
+    aspect = tiles[0].shape[1] / tiles[0].shape[0]
+    columns = max(1, round(math.sqrt(len(tiles) / aspect)))
+    return contact_sheet(tiles, out_path, columns=columns, tile_height=tile_height,
+                         labels=list(labels) if labels is not None else [d.name for d in dirs])

@@ -1,5 +1,6 @@
-"""Stages refine, reconstruct, clean, colour and mesh_sheet (icon.stages.reconstruct), and
-their rules: outputs, the no-loop variant, and incremental reruns of the workflow.
+"""Stages refine, reconstruct, clean, colour and mesh_sheet (icon.stages.refine,
+.reconstruct, .clean, .colour, .preview; their files: .per_frame), and their rules:
+outputs, the no-loop variant, and incremental reruns of the workflow.
 
 Small sizes throughout (64 px crops, a 32 px loop, 64^3 surface grids); the normal
 networks are a seeded, untrained NormalPair saved to tmp_path, so nothing depends on a
@@ -19,7 +20,30 @@ import torch
 import yaml
 
 from icon.io import read_image, read_json, write_image, write_json
-from icon.stages import reconstruct as stage
+from icon.stages.clean import clean_frame
+from icon.stages.colour import TURNTABLE_VIEWS, colour_frame
+from icon.stages.per_frame import (
+    BODY_MESH,
+    CLEAN_FILES,
+    CLEAN_RECORD,
+    COLOUR_FILES,
+    LOOP_GIF,
+    LOSS_PNG,
+    MESH_GLB,
+    MESH_OBJ,
+    MESH_OVERLAY,
+    MESH_PLY,
+    NORMAL_BACK,
+    NORMAL_FRONT,
+    REFINE_FILES,
+    REFINE_OVERLAY,
+    REFINE_RECORD,
+    REFINED_BODY,
+    TURNTABLE,
+)
+from icon.stages.preview import mesh_sheet
+from icon.stages.reconstruct import PACKAGED_IMPLICIT, reconstruct_frame
+from icon.stages.refine import PACKAGED_NORMALS, refine_frame
 
 SIZE = 64  # crop side, pixels (a multiple of the networks' 32)
 LOOP = 32  # refinement resolution
@@ -108,8 +132,8 @@ def frame(body, tmp_path_factory) -> Frame:
 @pytest.fixture(scope="module")
 def refined(body, frame, normals_checkpoint, tmp_path_factory) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("refine") / "000000"
-    record = stage.refine_frame(frame.crop, frame.fit, out, REFINE, normals_checkpoint,
-                                body=body)
+    record = refine_frame(frame.crop, frame.fit, out, REFINE, normals_checkpoint,
+                          body=body)
     return out, record
 
 
@@ -121,31 +145,31 @@ def oracle_refine_dir(body, frame, tmp_path_factory) -> Path:
 
     root = tmp_path_factory.mktemp("oracle")
     front, back = RayCaster(frame.vertices, body.faces.numpy(), SIZE).render_pair(frame.camera)
-    write_image(root / stage.NORMAL_FRONT, front.normal_rgb())
-    write_image(root / stage.NORMAL_BACK, back.normal_rgb())
+    write_image(root / NORMAL_FRONT, front.normal_rgb())
+    write_image(root / NORMAL_BACK, back.normal_rgb())
     with np.load(frame.fit) as npz:
-        write_json(root / stage.REFINED_BODY, {k: npz[k].tolist() for k in npz.files})
+        write_json(root / REFINED_BODY, {k: npz[k].tolist() for k in npz.files})
     return root
 
 
 @pytest.fixture(scope="module")
 def raw(body, oracle_refine_dir, tmp_path_factory) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("raw") / "000000.ply"
-    stats = stage.reconstruct_frame(oracle_refine_dir, out, {"resolution": RESOLUTION},
-                                    body=body)
+    stats = reconstruct_frame(oracle_refine_dir, out, {"resolution": RESOLUTION},
+                              body=body)
     return out, stats
 
 
 @pytest.fixture(scope="module")
 def cleaned(raw, tmp_path_factory) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("mesh") / "000000"
-    return out, stage.clean_frame(raw[0], out, {"fill_holes": 100})
+    return out, clean_frame(raw[0], out, {"fill_holes": 100})
 
 
 @pytest.fixture(scope="module")
 def coloured(cleaned, frame, oracle_refine_dir, tmp_path_factory) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("coloured") / "000000"
-    return out, stage.colour_frame(cleaned[0], frame.crop, oracle_refine_dir, out)
+    return out, colour_frame(cleaned[0], frame.crop, oracle_refine_dir, out)
 
 
 def _dilate(mask: np.ndarray, px: int = 1) -> np.ndarray:
@@ -167,36 +191,36 @@ def test_packaged_checkpoint_paths_match_the_libraries() -> None:
     from icon.implicit.train import PACKAGED_CHECKPOINT
     from icon.normals.train import PACKAGED
 
-    assert stage.PACKAGED_NORMALS == PACKAGED["prior"].resolve()
-    assert stage.PACKAGED_IMPLICIT == PACKAGED_CHECKPOINT.resolve()
+    assert PACKAGED_NORMALS == PACKAGED["prior"].resolve()
+    assert PACKAGED_IMPLICIT == PACKAGED_CHECKPOINT.resolve()
 
 
 def test_refine_writes_every_output(refined) -> None:
     out, record = refined
-    assert sorted(p.name for p in out.iterdir()) == sorted(stage.REFINE_FILES)
-    assert read_json(out / stage.REFINE_RECORD)["history"] == record["history"]
+    assert sorted(p.name for p in out.iterdir()) == sorted(REFINE_FILES)
+    assert read_json(out / REFINE_RECORD)["history"] == record["history"]
     assert record["refined"] is True and record["iterations"] == 3
     assert record["predictor_calls"] == 3  # repredict_every 1
     assert [len(v) for v in record["history"].values()] == [3, 3, 3, 3]
     assert record["size"] == SIZE and record["loop_size"] == LOOP
     assert record["seconds"]["total"] >= record["seconds"]["loop"] > 0
-    for name in (stage.LOSS_PNG, stage.REFINE_OVERLAY):
+    for name in (LOSS_PNG, REFINE_OVERLAY):
         assert read_image(out / name).ndim == 3
-    assert read_image(out / stage.REFINE_OVERLAY).shape == (LOOP, 2 * LOOP, 3)  # before|after
+    assert read_image(out / REFINE_OVERLAY).shape == (LOOP, 2 * LOOP, 3)  # before|after
 
 
 def test_refined_body_round_trips_and_matches_its_mesh(body, frame, refined) -> None:
     from icon.stages.hps import read_fit_params
 
     out, _ = refined
-    params, camera = read_fit_params(out / stage.REFINED_BODY, body)
+    params, camera = read_fit_params(out / REFINED_BODY, body)
     np.testing.assert_allclose(camera.rotation, frame.camera.rotation)
     assert camera.scale == pytest.approx(frame.camera.scale)
     np.testing.assert_allclose(camera.translation, frame.camera.translation)
     assert camera.image_size == SIZE
     with torch.no_grad():
         vertices = body(params).vertices[0].double().numpy()
-    mesh = _mesh(out / stage.BODY_MESH)
+    mesh = _mesh(out / BODY_MESH)
     np.testing.assert_allclose(mesh.vertices, vertices, atol=1e-5)  # float32 PLY
     np.testing.assert_array_equal(mesh.faces, body.faces.numpy())
     assert np.abs(vertices - frame.vertices).max() > 1e-4  # the loop moved the body
@@ -211,13 +235,13 @@ def test_final_normals_are_the_networks_on_the_refined_body(body, frame, refined
     from icon.render.raycast import RayCaster
 
     out, _ = refined
-    mesh = _mesh(out / stage.BODY_MESH)
+    mesh = _mesh(out / BODY_MESH)
     front, back = RayCaster(np.asarray(mesh.vertices), body.faces.numpy(),
                             SIZE).render_pair(frame.camera)
     rgb = read_image(frame.crop)
     expected = predict_normals(load_normals(normals_checkpoint), rgb, frame.mask,
                                front.normal, back.normal)
-    for name, want in zip((stage.NORMAL_FRONT, stage.NORMAL_BACK), expected, strict=True):
+    for name, want in zip((NORMAL_FRONT, NORMAL_BACK), expected, strict=True):
         got, mask = decode_normals(read_image(out / name))
         np.testing.assert_array_equal(mask, frame.mask)
         np.testing.assert_allclose(np.linalg.norm(got[mask], axis=-1), 1.0, atol=1e-5)
@@ -229,7 +253,7 @@ def test_loop_gif_has_one_frame_per_snapshot(refined) -> None:
     import imageio.v3 as iio
 
     out, _ = refined
-    frames = iio.imread(out / stage.LOOP_GIF, index=None)
+    frames = iio.imread(out / LOOP_GIF, index=None)
     assert frames.shape == (3 + 1, LOOP, LOOP, 3)  # iterations 0, 1, 2 and the final body
 
 
@@ -237,45 +261,45 @@ def test_iterations_zero_keeps_the_fitted_body(body, frame, normals_checkpoint,
                                                tmp_path) -> None:
     from icon.stages.hps import read_fit_params
 
-    record = stage.refine_frame(frame.crop, frame.fit, tmp_path / "r",
-                                {**REFINE, "iterations": 0}, normals_checkpoint, body=body)
+    record = refine_frame(frame.crop, frame.fit, tmp_path / "r",
+                          {**REFINE, "iterations": 0}, normals_checkpoint, body=body)
     assert record["refined"] is False and record["iterations"] == 0
     assert record["settings"]["iterations"] == 0 and record["predictor_calls"] == 1
     assert len(record["history"]["total"]) == 1  # the fitted body's loss, for comparison
     fitted, _ = read_fit_params(frame.fit, body)
-    kept, _ = read_fit_params(tmp_path / "r" / stage.REFINED_BODY, body)
+    kept, _ = read_fit_params(tmp_path / "r" / REFINED_BODY, body)
     for field in ("shape", "global_orient", "body_pose", "transl"):
         torch.testing.assert_close(getattr(kept, field), getattr(fitted, field))
-    mesh = _mesh(tmp_path / "r" / stage.BODY_MESH)
+    mesh = _mesh(tmp_path / "r" / BODY_MESH)
     np.testing.assert_allclose(mesh.vertices, frame.vertices, atol=1e-5)
     import imageio.v3 as iio
 
-    assert len(iio.imread(tmp_path / "r" / stage.LOOP_GIF, index=None)) == 1  # the fitted body
+    assert len(iio.imread(tmp_path / "r" / LOOP_GIF, index=None)) == 1  # the fitted body
 
 
 def test_refine_rejects_unknown_settings_and_bad_sizes(body, frame, normals_checkpoint,
                                                         tmp_path) -> None:
     with pytest.raises(ValueError, match="unknown refine setting"):
-        stage.refine_frame(frame.crop, frame.fit, tmp_path / "a", {"iteratons": 2},
-                           normals_checkpoint, body=body)
+        refine_frame(frame.crop, frame.fit, tmp_path / "a", {"iteratons": 2},
+                     normals_checkpoint, body=body)
     with pytest.raises(ValueError, match="multiple of 32"):
-        stage.refine_frame(frame.crop, frame.fit, tmp_path / "b", {**REFINE, "size": 48},
-                           normals_checkpoint, body=body)
+        refine_frame(frame.crop, frame.fit, tmp_path / "b", {**REFINE, "size": 48},
+                     normals_checkpoint, body=body)
     with pytest.raises(ValueError, match="take the body's normals"):
-        stage.refine_frame(frame.crop, frame.fit, tmp_path / "c",
-                           {**REFINE, "loop_normals": "noprior"}, normals_checkpoint,
-                           loop_normals_checkpoint=normals_checkpoint, body=body)
+        refine_frame(frame.crop, frame.fit, tmp_path / "c",
+                     {**REFINE, "loop_normals": "noprior"}, normals_checkpoint,
+                     loop_normals_checkpoint=normals_checkpoint, body=body)
     assert not any((tmp_path / d).exists() for d in "abc")
 
 
 def test_refine_with_image_only_loop_targets(body, frame, normals_checkpoint,
                                              tmp_path) -> None:
-    record = stage.refine_frame(frame.crop, frame.fit, tmp_path / "r",
-                                {**REFINE, "loop_normals": "noprior"}, normals_checkpoint,
-                                body=body)
+    record = refine_frame(frame.crop, frame.fit, tmp_path / "r",
+                          {**REFINE, "loop_normals": "noprior"}, normals_checkpoint,
+                          body=body)
     assert record["settings"]["loop_normals"] == "noprior"
     assert record["loop_normals_checkpoint"] == "packaged"
-    assert (tmp_path / "r" / stage.NORMAL_FRONT).is_file()
+    assert (tmp_path / "r" / NORMAL_FRONT).is_file()
 
 
 # ---------------------------------------------------------------- reconstruct
@@ -318,8 +342,8 @@ def test_clean_removes_the_specks_beside_the_person(tmp_path) -> None:
     mesh = trimesh.util.concatenate([person, *specks])
     raw = tmp_path / "raw.ply"
     write_ply(raw, np.asarray(mesh.vertices), np.asarray(mesh.faces))
-    record = stage.clean_frame(raw, tmp_path / "mesh", {"remesh_edge_m": None,
-                                                        "smooth_iterations": 0})
+    record = clean_frame(raw, tmp_path / "mesh", {"remesh_edge_m": None,
+                                                  "smooth_iterations": 0})
     assert record["components_removed"] == 2 and record["watertight"] is True
     assert record["output"]["faces"] == len(person.faces)
 
@@ -328,11 +352,11 @@ def test_clean_writes_a_watertight_mesh_in_three_formats(cleaned) -> None:
     from icon.render.camera import GLTF_FROM_BODY
 
     out, record = cleaned
-    assert sorted(p.name for p in out.iterdir()) == sorted(stage.CLEAN_FILES)
+    assert sorted(p.name for p in out.iterdir()) == sorted(CLEAN_FILES)
     # the reconstruction already kept its largest piece: nothing for clean to remove
     assert record["watertight"] is True and record["components_removed"] == 0
-    assert read_json(out / stage.CLEAN_RECORD) == record
-    ply, obj, glb = (_mesh(out / n) for n in (stage.MESH_PLY, stage.MESH_OBJ, stage.MESH_GLB))
+    assert read_json(out / CLEAN_RECORD) == record
+    ply, obj, glb = (_mesh(out / n) for n in (MESH_PLY, MESH_OBJ, MESH_GLB))
     assert len(ply.faces) == record["output"]["faces"] == len(obj.faces) == len(glb.faces)
     np.testing.assert_allclose(obj.vertices, ply.vertices, atol=1e-5)
     np.testing.assert_allclose(glb.vertices, ply.vertices @ GLTF_FROM_BODY.T, atol=1e-5)
@@ -340,10 +364,10 @@ def test_clean_writes_a_watertight_mesh_in_three_formats(cleaned) -> None:
 
 
 def test_clean_settings_reach_the_cleaner(raw, tmp_path) -> None:
-    record = stage.clean_frame(raw[0], tmp_path / "m", {"smooth_iterations": 2})
+    record = clean_frame(raw[0], tmp_path / "m", {"smooth_iterations": 2})
     assert [s["step"] for s in record["steps"]] == ["repair", "components", "smooth"]
     with pytest.raises(ValueError, match="unknown clean setting"):
-        stage.clean_frame(raw[0], tmp_path / "n", {"smooth": 2})
+        clean_frame(raw[0], tmp_path / "n", {"smooth": 2})
 
 
 # ---------------------------------------------------------------- colour
@@ -351,30 +375,30 @@ def test_clean_settings_reach_the_cleaner(raw, tmp_path) -> None:
 
 def test_colour_takes_the_crops_colours_the_right_way_up(coloured, cleaned) -> None:
     out, record = coloured
-    assert sorted(p.name for p in out.iterdir()) == sorted(stage.COLOUR_FILES)
-    mesh = _mesh(out / stage.MESH_PLY)
+    assert sorted(p.name for p in out.iterdir()) == sorted(COLOUR_FILES)
+    mesh = _mesh(out / MESH_PLY)
     assert len(mesh.vertices) == record["vertices"]
-    assert len(mesh.vertices) == len(_mesh(cleaned[0] / stage.MESH_PLY).vertices)
+    assert len(mesh.vertices) == len(_mesh(cleaned[0] / MESH_PLY).vertices)
     colours = np.asarray(mesh.visual.vertex_colors)[:, :3].astype(int)
     z = np.asarray(mesh.vertices)[:, 2]
     top, bottom = colours[z > np.quantile(z, 0.8)], colours[z < np.quantile(z, 0.2)]
     assert (top[:, 0] > top[:, 2]).mean() > 0.9  # red above the waist
     assert (bottom[:, 2] > bottom[:, 0]).mean() > 0.9  # blue below
     assert 0.2 < record["seen_fraction"] < 0.8
-    glb = _mesh(out / stage.MESH_GLB)
+    glb = _mesh(out / MESH_GLB)
     assert len(glb.vertices) == len(mesh.vertices)
 
 
 def test_colour_pictures(coloured, frame) -> None:
     out, _ = coloured
-    overlay = read_image(out / stage.MESH_OVERLAY)
+    overlay = read_image(out / MESH_OVERLAY)
     crop = read_image(frame.crop)
     assert overlay.shape == crop.shape
     outside = ~_dilate(frame.mask)
     np.testing.assert_array_equal(overlay[outside], crop[outside])  # the mesh is on the person
     assert np.abs(overlay[frame.mask].astype(int) - crop[frame.mask]).mean() > 5
-    turntable = read_image(out / stage.TURNTABLE)
-    assert turntable.shape == (SIZE, stage.TURNTABLE_VIEWS * SIZE, 3)
+    turntable = read_image(out / TURNTABLE)
+    assert turntable.shape == (SIZE, TURNTABLE_VIEWS * SIZE, 3)
     front = turntable[:, :SIZE].astype(int)
     person = np.any(front < 250, axis=-1)  # on the white background
     rows = np.nonzero(person.any(axis=1))[0]
@@ -385,12 +409,12 @@ def test_colour_pictures(coloured, frame) -> None:
 
 def test_mesh_sheet_has_a_row_per_frame(coloured, tmp_path) -> None:
     out, _ = coloured
-    path = stage.mesh_sheet([out, out], tmp_path / "sheet.png", tile_height=40)
+    path = mesh_sheet([out, out], tmp_path / "sheet.png", tile_height=40)
     sheet = read_image(path)
     # one column (5:1 tiles), two rows of 40 px; each tile = overlay + 4 turntable views
     assert sheet.shape == (80, 5 * 40, 3)
     with pytest.raises(ValueError, match="no frames"):
-        stage.mesh_sheet([], tmp_path / "empty.png")
+        mesh_sheet([], tmp_path / "empty.png")
 
 
 # ---------------------------------------------------------------- the workflow
@@ -441,10 +465,10 @@ def test_workflow_runs_the_chain_and_reruns_only_what_changed(tmp_path,
     result = _snakemake(workdir, base, config)
     assert result.returncode == 0, result.stdout + result.stderr
     frame = read_json(workdir / "results/person/fit/index.json")["fitted"][0]
-    for rel in [f"results/person/refine/{frame}/{n}" for n in stage.REFINE_FILES] + \
+    for rel in [f"results/person/refine/{frame}/{n}" for n in REFINE_FILES] + \
             [f"results/person/mesh_raw/{frame}.ply", f"results/person/mesh_raw/{frame}.json"] + \
-            [f"results/person/mesh/{frame}/{n}" for n in stage.CLEAN_FILES] + \
-            [f"results/person/coloured/{frame}/{n}" for n in stage.COLOUR_FILES] + \
+            [f"results/person/mesh/{frame}/{n}" for n in CLEAN_FILES] + \
+            [f"results/person/coloured/{frame}/{n}" for n in COLOUR_FILES] + \
             ["results/person/mesh_sheet.png", "logs/meshes/person.log",
              "benchmarks/meshes/person.tsv", "benchmarks/observe/person.tsv"]:
         assert (workdir / rel).is_file(), rel

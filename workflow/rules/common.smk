@@ -12,8 +12,8 @@ from icon.hps.observe import STAGE_KEYS
 from icon.stages.frames import FRAME_PATTERN
 from icon.stages.hps import PACKAGED_LIFTER, check_params_dir
 from icon.stages.inputs import SUBJECT_PATTERN, discover_subjects
-from icon.stages.reconstruct import (PACKAGED_IMPLICIT, PACKAGED_NORMALS,
-                                     PACKAGED_NORMALS_NOPRIOR)
+from icon.stages.reconstruct import PACKAGED_IMPLICIT
+from icon.stages.refine import PACKAGED_NORMALS, PACKAGED_NORMALS_NOPRIOR
 from icon.stages.runlock import clear_stale_locks, lock_files, record_owner
 
 # Validate at start-up and fill the schema's defaults (in place: rules read `config`).

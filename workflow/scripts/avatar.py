@@ -8,7 +8,7 @@ from pathlib import Path
 from icon.stages.avatar import build_avatar
 from icon.stages.hps import read_fit_index
 from icon.stages.joblog import job_log
-from icon.stages.reconstruct import MESH_PLY, REFINED_BODY
+from icon.stages.per_frame import MESH_PLY, REFINED_BODY
 
 with job_log(snakemake.log[0]):
     frames = read_fit_index(snakemake.input.fit)["fitted"]

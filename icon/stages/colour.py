@@ -1,0 +1,76 @@
+"""Stage ``colour``: vertex colours of one frame's cleaned mesh from its crop, and
+pictures to judge it.
+
+:func:`colour_frame` (:mod:`icon.post.colour`, :mod:`icon.post.views`): vertex colours
+from the crop, seen from the refined body's camera; the mesh over the crop and a
+turntable (the folder of :mod:`icon.stages.per_frame`). A subject's frames make one
+contact sheet (:func:`icon.stages.preview.mesh_sheet`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from icon.io import atomic_directory, write_json
+from icon.stages.per_frame import (
+    COLOUR_RECORD,
+    MESH_GLB,
+    MESH_OVERLAY,
+    MESH_PLY,
+    TURNTABLE,
+    read_crop,
+    read_mesh,
+    read_refined_camera,
+)
+
+log = logging.getLogger(__name__)
+
+#: yaw views of the turntable (0, 90, 180, 270 degrees)
+TURNTABLE_VIEWS = 4
+
+
+def colour_frame(clean_dir: str | os.PathLike, crop_path: str | os.PathLike,
+                 refine_dir: str | os.PathLike, out_dir: str | os.PathLike, *,
+                 unseen: str = "ray", views: int = TURNTABLE_VIEWS) -> dict[str, Any]:
+    """Vertex colours of a cleaned mesh from its crop, and pictures to judge it.
+
+    Args:
+        clean_dir: output folder of :func:`~icon.stages.clean.clean_frame`.
+        crop_path: the frame's RGBA crop (the colours and the overlay's background).
+        refine_dir: output folder of :func:`~icon.stages.refine.refine_frame` (its camera).
+        out_dir: the folder to write (replaced; atomically): ``mesh.ply`` / ``mesh.glb``
+            with vertex colours, ``overlay.png`` (the mesh, grey and shaded, over the
+            crop), ``turntable.png`` (``views`` yaw views, coloured) and ``colour.json``.
+        unseen: rule for vertices the camera does not see
+            (:func:`~icon.post.colour.vertex_colours`).
+
+    Returns:
+        What was written to ``colour.json``.
+    """
+    from icon.post.colour import vertex_colours
+    from icon.post.export import write_glb, write_ply
+    from icon.post.views import overlay_png, turntable_png
+
+    t_start = time.perf_counter()
+    vertices, faces = read_mesh(Path(clean_dir) / MESH_PLY)
+    rgb, mask = read_crop(crop_path)
+    camera = dataclasses.replace(read_refined_camera(refine_dir), image_size=rgb.shape[0])
+    colours, seen = vertex_colours(vertices, faces, rgb, camera, mask, unseen=unseen)
+    record = {"clean_dir": str(clean_dir), "crop": str(crop_path), "unseen": unseen,
+              "vertices": len(vertices), "faces": len(faces),
+              "seen_fraction": round(float(seen.mean()), 4) if len(seen) else 0.0}
+    with atomic_directory(out_dir) as tmp:
+        write_ply(tmp / MESH_PLY, vertices, faces, colours)
+        write_glb(tmp / MESH_GLB, vertices, faces, colours)
+        overlay_png(rgb, vertices, faces, camera, tmp / MESH_OVERLAY)
+        turntable_png(vertices, faces, colours, tmp / TURNTABLE, views, size=rgb.shape[0])
+        record["seconds"] = round(time.perf_counter() - t_start, 3)
+        write_json(tmp / COLOUR_RECORD, record)
+    log.info("%s: coloured %d vertices (%.0f%% seen) in %.1f s", out_dir, len(vertices),
+             100 * record["seen_fraction"], record["seconds"])
+    return record
