@@ -48,6 +48,10 @@ ALPHA_CUT = 128
 PIXEL_CONVENTION = ("x right, y down, pixels; pixel (u, v) covers [u, u+1) x [v, v+1), "
                     "centre (u+0.5, v+0.5); frame_px = crop_px * side / size + (x0, y0)")
 
+#: margin of a person crop on each side, a fraction of the longer bbox side
+#: (:func:`square_crop`): the segment stage's default and the synthetic views'
+CROP_MARGIN = 0.1
+
 REASON_NO_PERSON = ("no person detected (MediaPipe Pose found no landmarks; a person "
                     "smaller than about a third of the frame's longer side is often "
                     "missed: crop the frame closer)")
@@ -106,6 +110,18 @@ def square_crop(bbox: tuple[float, float, float, float], margin: float) -> Crop:
     cx, cy = (x0 + x1) / 2.0, (y0 + y1) / 2.0
     return Crop(x0=_round_half_up(cx - side / 2.0), y0=_round_half_up(cy - side / 2.0),
                 side=side)
+
+
+def crop_margin_ndc(margin: float) -> float:
+    """The NDC margin (:meth:`~icon.render.camera.OrthoCamera.fit` ``margin``) of a camera
+    that frames a box as a crop with ``margin`` (:func:`square_crop`) frames its bbox: the
+    box spans ``1 / (1 + 2 margin)`` of the image side."""
+    return 1.0 - 1.0 / (1.0 + 2.0 * margin)
+
+
+#: :data:`CROP_MARGIN` as an NDC margin of a camera (1 - 1 / 1.2): the framing of the
+#: synthetic views and of the avatar's frame cameras and pictures
+CROP_MARGIN_NDC = crop_margin_ndc(CROP_MARGIN)
 
 
 def _as_points(points_px: Any) -> np.ndarray:

@@ -29,7 +29,8 @@ from icon.avatar.canonical import (
 )
 from icon.avatar.shape import CanonicalShape
 from icon.body.model import BodyModel, BodyParams
-from icon.geometry.surface import extract_surface
+from icon.geometry.surface import coarse_resolution_for, extract_surface
+from icon.segment import CROP_MARGIN_NDC
 
 #: default marching-cubes grid of a posed avatar
 DEFAULT_RESOLUTION = 160
@@ -139,8 +140,6 @@ def canonical_mesh(avatar: Avatar, pose: torch.Tensor | None = None,
     """Mesh the canonical SDF for pose codes ``pose`` (1, J, 9) (default: the canonical
     pose, zero codes). Returns (V, 3) vertices, (F, 3) faces (canonical space) and the
     number of queries."""
-    from icon.avatar.data import coarse_for
-
     if pose is None:
         pose = torch.zeros(1, avatar.canonical_pose.shape[0], 9, device=avatar.device)
     lo, hi = avatar.lo.cpu().numpy(), avatar.hi.cpu().numpy()
@@ -152,7 +151,8 @@ def canonical_mesh(avatar: Avatar, pose: torch.Tensor | None = None,
             return avatar.shape(x, pose)[0].cpu().numpy()
 
     surface = extract_surface(field, centre - half, centre + half, resolution=resolution,
-                              level=0.0, inside="below", coarse_resolution=coarse_for(resolution),
+                              level=0.0, inside="below",
+                              coarse_resolution=coarse_resolution_for(resolution),
                               batch_size=batch_size)
     return surface.vertices.astype(np.float32), surface.faces.astype(np.int64), surface.queries
 
@@ -190,7 +190,6 @@ def _camera_for(vertex_sets, yaw: float, size: int):
     """One camera for several meshes and any yaw: centred on their joint box, with a scale
     that does not depend on the yaw (the box's height or its horizontal diagonal, whichever
     is larger, fills the frame, with the synthetic views' margin)."""
-    from icon.avatar.data import CROP_MARGIN_NDC
     from icon.render.camera import OrthoCamera, yaw_view
 
     pts = np.concatenate([np.asarray(v, dtype=np.float64) for v in vertex_sets])

@@ -10,7 +10,7 @@ that close (a region no frame looked at), the nearest canonicalised vertex of an
 gives the colour, so every vertex has one. The mean is taken in linear RGB.
 
 Visibility is the same per-vertex visibility the avatar's loss weights use
-(:func:`icon.avatar.data.vertex_visibility` of each frame's mesh from its camera).
+(:func:`icon.render.raycast.vertex_visibility` of each frame's mesh from its camera).
 """
 
 from __future__ import annotations

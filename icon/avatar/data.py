@@ -13,9 +13,9 @@ coarse-to-fine (:func:`~icon.geometry.surface.extract_surface`) at ``resolution`
 Visibility. Every frame also has a camera: an orthographic view (:class:`OrthoCamera`,
 framed like the synthetic views) at a yaw drawn uniformly from [0, 2 pi) from the frame's
 own stream. A vertex is *visible* if one of its triangles is hit by a ray through a pixel
-centre of a ``image_size``^2 front render (:meth:`RayCaster.face_visibility`): what a
-reconstruction from that one image would have seen; the rest of the surface it would
-have had to guess.
+centre of a ``image_size``^2 front render (:func:`~icon.render.raycast.vertex_visibility`):
+what a reconstruction from that one image would have seen; the rest of the surface it
+would have had to guess.
 
 Reconstructions (:func:`reconstructed_frames`). What the per-frame pipeline would have
 given for a frame, from that frame's one image: the clothed subject in the frame's pose is
@@ -27,9 +27,10 @@ predict the clothed normal maps from the image and the body
 (:func:`~icon.normals.predict.predict_from_body`), the packaged implicit function meshes
 the surface (:func:`~icon.implicit.reconstruct.reconstruct`, the pipeline's 256 grid) and
 :func:`~icon.post.clean.clean_mesh` cleans it; its visibility is that of the cleaned mesh
-from the same camera (:func:`vertex_visibility`). The body given to the networks is the
-frame's ground-truth body, not a fit, so that what is measured downstream is what
-reconstruction (and visibility weighting of it) does, not the body fit's error.
+from the same camera (:func:`~icon.render.raycast.vertex_visibility`). The body given to
+the networks is the frame's ground-truth body, not a fit, so that what is measured
+downstream is what reconstruction (and visibility weighting of it) does, not the body
+fit's error.
 
 Everything is a function of the settings: the same settings give the same arrays.
 Frames: body frame, metres (:mod:`icon.body.model`).
@@ -47,15 +48,15 @@ import numpy as np
 import torch
 
 from icon.body.model import BodyModel, BodyParams
-from icon.geometry.surface import extract_surface
+from icon.geometry.surface import coarse_resolution_for, extract_surface
 from icon.render.camera import OrthoCamera, yaw_view
+from icon.render.raycast import vertex_visibility
+from icon.segment import CROP_MARGIN_NDC
 
 log = logging.getLogger(__name__)
 
 #: random stream of the frame cameras (independent of the synth streams 1-4)
 STREAM_CAMERA = 11
-#: NDC margin of the frame cameras: the synthetic views' crop margin of 10 % of the box
-CROP_MARGIN_NDC = 1.0 - 1.0 / 1.2
 #: grid of the reconstructions (the per-frame pipeline's ``reconstruct.resolution``)
 RECON_RESOLUTION = 256
 
@@ -129,26 +130,9 @@ class AvatarDataset:
     meta: dict
 
 
-def vertex_visibility(vertices: np.ndarray, faces: np.ndarray, camera: OrthoCamera) -> np.ndarray:
-    """(V,) bool: the vertex belongs to a triangle seen in the camera's front render.
-
-    Args:
-        vertices: (V, 3) float, body frame, metres.
-        faces: (F, 3) int.
-        camera: maps the body frame to NDC; its ``image_size`` is the render size.
-    """
-    from icon.render.raycast import RayCaster
-
-    faces = np.asarray(faces, dtype=np.int64)
-    caster = RayCaster(vertices, faces, size=camera.image_size)
-    seen_faces = caster.face_visibility(caster.render("front", camera))
-    seen = np.zeros(len(vertices), dtype=bool)
-    seen[faces[seen_faces].reshape(-1)] = True
-    return seen
-
-
 def frame_camera(vertices: np.ndarray, yaw: float, image_size: int) -> OrthoCamera:
-    """The camera of a frame: the synthetic views' framing (centred, 10 % crop margin)."""
+    """The camera of a frame: the synthetic views' framing (centred, the crop margin
+    :data:`~icon.segment.CROP_MARGIN_NDC`)."""
     return OrthoCamera.fit(vertices, rotation=yaw_view(yaw), image_size=image_size,
                            margin=CROP_MARGIN_NDC)
 
@@ -224,16 +208,8 @@ class SubjectPoser:
         centre, half = (lo + hi) / 2.0, (hi - lo).max() / 2.0  # a cube: isotropic voxels
         surface = extract_surface(clothed.field, centre - half, centre + half,
                                   resolution=resolution, level=0.0, inside="below",
-                                  coarse_resolution=coarse_for(resolution))
+                                  coarse_resolution=coarse_resolution_for(resolution))
         return surface.vertices.astype(np.float32), surface.faces.astype(np.int64)
-
-
-def coarse_for(resolution: int) -> int:
-    """The coarse grid of a resolution: halved while even and above 24 (160 -> 20, 128 -> 16)."""
-    coarse = resolution
-    while coarse % 2 == 0 and coarse > 24:
-        coarse //= 2
-    return coarse
 
 
 def _camera_rng(settings: AvatarDataSettings, split: str, index: int) -> np.random.Generator:
@@ -279,7 +255,8 @@ class ReconstructedFrame:
         name: "split/index" of the frame's pose.
         vertices: (V, 3) float32 cleaned reconstruction, body frame, metres.
         faces: (F, 3) int64, counter-clockwise seen from outside.
-        visibility: (V,) bool, seen by the frame camera (:func:`vertex_visibility`).
+        visibility: (V,) bool, seen by the frame camera
+            (:func:`~icon.render.raycast.vertex_visibility`).
         rgb: (H, W, 3) uint8 the image it was reconstructed from (H = W = ``image_size``).
         mask: (H, W) bool the person's mask of that image.
         seconds: wall-clock of each step ("render", "normals", "reconstruct", "clean",

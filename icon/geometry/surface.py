@@ -383,6 +383,15 @@ def _marching_cubes(u: np.ndarray, lo: np.ndarray, step: np.ndarray,
     return verts.astype(np.float32), faces
 
 
+def coarse_resolution_for(resolution: int) -> int:
+    """A coarse grid for ``resolution``: halved while even and above 24 (160 -> 20,
+    128 -> 16, 256 -> 16), so that ``resolution`` is it times a power of two."""
+    coarse = resolution
+    while coarse % 2 == 0 and coarse > 24:
+        coarse //= 2
+    return coarse
+
+
 def extract_surface(field: Field, bounds_min, bounds_max, resolution: int = 256,
                     level: float = 0.5, coarse_resolution: int = DEFAULT_COARSE_RESOLUTION,
                     batch_size: int = DEFAULT_BATCH_SIZE, inside: str = "above",

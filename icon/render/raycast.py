@@ -302,3 +302,20 @@ def render_normal_maps(vertices: np.ndarray, faces: np.ndarray, camera: OrthoCam
     """Front and back maps of a mesh (one scene, two casts); see :meth:`RayCaster.render_pair`."""
     size = camera.image_size if camera is not None else size
     return RayCaster(vertices, faces, size=size).render_pair(camera)
+
+
+def vertex_visibility(vertices: np.ndarray, faces: np.ndarray, camera: OrthoCamera) -> np.ndarray:
+    """(V,) bool: the vertex belongs to a triangle seen in the camera's front render
+    (:meth:`RayCaster.face_visibility`: hit by a ray through a pixel centre).
+
+    Args:
+        vertices: (V, 3) float, body frame, metres.
+        faces: (F, 3) int.
+        camera: maps the body frame to NDC; its ``image_size`` is the render size.
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    caster = RayCaster(vertices, faces, size=camera.image_size)
+    seen_faces = caster.face_visibility(caster.render("front", camera))
+    seen = np.zeros(len(vertices), dtype=bool)
+    seen[faces[seen_faces].reshape(-1)] = True
+    return seen

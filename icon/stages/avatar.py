@@ -6,7 +6,7 @@ frame's camera), and then:
 
 1. gives every frame the subject's one body shape (the mean of the frames' refined
    shapes: an avatar has one canonical body) and computes each mesh's per-vertex
-   visibility from its frame's camera (:func:`icon.avatar.data.vertex_visibility`: what
+   visibility from its frame's camera (:func:`icon.render.raycast.vertex_visibility`: what
    that frame saw), which weights the avatar's loss;
 2. trains the avatar (:func:`icon.avatar.train.train_avatar`, the settings of the
    workflow's ``avatar.train`` section) in ``train_dir``, which is kept between runs so
@@ -163,12 +163,12 @@ def build_avatar(mesh_paths: Sequence[str | os.PathLike],
 
     from icon.avatar.animate import animate, canonical_mesh, load_avatar, turntable_png
     from icon.avatar.colour import canonical_colours
-    from icon.avatar.data import vertex_visibility
     from icon.avatar.export import read_rigged_glb, rigged_avatar_glb, validate_glb
     from icon.avatar.motion import builtin_motion
     from icon.avatar.train import train_avatar
     from icon.body import load_body_model
     from icon.post.export import write_ply
+    from icon.render.raycast import vertex_visibility
     from icon.stages.hps import read_fit_params
 
     t0 = time.perf_counter()

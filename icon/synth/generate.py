@@ -29,6 +29,7 @@ import torch
 
 from icon.geometry.surface import extract_surface
 from icon.render.camera import OrthoCamera, yaw_view
+from icon.segment import crop_margin_ndc
 
 log = logging.getLogger(__name__)
 
@@ -231,7 +232,7 @@ def render_views(subject: Subject, body_faces: np.ndarray, settings: SynthSettin
     clothed = RayCaster(subject.mesh_vertices, subject.mesh_faces, size=size)
     naked = RayCaster(subject.body_vertices, body_faces, size=size)
     albedo_v = subject.mesh_colors.astype(np.float32) / 255.0
-    ndc_margin = 1.0 - 1.0 / (1.0 + 2.0 * settings.crop_margin)
+    ndc_margin = crop_margin_ndc(settings.crop_margin)
     offset = rng.uniform(0.0, 2.0 * math.pi)
     out = []
     for k in range(settings.views):

@@ -16,7 +16,6 @@ from icon.avatar.animate import (
     skin_vertices,
     turntable_png,
 )
-from icon.avatar.data import frame_camera, vertex_visibility
 from icon.avatar.train import AvatarSettings, build_avatar, sample_mesh, train_avatar
 from icon.body.model import BodyParams
 
@@ -41,17 +40,6 @@ def frames(body):
         meshes.append((v, faces))
         vis.append(v[:, 1] < np.median(v[:, 1]))  # the front half (the body faces -Y)
     return meshes, params, vis
-
-
-def test_vertex_visibility_sees_the_front_of_a_sphere():
-    import trimesh
-
-    m = trimesh.creation.icosphere(subdivisions=3, radius=0.5)
-    v, f = np.asarray(m.vertices), np.asarray(m.faces)
-    camera = frame_camera(v, 0.0, 128)  # yaw 0: looking at the body's front, from -Y
-    seen = vertex_visibility(v, f, camera)
-    assert seen[v[:, 1] < -0.1].all()
-    assert not seen[v[:, 1] > 0.1].any()
 
 
 def test_sample_mesh_interpolates_visibility():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from icon.geometry.surface import extract_surface
+from icon.geometry.surface import coarse_resolution_for, extract_surface
 
 #: the test box, [-1, 1]^3
 LO, HI = np.full(3, -1.0), np.full(3, 1.0)
@@ -244,3 +244,11 @@ def test_field_with_wrong_output_is_rejected():
     with pytest.raises(ValueError, match="non-finite"):
         extract_surface(lambda p: np.full(len(p), np.nan), LO, HI, resolution=8,
                         coarse_resolution=8)
+
+
+def test_coarse_resolution_for_halves_while_even_and_above_24() -> None:
+    resolutions = (160, 128, 256, 40, 24, 20, 7)
+    assert [coarse_resolution_for(r) for r in resolutions] == [20, 16, 16, 20, 24, 20, 7]
+    for r in resolutions:  # a coarse level extract_surface accepts: r = coarse * 2^k
+        ratio = r // coarse_resolution_for(r)
+        assert r % coarse_resolution_for(r) == 0 and ratio & (ratio - 1) == 0

@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 import trimesh
 
-from icon.render.camera import OrthoCamera, pixel_centers_ndc
+from icon.render.camera import OrthoCamera, pixel_centers_ndc, yaw_view
 from icon.render.raycast import (
     RayCaster,
     albedo_from_vertex_colors,
     interpolate,
     sample_texture,
     shade,
+    vertex_visibility,
 )
 
 R = 0.6
@@ -87,6 +88,15 @@ def test_face_visibility():
     centre_z = v[f].mean(1)[:, 2]
     assert vis[centre_z > 0.1].mean() > 0.99
     assert not vis[centre_z < -0.05].any()
+
+
+def test_vertex_visibility_sees_the_front_of_a_sphere():
+    m = trimesh.creation.icosphere(subdivisions=3, radius=0.5)
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    camera = OrthoCamera.fit(v, rotation=yaw_view(0.0), image_size=128)  # the front, from -Y
+    seen = vertex_visibility(v, f, camera)
+    assert seen[v[:, 1] < -0.1].all()
+    assert not seen[v[:, 1] > 0.1].any()
 
 
 def test_shading_texture_and_shadow(sphere):

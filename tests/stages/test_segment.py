@@ -9,10 +9,13 @@ import pytest
 
 from icon.io import read_image, read_json, write_image
 from icon.segment import (
+    CROP_MARGIN,
+    CROP_MARGIN_NDC,
     REASON_NO_PERSON,
     Crop,
     crop_camera,
     crop_image,
+    crop_margin_ndc,
     crop_to_frame,
     frame_to_crop,
     largest_component,
@@ -30,6 +33,15 @@ def test_known_bbox_gives_known_crop() -> None:
     assert square_crop((100, 50, 200, 250), 0.0) == Crop(x0=50, y0=50, side=200)
     # wide bbox: the longer side is the width
     assert square_crop((0, 0, 50, 10), 0.5) == Crop(x0=-25, y0=-45, side=100)
+
+
+def test_crop_margin_ndc_frames_a_box_as_the_crop_does() -> None:
+    # the bbox's longer side (200 px) spans 200 / 240 of its crop's side; a camera with
+    # the NDC margin spans the same share of the image (2 * (1 - margin) of 2 NDC)
+    crop = square_crop((100, 50, 200, 250), CROP_MARGIN)
+    assert 1.0 - crop_margin_ndc(CROP_MARGIN) == pytest.approx(200 / crop.side)
+    assert CROP_MARGIN_NDC == 1.0 - 1.0 / 1.2
+    assert crop_margin_ndc(0.0) == 0.0
 
 
 def test_square_crop_rejects_empty_bbox_and_negative_margin() -> None:
