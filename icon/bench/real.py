@@ -592,8 +592,8 @@ def _shaded(mesh, camera) -> np.ndarray:
 def _pictures(out_dir: Path, front: _Front, refined, scan_front, scan_back, body_front,
               body_back, gt_front, gt_back, ours_aligned, ours_own, gt, gt_mesh,
               view_camera) -> None:
-    from icon.post.views import contact_sheet
     from icon.render.camera import encode_normals
+    from icon.tiles import contact_sheet
 
     def enc(n, m=None):
         return encode_normals(n, m)

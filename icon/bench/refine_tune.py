@@ -126,7 +126,7 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
                     100 * float(np.linalg.norm(refined.vertices - gt_v, axis=1).mean()))
                 if lengths:
                     res = refined.result
-                    taken = dict(zip(res.snapshot_iterations, res.snapshots))
+                    taken = dict(zip(res.snapshot_iterations, res.snapshots, strict=True))
                     for k in counts:  # a run stopped early returns its last body
                         v = taken.get(k, res.snapshots[-1])
                         by_length.setdefault((value, normal), {}).setdefault(k, []).append(

@@ -4,9 +4,7 @@
   the frame it was reconstructed from, to check the alignment;
 - :func:`turntable_image` / :func:`turntable_png`: the mesh seen from ``views`` yaw
   angles (0, 90, 180, 270 degrees by default; 0 = the front), side by side, shaded, with
-  its vertex colours, all views at one scale;
-- :func:`contact_sheet` (:func:`icon.tiles.contact_sheet`, re-exported here for the
-  callers that import it from this module): any images in a labelled grid.
+  its vertex colours, all views at one scale.
 
 All renders use :class:`~icon.render.raycast.RayCaster` and
 :func:`~icon.render.raycast.shade`; files are written atomically
@@ -25,7 +23,6 @@ import numpy as np
 from icon.geometry.check import check_mesh
 from icon.io import write_image
 from icon.render.camera import OrthoCamera, yaw_view
-from icon.tiles import contact_sheet as contact_sheet  # re-export (icon.bench.real)
 
 #: albedo of a mesh drawn without colours (light grey, RGB in [0, 1])
 MESH_GREY = (0.8, 0.8, 0.8)
