@@ -228,8 +228,8 @@ def test_refined_body_round_trips_and_matches_its_mesh(body, frame, refined) -> 
 
 def test_final_normals_are_the_networks_on_the_refined_body(body, frame, refined,
                                                             normals_checkpoint) -> None:
-    """The stored maps are the networks' prediction at the crop's resolution from the
-    refined body's ray-cast maps, foreground = the person mask."""
+    """The stored maps are the networks' prediction (mirror-averaged, the default) at the
+    crop's resolution from the refined body's ray-cast maps, foreground = the person mask."""
     from icon.normals.predict import load_normals, predict_normals
     from icon.render.camera import decode_normals
     from icon.render.raycast import RayCaster
@@ -240,7 +240,7 @@ def test_final_normals_are_the_networks_on_the_refined_body(body, frame, refined
                             SIZE).render_pair(frame.camera)
     rgb = read_image(frame.crop)
     expected = predict_normals(load_normals(normals_checkpoint), rgb, frame.mask,
-                               front.normal, back.normal)
+                               front.normal, back.normal, mirror=True)
     for name, want in zip((NORMAL_FRONT, NORMAL_BACK), expected, strict=True):
         got, mask = decode_normals(read_image(out / name))
         np.testing.assert_array_equal(mask, frame.mask)
