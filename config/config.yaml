@@ -42,7 +42,7 @@ normals:
 
 # Normal-guided body refinement (stage refine; icon.refine.loop.RefineSettings).
 refine:
-  iterations: 12       # loss evaluations (0: no loop, the body stays as fitted; val)
+  iterations: 20       # loss evaluations (0: no loop, the body stays as fitted; val)
   size: 256            # loop resolution, pixels (a multiple of 32)
   lambda_normal: 6.0   # weight of the front + back normal terms (chosen on val)
   lambda_silhouette: 160.0  # chosen on the val split: icon.bench.refine_tune

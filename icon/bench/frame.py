@@ -10,7 +10,7 @@ then:
   perturbed body; the packaged implicit function reconstructs from that body and those
   normals;
 - loop: :func:`icon.refine.infer.refine_with_networks` (default
-  :class:`~icon.refine.loop.RefineSettings`: 12 iterations at 256^2, front and back terms,
+  :class:`~icon.refine.loop.RefineSettings`: 20 iterations at 256^2, front and back terms,
   the targets and their weight as ``loop_normals`` / ``lambda_normal`` say) refines the
   body first; final normals at 512^2; reconstruction; then
   cleaning (:func:`icon.post.clean.clean_mesh`, default settings) and vertex colours.

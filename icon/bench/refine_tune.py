@@ -168,6 +168,8 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
             for k, d in by_length.items()},
         "chamfer_cm_by_iterations": {str(k): round(float(np.mean(e)), 3)
                                      for k, e in chamfer.items()},
+        "per_frame_chamfer_cm": {str(k): [round(float(x), 2) for x in e]
+                                 for k, e in chamfer.items()},
         "best_lambda_silhouette": best[0], "best_lambda_normal": best[1],
         "default_lambda_silhouette": default, "default_lambda_normal": defaults.lambda_normal,
         "targets": {"body_err_normals_cm": "<= 0.9 x body_err_no_normals_cm and <= 7"},

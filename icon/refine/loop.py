@@ -76,17 +76,20 @@ class RefineSettings:
     """Settings of :func:`refine_body`.
 
     Attributes:
-        iterations: at most this many loss evaluations (the paper: 50; here 12). Chosen
-            on the VALIDATION split (``python -m icon.bench refine_tune --iterations``,
-            8 val frames, bodies perturbed at the paper's scale, 10.57 cm mean vertex
-            error before, the mirror-averaged image-only targets at lambda_normal 6):
-            8.27 / 7.72 / 7.45 / 7.39 / 7.14 / 7.12 / 7.23 / 7.58 / 8.20 / 8.42 / 8.29 cm
-            after 2 / 4 / 6 / 8 / 10 / 12 / 14 / 16 / 20 / 24 / 30 iterations (8.80 after
-            50, the networks' single answers). The first iterations correct the pose
-            and shape; after that the silhouette term swells the body into the clothed
-            silhouette and the error grows again. Without normal terms the least is 7.77
-            (10 iterations); lambda_normal 12 / 24 reach 7.30 / 7.26 at 8 and then grow
-            faster, so 6 stays. It also cuts the loop's time by three quarters.
+        iterations: at most this many loss evaluations (the paper: 50; here 20). Chosen
+            on the VALIDATION split (``python -m icon.bench refine_tune --iterations ...
+            --clothed``: bodies perturbed at the paper's scale, the mirror-averaged
+            image-only targets at lambda_normal 6). On 8 val frames (10.57 cm mean vertex
+            error before) the body's error is 9.08 / 7.45 / 7.12 / 8.20 / 8.29 / 8.57 /
+            8.97 cm after 1 / 6 / 12 / 20 / 30 / 40 / 50 iterations: the first ones
+            correct pose and shape, then the silhouette term swells the body into the
+            clothed silhouette. The clothed reconstruction from that body is what the user
+            gets, and on 16 val frames its Chamfer distance is 2.45 / 2.41 / 2.40 / 2.53
+            cm after 12 / 20 / 30 / 50 iterations (body 7.28 / 7.99 / 8.05 / 8.88 cm):
+            20 is within 0.01 cm of the best mesh with a better body than 30, at 40 % of
+            the paper's cost. Without normal terms the body is 7.84 / 8.26 / 8.14 / 8.69
+            cm; lambda_normal 12 / 24 (8 frames) reach 7.30 / 7.26 after 8 iterations and
+            grow faster after, so 6 stays.
         lambda_normal: weight of the normal terms (the paper: 2.0; here 6.0 with the
             image-only targets, see ``loop_normals``).
         lambda_silhouette: weight of the silhouette term (the paper: 1.0; here 160). Our
@@ -160,7 +163,7 @@ class RefineSettings:
             for a second pass of the networks (~0.3 s a frame).
     """
 
-    iterations: int = 12
+    iterations: int = 20
     lambda_normal: float = 6.0
     lambda_silhouette: float = 160.0
     front_weight: float = 1.0

@@ -208,14 +208,14 @@ properties:
     properties:
       iterations:
         description: >
-          At most this many loss evaluations (the paper: 50; here 12, chosen on the val
-          split: the body's error is least after 10-12 iterations and grows after, as it
-          swells into the clothed silhouette; see icon/refine/loop.py RefineSettings). 0 =
-          no loop: the body stays as fitted and the final normals are predicted once (the
-          "w/o refinement" variant).
+          At most this many loss evaluations (the paper: 50; here 20, chosen on the val
+          split by the clothed reconstruction's Chamfer distance and the body's error:
+          after more iterations the body swells into the clothed silhouette; see
+          icon/refine/loop.py RefineSettings). 0 = no loop: the body stays as fitted and
+          the final normals are predicted once (the "w/o refinement" variant).
         type: integer
         minimum: 0
-        default: 12
+        default: 20
       size:
         description: >
           Render resolution of the loop, pixels (the crop, its mask and the body maps are
