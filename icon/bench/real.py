@@ -198,7 +198,6 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
     from icon.implicit.train import load_implicit
     from icon.metrics.surface import surface_metrics
     from icon.normals.predict import load_normals
-    from icon.refine.loop import RefineSettings
 
     scan = read_scan(folder, yaws=views)
     body = load_body_model("anny")
@@ -233,9 +232,9 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
               "failed_views": {str(k): v for k, v in sorted(failed.items())},
               "normals_checkpoint": normals_checkpoint or "packaged",
               "implicit_checkpoint": implicit_checkpoint or "packaged",
-              "loop_normals": RefineSettings().loop_normals, "lifter": cfg["hps"]["lifter"],
+              "loop_normals": cfg["refine"]["loop_normals"], "lifter": cfg["hps"]["lifter"],
               "w_bones": cfg["hps"]["w_bones"],
-              "lambda_normal": RefineSettings().lambda_normal,
+              "lambda_normal": cfg["refine"]["lambda_normal"],
               "mirror_normals": cfg["refine"]["mirror_normals"],
               "out_dir": str(out_dir)}
     keys = ("real_chamfer_cm", "real_p2s_cm", "real_body_chamfer_cm", "real_body_p2s_cm",
@@ -451,8 +450,8 @@ def _score_view(body, scan, front: _Front, gt_body, net, implicit, cfg, out_dir:
     from icon.normals.predict import predict_from_body
     from icon.post.clean import CleanSettings, clean_mesh
     from icon.refine.infer import refine_with_networks
-    from icon.refine.loop import RefineSettings
     from icon.render.raycast import RayCaster
+    from icon.stages.refine import refine_settings
 
     faces = body.faces.numpy()
     rec_cfg = {k: v for k, v in cfg["reconstruct"].items() if k != "checkpoint"}
@@ -472,7 +471,7 @@ def _score_view(body, scan, front: _Front, gt_body, net, implicit, cfg, out_dir:
 
     # ---- our chain: refine, reconstruct, clean
     t0 = time.perf_counter()
-    loop = RefineSettings(mirror_normals=cfg["refine"]["mirror_normals"])
+    loop, _ = refine_settings(cfg["refine"])  # the workflow's refine section
     refined = refine_with_networks(body, fit.params, fit.camera, rgb, mask, net, loop)
     seconds["refine"] = time.perf_counter() - t0
     ours, seconds["reconstruct"], seconds["clean"] = mesh_of(

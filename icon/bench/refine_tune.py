@@ -92,8 +92,7 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
         counts = sorted({int(k) for k in iterations})
         if counts[0] < 1:
             raise ValueError(f"--iterations must be >= 1, got {counts[0]}")
-        lengths = {"iterations": counts[-1], "snapshot_every": int(np.gcd.reduce(counts)),
-                   "patience": defaults.patience}
+        lengths = {"iterations": counts[-1], "snapshot_every": int(np.gcd.reduce(counts))}
     by_length: dict[tuple[float, float], dict[int, list[float]]] = {}
     if clothed and not lengths:
         raise ValueError("--clothed scores the lengths of --iterations: give them")
