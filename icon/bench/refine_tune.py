@@ -57,6 +57,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--loop-checkpoint", dest="loop_checkpoint", default=None,
                         help="the image-only pair for --loop-normals noprior (default: the "
                         "packaged normals_noprior.pt)")
+    parser.add_argument("--uncovered", type=float, nargs="+", default=None,
+                        help="uncovered_weight values to try (default: RefineSettings')")
     parser.add_argument("--iterations", type=int, nargs="+", default=None,
                         help="also score the body after these numbers of loop iterations")
     parser.add_argument("--clothed", action="store_true",
@@ -67,7 +69,8 @@ def add_arguments(parser) -> None:
 def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
         lambda_normals: tuple[float, ...] | None = None, loop_normals: str | None = None,
         loop_checkpoint: str | None = None,
-        iterations: tuple[int, ...] | None = None, clothed: bool = False) -> dict:
+        iterations: tuple[int, ...] | None = None, clothed: bool = False,
+        uncovered: tuple[float, ...] | None = None) -> dict:
     from icon.body import load_body_model
     from icon.body.perturb import perturb_params
     from icon.implicit.features import View
@@ -87,17 +90,20 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
         values = (*values, defaults.lambda_silhouette)
     lambda_normals = tuple(float(v) for v in (lambda_normals or (defaults.lambda_normal,)))
     weights = (*lambda_normals, 0.0)
+    uncovered = tuple(float(u) for u in (uncovered or (defaults.uncovered_weight,)))
+    main_uncovered = defaults.uncovered_weight if defaults.uncovered_weight in uncovered \
+        else uncovered[0]
     lengths = {}
     if iterations:
         counts = sorted({int(k) for k in iterations})
         if counts[0] < 1:
             raise ValueError(f"--iterations must be >= 1, got {counts[0]}")
         lengths = {"iterations": counts[-1], "snapshot_every": int(np.gcd.reduce(counts))}
-    by_length: dict[tuple[float, float], dict[int, list[float]]] = {}
+    by_length: dict[tuple[float, float, float], dict[int, list[float]]] = {}
     if clothed and not lengths:
         raise ValueError("--clothed scores the lengths of --iterations: give them")
     implicit = load_implicit() if clothed else None
-    chamfer: dict[int, list[float]] = {}
+    chamfer: dict[tuple[float, int], list[float]] = {}  # (uncovered, length)
     body = load_body_model("anny")
     faces = body.faces.numpy()
     net = load_normals()
@@ -105,7 +111,7 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
         else None  # None: refine_with_networks picks by loop_normals
     rng = np.random.default_rng(seed + 1000)  # not the frame bench's perturbation stream
     before: list[float] = []
-    after: dict[tuple[float, float], list[float]] = {}
+    after: dict[tuple[float, float, float], list[float]] = {}
     for index in range(subjects):
         view, = subject_views(body, "val", index, seed)
         camera, rgb, mask, gt = view.camera, view.rgb, view.mask, view.subject.params
@@ -114,39 +120,50 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
             gt_v = body(gt).vertices[0].numpy()
             noisy_v = body(noisy).vertices[0].numpy()
         before.append(100 * float(np.linalg.norm(noisy_v - gt_v, axis=1).mean()))
-        for value in values:
-            for normal in weights:
-                loop = dataclasses.replace(defaults, lambda_silhouette=value,
-                                           lambda_normal=normal, loop_normals=loop_normals,
-                                           **lengths)
-                refined = refine_with_networks(body, noisy, camera, rgb, mask, net, loop,
-                                               loop_net=loop_net)
-                after.setdefault((value, normal), []).append(
-                    100 * float(np.linalg.norm(refined.vertices - gt_v, axis=1).mean()))
-                if lengths:
-                    res = refined.result
-                    taken = dict(zip(res.snapshot_iterations, res.snapshots, strict=True))
-                    for k in counts:  # a run stopped early returns its last body
-                        v = taken.get(k, res.snapshots[-1])
-                        by_length.setdefault((value, normal), {}).setdefault(k, []).append(
-                            100 * float(np.linalg.norm(v - gt_v, axis=1).mean()))
-                        if clothed and value == defaults.lambda_silhouette and \
-                                normal == defaults.lambda_normal:
-                            v = v.astype(np.float64)
-                            maps = predict_from_body(net, rgb, mask, v, faces, camera,
-                                                     mirror=loop.mirror_normals)
-                            rec = reconstruct(implicit, v, faces, View(camera, *maps))
-                            cleaned = clean_mesh(rec.vertices, rec.faces)
-                            chamfer.setdefault(k, []).append(surface_metrics(
-                                (view.subject.mesh_vertices, view.subject.mesh_faces),
-                                (cleaned.vertices, cleaned.faces)).chamfer_cm)
+        for value, normal, unc in ((v, n, u) for v in values for n in weights
+                                   for u in uncovered):
+            loop = dataclasses.replace(defaults, lambda_silhouette=value,
+                                       lambda_normal=normal, uncovered_weight=unc,
+                                       loop_normals=loop_normals, **lengths)
+            refined = refine_with_networks(body, noisy, camera, rgb, mask, net, loop,
+                                           loop_net=loop_net)
+            after.setdefault((value, normal, unc), []).append(
+                100 * float(np.linalg.norm(refined.vertices - gt_v, axis=1).mean()))
+            if lengths:
+                res = refined.result
+                taken = dict(zip(res.snapshot_iterations, res.snapshots, strict=True))
+                for k in counts:  # a run stopped early returns its last body
+                    v = taken.get(k, res.snapshots[-1])
+                    by_length.setdefault((value, normal, unc), {}).setdefault(k, []).append(
+                        100 * float(np.linalg.norm(v - gt_v, axis=1).mean()))
+                    if clothed and value == defaults.lambda_silhouette and \
+                            normal == defaults.lambda_normal:
+                        v = v.astype(np.float64)
+                        maps = predict_from_body(net, rgb, mask, v, faces, camera,
+                                                 mirror=loop.mirror_normals)
+                        rec = reconstruct(implicit, v, faces, View(camera, *maps))
+                        cleaned = clean_mesh(rec.vertices, rec.faces)
+                        chamfer.setdefault((unc, k), []).append(surface_metrics(
+                            (view.subject.mesh_vertices, view.subject.mesh_faces),
+                            (cleaned.vertices, cleaned.faces)).chamfer_cm)
         print(f"val frame {index}: before {before[-1]:.2f} cm, after " + ", ".join(
-            f"{k[0]:g}/{k[1]:g} {v[-1]:.2f}" for k, v in after.items()), flush=True)
+            f"{'/'.join(f'{x:g}' for x in k)} {v[-1]:.2f}" for k, v in after.items()),
+            flush=True)
 
-    def mean(value: float, normal: float) -> float:
-        return round(float(np.mean(after[(value, normal)])), 3)
+    def mean(value: float, normal: float, unc: float = main_uncovered) -> float:
+        return round(float(np.mean(after[(value, normal, unc)])), 3)
 
-    best = min(((v, n) for v in values for n in lambda_normals), key=lambda k: mean(*k))
+    def label(key: tuple[float, float, float]) -> str:
+        text = f"silhouette {key[0]:g}, normal {key[1]:g}"
+        return text if uncovered == (defaults.uncovered_weight,) else \
+            f"{text}, uncovered {key[2]:g}"
+
+    def clothed_label(key: tuple[float, int]) -> str:
+        return str(key[1]) if uncovered == (defaults.uncovered_weight,) else \
+            f"uncovered {key[0]:g}, {key[1]}"
+
+    best = min(((v, n, u) for v in values for n in lambda_normals for u in uncovered),
+               key=lambda k: mean(*k))
     default = defaults.lambda_silhouette
     main = defaults.lambda_normal if defaults.lambda_normal in lambda_normals \
         else lambda_normals[0]
@@ -157,19 +174,18 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
         "body_err_before_cm": round(float(np.mean(before)), 3),
         "body_err_normals_cm": mean(default, main),
         "body_err_no_normals_cm": mean(default, 0.0),
-        "body_err_cm": {f"silhouette {v:g}, normal {n:g}": mean(v, n)
-                        for v in values for n in weights},
-        "per_frame_after_cm": {f"silhouette {k[0]:g}, normal {k[1]:g}": [round(x, 2) for x in v]
-                               for k, v in after.items()},
+        "uncovered_weight": main_uncovered,
+        "body_err_cm": {label(k): mean(*k) for k in after},
+        "per_frame_after_cm": {label(k): [round(x, 2) for x in v] for k, v in after.items()},
         "body_err_by_iterations_cm": {
-            f"silhouette {k[0]:g}, normal {k[1]:g}": {
-                str(n): round(float(np.mean(e)), 3) for n, e in d.items()}
+            label(k): {str(n): round(float(np.mean(e)), 3) for n, e in d.items()}
             for k, d in by_length.items()},
-        "chamfer_cm_by_iterations": {str(k): round(float(np.mean(e)), 3)
+        "chamfer_cm_by_iterations": {clothed_label(k): round(float(np.mean(e)), 3)
                                      for k, e in chamfer.items()},
-        "per_frame_chamfer_cm": {str(k): [round(float(x), 2) for x in e]
+        "per_frame_chamfer_cm": {clothed_label(k): [round(float(x), 2) for x in e]
                                  for k, e in chamfer.items()},
         "best_lambda_silhouette": best[0], "best_lambda_normal": best[1],
+        "best_uncovered_weight": best[2],
         "default_lambda_silhouette": default, "default_lambda_normal": defaults.lambda_normal,
         "targets": {"body_err_normals_cm": "<= 0.9 x body_err_no_normals_cm and <= 7"},
     }

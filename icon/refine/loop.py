@@ -7,7 +7,7 @@ normal maps*; the body's pose and shape are then moved, by gradient descent, tow
 predictions. Per iteration the loss is
 
     lambda_N * ( mean |N_body_front - N_cloth_front| + mean |N_body_back - N_cloth_back| )
-  + lambda_S *   mean |S_body - S_mask|
+  + lambda_S *   mean ( relu(S_body - S_mask) + w_U * relu(S_mask - S_body) )
 
 - ``N_body_*``: the body's front / back normal maps from :class:`icon.render.diff.DiffRenderer`
   (unit normals, front camera frame, see :mod:`icon.render.camera`); ``N_cloth_*`` the
@@ -16,7 +16,11 @@ predictions. Per iteration the loss is
   BOTH the body and the prediction have a normal, so that its size does not depend on how
   much of the image the person covers.
 - ``S_body``: the renderer's soft silhouette, ``S_mask``: the person mask; the mean runs
-  over the whole image (as the paper's official code does).
+  over the whole image (as the paper's official code does). The two parts of the
+  difference are weighed apart: the body outside the person's mask is always wrong, but
+  the mask outside the body is often right, because the mask is of the clothed person
+  (``w_U``, :attr:`RefineSettings.uncovered_weight`). With ``w_U`` = 1 the term is the
+  paper's ``mean |S_body - S_mask|``.
 - The back term is really there: the official code adds the front difference twice
   (``diff_F + diff_F``) and so silently drops the back normals; we do not.
 
@@ -105,6 +109,10 @@ class RefineSettings:
             normal terms add nothing measurable at this weight: the silhouette does the
             fitting (generator-1 people). The test-split figures are the ``frame``
             benchmark's.
+        uncovered_weight: weight ``w_U`` of the person-mask pixels the body does not cover,
+            relative to body pixels outside the mask (1). 1 is the paper's symmetric
+            ``|S_body - S_mask|``, which pulls the body out into loose clothes and hair:
+            the swelling that makes the body worse after ~12 iterations.
         front_weight, back_weight: relative weights of the two normal terms inside
             ``lambda_normal`` (both 1: the paper's loss).
         lr: Adam step size (one for all entries). Adam moves an entry by about ``lr`` per
@@ -166,6 +174,7 @@ class RefineSettings:
     iterations: int = 20
     lambda_normal: float = 6.0
     lambda_silhouette: float = 160.0
+    uncovered_weight: float = 1.0
     front_weight: float = 1.0
     back_weight: float = 1.0
     lr: float = 0.01
@@ -194,6 +203,9 @@ class RefineSettings:
             raise ValueError(f"RefineSettings.patience must be >= 1 or None, got {self.patience}")
         if self.snapshot_every < 0:
             raise ValueError("RefineSettings.snapshot_every must be >= 0")
+        if not self.uncovered_weight >= 0:
+            raise ValueError(f"RefineSettings.uncovered_weight must be >= 0, got "
+                             f"{self.uncovered_weight}")
 
 
 @dataclasses.dataclass
@@ -301,7 +313,8 @@ def refine_losses(maps: DiffMaps, cloth_front: torch.Tensor, cloth_back: torch.T
     dt = maps.normal_front.dtype
     front = _masked_l1(maps.normal_front, cloth_front.detach().permute(1, 2, 0).to(dt), maps.mask)
     back = _masked_l1(maps.normal_back, cloth_back.detach().permute(1, 2, 0).to(dt), maps.mask)
-    sil = (maps.silhouette - mask.to(dt)).abs().mean()
+    excess = maps.silhouette - mask.to(dt)
+    sil = (excess.clamp(min=0) + settings.uncovered_weight * (-excess).clamp(min=0)).mean()
     total = settings.lambda_normal * (settings.front_weight * front + settings.back_weight * back) \
         + settings.lambda_silhouette * sil
     return RefineLosses(total=total, normal_front=front, normal_back=back, silhouette=sil)

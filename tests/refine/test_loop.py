@@ -120,6 +120,32 @@ def test_back_term_contributes(body, scene):
         0.8 * _vertex_error(body, p, scene.vertices)
 
 
+def test_silhouette_term_weighs_uncovered_mask_apart(body, scene):
+    """w_U = 1 is the paper's mean |S_body - S_mask|; w_U = 0 keeps only the body outside
+    the mask; a mask that covers the whole body costs nothing at w_U = 0."""
+    p = perturb_params(body, scene.params, np.random.default_rng(2))
+    renderer = DiffRenderer(body.faces, size=SIZE)
+    maps = renderer.render(scene.camera.to_ndc(body(p).vertices[0].detach()))
+    mask = torch.from_numpy(scene.mask)
+    sil = maps.silhouette.detach()
+
+    def term(w: float, m: torch.Tensor) -> float:
+        settings = RefineSettings(size=SIZE, lambda_normal=0.0, uncovered_weight=w)
+        return refine_losses(maps, scene.front, scene.back, m, settings).silhouette.item()
+
+    diff = sil - mask.to(sil.dtype)
+    assert term(1.0, mask) == pytest.approx(float(diff.abs().mean()), rel=1e-6)
+    outside = float(diff.clamp(min=0).mean())
+    uncovered = float((-diff).clamp(min=0).mean())
+    assert outside > 1e-3 and uncovered > 1e-3  # the perturbed body is off both ways
+    assert term(0.0, mask) == pytest.approx(outside, rel=1e-6)
+    assert term(0.25, mask) == pytest.approx(outside + 0.25 * uncovered, rel=1e-6)
+    everything = torch.ones_like(mask, dtype=sil.dtype)
+    assert term(0.0, everything) == 0.0 and term(1.0, everything) > 0.1
+    with pytest.raises(ValueError, match="uncovered_weight"):
+        RefineSettings(uncovered_weight=-1.0)
+
+
 def test_early_stop_on_plateau(body, scene):
     p = perturb_params(body, scene.params, np.random.default_rng(2))
     flat = RefineSettings(size=SIZE, iterations=20, lr=0.0, patience=3)
