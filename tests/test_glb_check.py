@@ -108,6 +108,33 @@ def test_rigged_avatar_glb_passes_the_khronos_validator(body, tmp_path):
         == (len(v), len(f))
 
 
+@needs_validator
+def test_animated_avatar_glb_passes_the_khronos_validator(body, tmp_path):
+    """What `icon animate` writes: the avatar's rigged, coloured mesh with a motion as a
+    glTF animation (LINEAR rotation channels of the driven joints, the root's translation)."""
+    from icon.avatar.animate import canonical_mesh
+    from icon.avatar.export import gltf_animation_from_body_params, rigged_avatar_glb
+    from icon.avatar.motion import builtin_motion
+    from icon.avatar.train import AvatarSettings, build_avatar
+    from icon.body.anny_body import example_params
+
+    torch.manual_seed(0)
+    tiny = AvatarSettings(skin_width=16, skin_depth=1, sdf_width=16, sdf_depth=2,
+                          sdf_frequencies=2, pose_dim=4, weight_grid_voxel_m=0.05)
+    avatar = build_avatar(body, example_params(body).shape, tiny)
+    v, f, _ = canonical_mesh(avatar, resolution=32)
+    motion = builtin_motion(body, avatar.body_shape[0], keys=3, frames_per_key=3)
+    animation = gltf_animation_from_body_params(body, motion, fps=12.0)
+    report = assert_clean(rigged_avatar_glb(avatar, body, v, f, tmp_path / "motion.glb",
+                                            np.random.default_rng(0).random((len(v), 3)),
+                                            animation=animation))
+    info = report["info"]
+    assert info["hasSkins"] and info["animationCount"] == 1
+    print(f"\nanimated avatar GLB: {format_messages(report) or 'no messages'}; "
+          f"{len(animation.rotations)} rotation + {len(animation.translations)} translation "
+          f"channels, {animation.frames} keyframes")
+
+
 # ---- the helper itself ------------------------------------------------------------------
 @needs_validator
 def test_the_validator_finds_a_broken_file(tmp_path):

@@ -40,6 +40,15 @@ with ``j`` the joint positions of the zero pose and ``R(a)`` the rotation of axi
 ("about axes aligned with the body frame when the parent chain is at rest") is the node's
 local rotation, after the change of frame. :func:`gltf_pose_from_body_params` does it.
 
+Animation. A file may carry one glTF animation (:class:`JointAnimation`): per driven joint
+node one LINEAR sampler of its local rotation (quaternions, consecutive keys on one
+hemisphere so that every slerp takes the short way), and one of the root's translation,
+all on one time axis (keyframe ``k`` at ``k / fps`` seconds).
+:func:`gltf_animation_from_body_params` turns a :class:`~icon.body.model.BodyParams`
+sequence into one, with the meaning of :func:`gltf_pose_from_body_params` per keyframe;
+:func:`read_rigged_glb` reads it back and :meth:`JointAnimation.frame` gives a keyframe's
+node values for :func:`pose_glb_skin`.
+
 The bind mesh written by :func:`rigged_body_glb` is the body in its zero pose (what the
 body forward returns for zero pose parameters, pelvis at the origin), not anny's internal
 rest mesh. anny's zero pose is itself a slight skinning of that internal mesh (its
@@ -51,6 +60,7 @@ even with all influences kept; keeping 4 of anny's up to 9 influences per vertex
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import struct
@@ -80,6 +90,38 @@ _TYPE_SIZE = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9
 _GLB_MAGIC, _GLB_VERSION = 0x46546C67, 2  # b"glTF"
 _CHUNK_JSON, _CHUNK_BIN = 0x4E4F534A, 0x004E4942  # b"JSON", b"BIN\0"
 _WEIGHT_SUM_TOL = 1e-5
+#: animation channel paths read and written here, and the width of their values
+_ANIMATED_PATHS = {"rotation": 4, "translation": 3}
+_LINEAR = "LINEAR"
+
+
+@dataclasses.dataclass(frozen=True)
+class JointAnimation:
+    """Keyframed motion of a rigged file's joint nodes: one glTF animation, LINEAR.
+
+    Attributes:
+        times: (T,) float seconds, strictly increasing (keyframe ``k`` at ``k / fps``).
+        rotations: joint name -> (T, 4) node-local quaternions ``(x, y, z, w)``, glTF
+            frame; joints not named keep their stored rotation.
+        translations: joint name -> (T, 3) node-local translations, metres, glTF frame.
+        name: the animation's name.
+    """
+
+    times: np.ndarray
+    rotations: Mapping[str, np.ndarray]
+    translations: Mapping[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    name: str = "motion"
+
+    @property
+    def frames(self) -> int:
+        """The number of keyframes T."""
+        return len(self.times)
+
+    def frame(self, k: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """Keyframe ``k``'s node rotations and translations by joint name, as
+        :func:`joint_global_matrices` and :func:`pose_glb_skin` take them."""
+        return ({n: np.asarray(v[k], dtype=np.float64) for n, v in self.rotations.items()},
+                {n: np.asarray(v[k], dtype=np.float64) for n, v in self.translations.items()})
 
 
 # ---- small pure helpers --------------------------------------------------------------
@@ -241,7 +283,8 @@ def write_rigged_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.nd
                      joint_parents: Sequence[int], joint_rest_positions: np.ndarray,
                      colours: np.ndarray | None = None, *, name: str = "avatar",
                      influences: int = DEFAULT_INFLUENCES,
-                     joint_rest_rotations: np.ndarray | None = None) -> Path:
+                     joint_rest_rotations: np.ndarray | None = None,
+                     animation: JointAnimation | None = None) -> Path:
     """Write a skinned mesh and its skeleton as a glTF 2.0 binary file, atomically.
 
     Args:
@@ -263,6 +306,8 @@ def write_rigged_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.nd
             joint node's local rotation in the pose ``vertices`` are bound in, with the
             meaning of ``body_pose`` (see the module docstring). None: identity (the
             joint positions' own pose).
+        animation: optional keyframed motion of the joint nodes (names of
+            ``joint_names``), written as one glTF animation (see the module docstring).
 
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
@@ -344,6 +389,7 @@ def write_rigged_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.nd
     inverse_bind[:, 3, :] = (0.0, 0.0, 0.0, 1.0)  # exact, as the spec requires
     # glTF matrices are column-major: store each matrix transposed
     ibm = buf.add(inverse_bind.transpose(0, 2, 1).astype(np.float32), _FLOAT, "MAT4")
+    animations = [] if animation is None else [_add_animation(buf, animation, names)]
 
     mesh_node = n_joint  # a scene root beside the skeleton, never a joint's descendant
     nodes.append({"name": name, "mesh": 0, "skin": 0})
@@ -366,10 +412,61 @@ def write_rigged_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.nd
         "bufferViews": buf.views,
         "buffers": [{"byteLength": buf.length}],
     }
+    if animations:
+        header["animations"] = animations
     path = Path(path)
     with atomic_path(path) as tmp:
         tmp.write_bytes(_glb_bytes(header, buf.data()))
     return path
+
+
+def continuous_quaternions(quats: np.ndarray) -> np.ndarray:
+    """(T, 4) unit quaternions, each sign chosen on the hemisphere of the one before
+    (``q`` and ``-q`` are one rotation; a slerp between keys on opposite hemispheres would
+    take the long way round)."""
+    q = np.array(quats, dtype=np.float64, copy=True)
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    for k in range(1, len(q)):
+        if np.dot(q[k - 1], q[k]) < 0.0:
+            q[k] = -q[k]
+    return q
+
+
+def _add_animation(buf: _BinaryBuffer, animation: JointAnimation,
+                   joint_names: Sequence[str]) -> dict[str, Any]:
+    """Append ``animation``'s keys to ``buf``; returns its glTF ``animations`` entry
+    (one shared time accessor, one LINEAR sampler and channel per animated node path)."""
+    times = np.asarray(animation.times, dtype=np.float64)
+    if times.ndim != 1 or len(times) < 1 or not np.isfinite(times).all():
+        raise ValueError(f"animation times must be a finite (T,) array with T >= 1, got shape "
+                         f"{times.shape}")
+    if (times < 0).any() or (np.diff(times.astype(np.float32)) <= 0).any():
+        raise ValueError("animation times must be >= 0 and strictly increasing (in float32)")
+    slot = {n: j for j, n in enumerate(joint_names)}
+    t_accessor = buf.add(times.astype(np.float32), _FLOAT, "SCALAR", min_max=True)
+    samplers: list[dict[str, Any]] = []
+    channels: list[dict[str, Any]] = []
+    for path, tracks in (("rotation", animation.rotations),
+                         ("translation", animation.translations)):
+        width = _ANIMATED_PATHS[path]
+        for joint, values in tracks.items():
+            if joint not in slot:
+                raise ValueError(f"animation {path} of unknown joint {joint!r}")
+            v = np.asarray(values, dtype=np.float64)
+            if v.shape != (len(times), width) or not np.isfinite(v).all():
+                raise ValueError(f"animation {path} of {joint!r} must be finite "
+                                 f"({len(times)}, {width}), got {v.shape}")
+            if path == "rotation":
+                if (np.linalg.norm(v, axis=1) < 1e-6).any():
+                    raise ValueError(f"animation rotation of {joint!r} has a zero quaternion")
+                v = continuous_quaternions(v)
+            output = buf.add(v.astype(np.float32), _FLOAT, f"VEC{width}")
+            samplers.append({"input": t_accessor, "output": output, "interpolation": _LINEAR})
+            channels.append({"sampler": len(samplers) - 1,
+                             "target": {"node": slot[joint], "path": path}})
+    if not channels:
+        raise ValueError("an animation needs at least one rotation or translation track")
+    return {"name": animation.name, "samplers": samplers, "channels": channels}
 
 
 # ---- the body as a rigged mesh -------------------------------------------------------
@@ -444,7 +541,8 @@ def body_node_rotations(body, body_pose, global_orient=None) -> np.ndarray:
 
 def rigged_avatar_glb(avatar, body, vertices: np.ndarray, faces: np.ndarray,
                       path: str | os.PathLike, colours: np.ndarray | None = None, *,
-                      influences: int = DEFAULT_INFLUENCES) -> Path:
+                      influences: int = DEFAULT_INFLUENCES,
+                      animation: JointAnimation | None = None) -> Path:
     """Write a trained avatar's canonical mesh as a rigged ``.glb``, bound in its canonical pose.
 
     The mesh (:func:`icon.avatar.animate.canonical_mesh`) is bound where it was learned,
@@ -461,6 +559,8 @@ def rigged_avatar_glb(avatar, body, vertices: np.ndarray, faces: np.ndarray,
         body: the body model it was trained with.
         vertices: (V, 3) canonical vertices, metres; faces: (F, 3).
         path: output ``.glb``; colours: optional (V, 3) sRGB (see :func:`write_rigged_glb`).
+        animation: optional motion (:func:`gltf_animation_from_body_params` with the
+            avatar's shape), written as the file's glTF animation.
     """
     import torch
 
@@ -475,7 +575,8 @@ def rigged_avatar_glb(avatar, body, vertices: np.ndarray, faces: np.ndarray,
     return write_rigged_glb(path, vertices, faces, w, body.all_joint_names,
                             body_joint_parents(body),
                             zero.joints[0].detach().cpu().double().numpy(), colours,
-                            name="avatar", influences=influences, joint_rest_rotations=rest)
+                            name="avatar", influences=influences, joint_rest_rotations=rest,
+                            animation=animation)
 
 
 def gltf_pose_from_body_params(body, params, index: int = 0
@@ -506,6 +607,28 @@ def gltf_pose_from_body_params(body, params, index: int = 0
     offset = rest_root.detach().cpu().double().numpy() + \
         params.transl[index].detach().cpu().double().numpy()
     return rotations, {root: GLTF_FROM_BODY @ offset}
+
+
+def gltf_animation_from_body_params(body, params, fps: float,
+                                    name: str = "motion") -> JointAnimation:
+    """A motion (:class:`~icon.body.model.BodyParams`, B = T frames) as the glTF animation
+    of a file written from ``body``: keyframe ``k`` at ``k / fps`` seconds holds
+    :func:`gltf_pose_from_body_params` of frame ``k`` (the posable joints' and the root's
+    rotations, the root's translation).
+
+    Args:
+        fps: keyframes per second, > 0.
+    """
+    if not fps > 0:
+        raise ValueError(f"fps must be > 0, got {fps}")
+    poses = [gltf_pose_from_body_params(body, params, k) for k in range(params.batch_size)]
+    if not poses:
+        raise ValueError("a motion needs at least one frame")
+    return JointAnimation(
+        times=np.arange(len(poses), dtype=np.float64) / float(fps),
+        rotations={n: np.stack([p[0][n] for p in poses]) for n in poses[0][0]},
+        translations={n: np.stack([p[1][n] for p in poses]) for n in poses[0][1]},
+        name=name)
 
 
 # ---- reading -------------------------------------------------------------------------
@@ -601,6 +724,7 @@ def read_rigged_glb(path: str | os.PathLike) -> dict[str, Any]:
         - ``inverse_bind_matrices`` (J, 4, 4) row-major;
         - ``rest_globals_trimesh`` (J, 4, 4): each joint node's world matrix at rest, as
           trimesh's scene graph composes it;
+        - ``animation``: the file's :class:`JointAnimation` (joint names as keys), or None;
         - ``header``: the glTF JSON.
     """
     import trimesh
@@ -662,8 +786,41 @@ def read_rigged_glb(path: str | os.PathLike) -> dict[str, Any]:
         "scales": np.array([n.get("scale", [1.0, 1.0, 1.0]) for n in trs], dtype=float),
         "inverse_bind_matrices": ibm,
         "rest_globals_trimesh": rest_globals,
+        "animation": _read_animation(header, binary, dict(zip(joint_nodes, names, strict=True))),
         "header": header,
     }
+
+
+def _read_animation(header: Mapping[str, Any], binary: bytes,
+                    joint_names: Mapping[int, str]) -> JointAnimation | None:
+    """The file's one animation (LINEAR rotation / translation channels of joint nodes,
+    ``joint_names``: node index -> name), or None without one."""
+    animations = header.get("animations", [])
+    if not animations:
+        return None
+    if len(animations) > 1:
+        raise NotImplementedError(f"{len(animations)} animations; one is read here")
+    anim = animations[0]
+    times, tracks = None, {path: {} for path in _ANIMATED_PATHS}
+    for channel in anim["channels"]:
+        sampler = anim["samplers"][channel["sampler"]]
+        target, path = channel["target"].get("node"), channel["target"]["path"]
+        if sampler.get("interpolation", _LINEAR) != _LINEAR or path not in _ANIMATED_PATHS:
+            raise NotImplementedError(f"{sampler.get('interpolation')} {path} channels are "
+                                      "not read here (LINEAR rotation / translation only)")
+        if target not in joint_names:
+            raise NotImplementedError(f"a channel animates node {target}, not a joint")
+        t = _read_accessor(header, binary, sampler["input"]).astype(np.float64).reshape(-1)
+        if times is None:
+            times = t
+        elif not np.array_equal(t, times):
+            raise NotImplementedError("channels on different time axes are not read here")
+        tracks[path][joint_names[target]] = \
+            _read_accessor(header, binary, sampler["output"]).astype(np.float64)
+    if times is None:
+        raise ValueError("an animation without channels")
+    return JointAnimation(times=times, rotations=tracks["rotation"],
+                          translations=tracks["translation"], name=anim.get("name", "motion"))
 
 
 # ---- posing what was read ------------------------------------------------------------
@@ -734,7 +891,9 @@ def validate_glb(path: str | os.PathLike) -> None:
     nodes are roots, TRS xor matrix, unit rotations; skin joints are distinct nodes of one
     tree whose root is ``skin.skeleton`` (or below it), inverse bind matrices one MAT4 per
     joint with last row (0, 0, 0, 1); JOINTS_n below the joint count, WEIGHTS_n rows
-    (over all sets) summing to 1, unused slots zero, no joint twice in one vertex.
+    (over all sets) summing to 1, unused slots zero, no joint twice in one vertex;
+    animations: existing targets and samplers, time inputs float, bounded, >= 0 and
+    strictly increasing, LINEAR outputs one per time of the path's type, unit rotations.
 
     Raises:
         ValueError: listing every problem found.
@@ -873,5 +1032,45 @@ def validate_glb(path: str | os.PathLike) -> None:
             used = np.where(wgt > 0, jnt, -1 - np.arange(jnt.shape[1]))
             if (np.sort(used, 1)[:, 1:] == np.sort(used, 1)[:, :-1]).any():
                 problems.append(f"mesh {n['mesh']}: a joint appears twice in one vertex")
+    problems += _animation_problems(header, binary)
     if problems:
         raise ValueError(f"{path}: invalid glTF:\n  " + "\n  ".join(problems))
+
+
+def _animation_problems(header: Mapping[str, Any], binary: bytes) -> list[str]:
+    """What is wrong with the animations (section 3.11): channel targets, sampler
+    inputs (float scalars with min/max, >= 0, strictly increasing), LINEAR outputs (one
+    per input, the path's type, unit rotations), one channel per node path."""
+    problems: list[str] = []
+    accessors, n_nodes = header.get("accessors", []), len(header.get("nodes", []))
+    for a, anim in enumerate(header.get("animations", [])):
+        samplers, seen = anim.get("samplers", []), set()
+        for c, channel in enumerate(anim.get("channels", [])):
+            where = f"animation {a} channel {c}"
+            node, path = channel["target"].get("node"), channel["target"]["path"]
+            if node is None or not 0 <= node < n_nodes:
+                problems.append(f"{where}: target node {node} does not exist")
+            if (node, path) in seen:
+                problems.append(f"{where}: node {node} {path} is animated twice")
+            seen.add((node, path))
+            if not 0 <= channel["sampler"] < len(samplers):
+                problems.append(f"{where}: sampler {channel['sampler']} does not exist")
+                continue
+            sampler = samplers[channel["sampler"]]
+            inp, out = accessors[sampler["input"]], accessors[sampler["output"]]
+            if inp["type"] != "SCALAR" or inp["componentType"] != _FLOAT \
+                    or "min" not in inp or "max" not in inp:
+                problems.append(f"{where}: input must be float SCALAR with min/max")
+                continue
+            t = _read_accessor(header, binary, sampler["input"]).reshape(-1)
+            if t[0] < 0 or (np.diff(t) <= 0).any():
+                problems.append(f"{where}: input times must be >= 0 and strictly increasing")
+            if path in _ANIMATED_PATHS and sampler.get("interpolation", _LINEAR) == _LINEAR:
+                if out["count"] != inp["count"] or out["type"] != f"VEC{_ANIMATED_PATHS[path]}":
+                    problems.append(f"{where}: output must be {inp['count']} "
+                                    f"VEC{_ANIMATED_PATHS[path]}")
+                elif path == "rotation" and np.abs(np.linalg.norm(
+                        _read_accessor(header, binary, sampler["output"]), axis=1) - 1).max() \
+                        > 1e-5:
+                    problems.append(f"{where}: rotations are not unit quaternions")
+    return problems

@@ -19,6 +19,7 @@ from icon.avatar.export import (
     write_rigged_glb,
 )
 from icon.avatar.train import AvatarSettings, build_avatar
+from icon.body.model import BodyParams
 from icon.render.camera import GLTF_FROM_BODY
 
 #: the plane (body frame, metres) that splits the test body into front (y below) and back
@@ -140,6 +141,37 @@ def test_builtin_motion_loops_through_its_keys(body):
     assert not torch.equal(motion.body_pose, other.body_pose)
     with pytest.raises(ValueError, match="at least 2"):
         builtin_motion(body, shape, keys=1)
+
+
+def test_animated_glb_keyframes_are_the_posed_avatar(body, tmp_path):
+    """Without pose conditioning (pose_dim 0) pose_avatar meshes the same canonical surface
+    in every pose, so the GLB (bound in the canonical pose, every influence kept), skinned
+    from the animation it reads back, must be pose_avatar's mesh at each keyframe."""
+    from icon.avatar.animate import pose_avatar
+    from icon.avatar.export import gltf_animation_from_body_params
+    from icon.avatar.motion import builtin_motion
+    from icon.body.anny_body import example_params
+
+    torch.manual_seed(1)
+    avatar = build_avatar(body, example_params(body).shape, dataclasses.replace(TINY, pose_dim=0))
+    with torch.no_grad():
+        avatar.skinning.fwd.net[-1].weight.normal_(std=0.5)  # weights unlike the body's
+    motion = builtin_motion(body, avatar.body_shape[0], keys=2, frames_per_key=2)
+    motion.transl = motion.transl + torch.tensor([0.3, -0.1, 0.05], dtype=motion.transl.dtype)
+    verts, faces, _ = canonical_mesh(avatar, resolution=48)
+    path = rigged_avatar_glb(avatar, body, verts, faces, tmp_path / "motion.glb", influences=104,
+                             animation=gltf_animation_from_body_params(body, motion, fps=8.0))
+    validate_glb(path)
+    data = read_rigged_glb(path)
+    assert data["animation"].frames == 4
+    for k in (0, 3):
+        frame = BodyParams(*(x[k:k + 1] for x in dataclasses.astuple(motion)))
+        posed = pose_avatar(avatar, body, frame, resolution=48)
+        assert np.array_equal(posed.canonical_vertices, verts)
+        glb = pose_glb_skin(data, *data["animation"].frame(k))
+        error = np.abs(glb - posed.vertices @ GLTF_FROM_BODY.T).max()
+        assert error < 1e-4, f"keyframe {k}: {error * 1e3:.3f} mm"
+        assert np.abs(posed.vertices - verts).max() > 0.1  # the pose moved it
 
 
 # ---------------------------------------------------------------- colours

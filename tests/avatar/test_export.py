@@ -11,8 +11,11 @@ import torch
 from mesh_helpers import bar
 
 from icon.avatar.export import (
+    JointAnimation,
     _glb_bytes,
     _parse_glb,
+    continuous_quaternions,
+    gltf_animation_from_body_params,
     gltf_pose_from_body_params,
     gltf_rotation_from_body_rotvec,
     joint_global_matrices,
@@ -103,6 +106,86 @@ def test_validation_finds_a_missing_position_bound(tmp_path):
     bad.write_bytes(bytes(blob))
     with pytest.raises(ValueError, match="GLB header"):
         validate_glb(bad)
+
+
+# ---- animations -------------------------------------------------------------------------
+def _bar_animation(frames: int = 5, fps: float = 8.0) -> tuple[JointAnimation, np.ndarray]:
+    """The bar's tip turning 0 -> 3 rad about body +Z and its base sliding along +X;
+    the angles."""
+    angles = np.linspace(0.0, 3.0, frames)
+    rotvecs = np.stack([np.zeros(frames), np.zeros(frames), angles], 1)
+    slide = np.stack([np.linspace(0.0, 0.5, frames), np.zeros(frames), np.zeros(frames)], 1)
+    return JointAnimation(times=np.arange(frames) / fps,
+                          rotations={"tip": gltf_rotation_from_body_rotvec(rotvecs)},
+                          translations={"base": slide @ GLTF_FROM_BODY.T},
+                          name="swing"), angles
+
+
+def test_animation_channels_round_trip(tmp_path):
+    v, f, w, names, parents, rest = bar()
+    anim, angles = _bar_animation()
+    path = write_rigged_glb(tmp_path / "bar.glb", v, f, w, names, parents, rest, animation=anim)
+    validate_glb(path)
+    data = read_rigged_glb(path)
+    back = data["animation"]
+    assert back.name == "swing" and back.frames == 5
+    assert np.array_equal(back.times, anim.times.astype(np.float32))
+    assert set(back.rotations) == {"tip"} and set(back.translations) == {"base"}
+    assert np.allclose(back.rotations["tip"], anim.rotations["tip"], atol=1e-7)
+    assert np.allclose(back.translations["base"], anim.translations["base"], atol=1e-7)
+    channels = data["header"]["animations"][0]["channels"]
+    assert [(c["target"]["node"], c["target"]["path"]) for c in channels] == \
+        [(1, "rotation"), (0, "translation")]
+    assert {s["interpolation"] for s in data["header"]["animations"][0]["samplers"]} == {"LINEAR"}
+    # keyframe k poses the bar: the far end swung by angle k about the tip joint, slid
+    far = np.isclose(v[:, 0], 2.0)
+    for k in (0, 2, 4):
+        posed = to_body(pose_glb_skin(data, *back.frame(k)))
+        c, s = np.cos(angles[k]), np.sin(angles[k])
+        local = v[far] - (1.0, 0.0, 0.0)
+        expected = np.stack([c * local[:, 0] - s * local[:, 1], s * local[:, 0] + c * local[:, 1],
+                             local[:, 2]], 1) + (1.0 + 0.5 * k / 4, 0.0, 0.0)
+        assert np.allclose(posed[far], expected, atol=1e-6)
+    # a file without an animation reads back None
+    plain = write_rigged_glb(tmp_path / "plain.glb", v, f, w, names, parents, rest)
+    assert read_rigged_glb(plain)["animation"] is None
+
+
+def test_quaternion_keys_stay_on_one_hemisphere():
+    """A rotation past pi flips its axis-angle's quaternion sign; the keys are made
+    continuous so that a slerp between them takes the short way."""
+    q = gltf_rotation_from_body_rotvec(np.array([[0.0, 0.0, 3.0], [0.0, 0.0, -3.0]]))
+    assert np.dot(q[0], q[1]) < 0
+    c = continuous_quaternions(q)
+    assert np.dot(c[0], c[1]) > 0 and np.allclose(c[0], q[0]) and np.allclose(c[1], -q[1])
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"times": np.array([0.0, 0.1, 0.1, 0.2, 0.3])}, "strictly increasing"),
+    ({"rotations": {"elbow": np.tile([0.0, 0.0, 0.0, 1.0], (5, 1))}}, "unknown joint"),
+    ({"rotations": {"tip": np.zeros((5, 4))}}, "zero quaternion"),
+    ({"translations": {"base": np.zeros((4, 3))}}, r"\(5, 3\)"),
+    ({"rotations": {}, "translations": {}}, "at least one"),
+])
+def test_bad_animations_are_refused(tmp_path, change, message):
+    import dataclasses
+
+    anim = dataclasses.replace(_bar_animation()[0], **change)
+    with pytest.raises(ValueError, match=message):
+        write_rigged_glb(tmp_path / "bad.glb", *bar(), animation=anim)
+    assert not (tmp_path / "bad.glb").exists()
+
+
+def test_validation_finds_a_broken_animation(tmp_path):
+    path = write_rigged_glb(tmp_path / "bar.glb", *bar(), animation=_bar_animation()[0])
+    header, binary = _parse_glb(path.read_bytes())
+    header["animations"][0]["channels"][1]["target"] = {"node": 9, "path": "rotation"}
+    del header["accessors"][header["animations"][0]["samplers"][0]["input"]]["min"]
+    bad = tmp_path / "bad.glb"
+    bad.write_bytes(_glb_bytes(header, binary))
+    with pytest.raises(ValueError, match="node 9 does not exist") as err:
+        validate_glb(bad)
+    assert "min/max" in str(err.value)
 
 
 # ---- the anny body ---------------------------------------------------------------------
@@ -232,3 +315,22 @@ def test_anny_colours_round_trip(body, tmp_path):
     assert np.abs(data["colours"] * 255 - colours).max() < 0.01
     header = json.loads(json.dumps(data["header"]))
     assert "COLOR_0" in header["meshes"][0]["primitives"][0]["attributes"]
+
+
+def test_anny_animation_keyframes_are_the_poses(body):
+    """Keyframe k of a motion's animation holds gltf_pose_from_body_params of frame k, at
+    k / fps seconds: the posable joints' and the root's rotations, the root's translation."""
+    from icon.avatar.motion import builtin_motion
+
+    motion = builtin_motion(body, torch.tensor(SHAPE), keys=2, frames_per_key=2)
+    anim = gltf_animation_from_body_params(body, motion, fps=4.0)
+    assert np.allclose(anim.times, [0.0, 0.25, 0.5, 0.75])
+    assert set(anim.rotations) == set(body.joint_names) | {"root"}
+    assert set(anim.translations) == {"root"}
+    for k in range(4):
+        rotations, translations = gltf_pose_from_body_params(body, motion, k)
+        got_r, got_t = anim.frame(k)
+        assert all(np.array_equal(got_r[n], rotations[n]) for n in rotations)
+        assert np.array_equal(got_t["root"], translations["root"])
+    with pytest.raises(ValueError, match="fps"):
+        gltf_animation_from_body_params(body, motion, fps=0.0)
