@@ -6,6 +6,7 @@ Examples::
     icon frames input/alice.mp4 out/alice/frames --fps 5 --max-frames 20
     icon segment out/alice/frames out/alice/segment --size 512
     icon check-config config/config.yaml
+    icon animate --avatar results/alice/avatar --motion results/bob
     icon run --dry-run            # snakemake with the default profile
 
 Errors in the user's input (unreadable video, bad config, missing input folder) print
@@ -143,6 +144,19 @@ def _cmd_train_normals(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from icon.stages.animate import MOTION_GLB, MOTION_MP4, animate_avatar, default_out_dir
+
+    out_dir = args.out or default_out_dir(args.avatar, args.motion)
+    options = {"fps": args.fps, "smooth_sigma": args.smooth, "resolution": args.resolution,
+               "size": args.size}  # unset: the stage's defaults
+    record = animate_avatar(args.avatar, args.motion, out_dir,
+                            {k: v for k, v in options.items() if v is not None})
+    print(f"{len(record['frames'])} frames at {record['fps']:g} fps: "
+          f"{Path(out_dir) / MOTION_MP4}, {Path(out_dir) / MOTION_GLB}")
+    return 0
+
+
 def _cmd_demo_input(args: argparse.Namespace) -> int:
     make_demo_video = _import("icon.stages.demo", "make_demo_video")
     out_dir = Path(args.out_dir)
@@ -226,6 +240,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-ablation", action="store_true",
                    help="skip the network pair without the body prior")
     p.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto")
+
+    p = add("animate", _cmd_animate,
+            "drive an avatar with a video subject's fitted motion (MP4 + animated GLB)")
+    p.add_argument("--avatar", type=Path, required=True,
+                   help="the avatar stage's folder of subject A (results/A/avatar)")
+    p.add_argument("--motion", type=Path, required=True,
+                   help="the results folder of video subject B (results/B)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: results/A/animated/B)")
+    p.add_argument("--fps", type=float, default=None,
+                   help="frames per second (default: the rate of B's frames)")
+    p.add_argument("--smooth", type=float, default=None,
+                   help="temporal smoothing of the motion, Gaussian sigma in frames (0: none)")
+    p.add_argument("--resolution", type=int, default=None,
+                   help="marching-cubes grid of the video's posed meshes")
+    p.add_argument("--size", type=int, default=None, help="the video's side in pixels")
 
     p = add("demo-input", _cmd_demo_input, f"render a demo video OUT_DIR/{DEMO_VIDEO_NAME}")
     p.add_argument("out_dir", type=Path)

@@ -53,3 +53,32 @@ def test_run_passes_every_argument_to_snakemake(monkeypatch) -> None:
     assert command[1:3] == ["-m", "snakemake"]
     assert command[-4:] == ["-n", "--cores", "1", "results/a/segment"]
     assert "--workflow-profile" in command
+
+
+def test_animate_writes_the_video_and_glb_beside_the_avatar(body, tmp_path: Path,
+                                                             capsys) -> None:
+    """`icon animate` on a tiny avatar and a 4-frame subject, into results/A/animated/B."""
+    from avatar_helpers import write_filmed_subject, write_tiny_avatar
+
+    avatar = write_tiny_avatar(body, tmp_path / "results" / "alice" / "avatar", resolution=32)
+    motion = write_filmed_subject(body, tmp_path / "results" / "bob")
+    assert cli.main(["animate", "--avatar", str(avatar), "--motion", str(motion), "--fps", "10",
+                     "--resolution", "32", "--size", "64", "--smooth", "0"]) == 0
+    out = tmp_path / "results" / "alice" / "animated" / "bob"
+    assert capsys.readouterr().out.strip() == \
+        f"4 frames at 10 fps: {out / 'motion.mp4'}, {out / 'motion.glb'}"
+    record = read_json(out / "motion.json")
+    assert record["fps"] == 10.0 and record["settings"]["smooth_sigma"] == 0.0
+    assert (out / "motion.mp4").stat().st_size > 0
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda root: None, "icon animate: error: {root}/a: no such folder; --avatar must be"),
+    (lambda root: (root / "a").mkdir(), "icon animate: error: {root}/a/avatar.pt: no such file"),
+])
+def test_animate_bad_input_is_one_line(tmp_path: Path, capsys, make, message) -> None:
+    make(tmp_path)
+    assert cli.main(["animate", "--avatar", str(tmp_path / "a"), "--motion",
+                     str(tmp_path / "b")]) == cli.EXIT_USER_ERROR
+    err = capsys.readouterr().err
+    assert err.startswith(message.format(root=tmp_path)) and len(err.strip().splitlines()) == 1
