@@ -85,6 +85,15 @@ avatar:
   motion: {family: dance, keys: 4, frames_per_key: 6, seed: 0}
   train: {}          # overrides of icon.avatar.train.AvatarSettings
 
+# An avatar driven by a filmed motion (rule animate, on demand:
+# results/{subject}/animated/{motion}/motion.mp4; icon.stages.animate).
+animate:
+  fps: null          # null: the motion's own frame rate
+  smooth_sigma: 1.0  # temporal smoothing, Gaussian sigma in frames
+  resolution: 160    # marching-cubes grid of the video's posed meshes
+  influences: 4      # joints per vertex in motion.glb
+  size: 256          # video side, pixels
+
 # Synthetic training/test data (`snakemake synth`); not part of the default target.
 synth:
   seed: 0

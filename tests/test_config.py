@@ -54,6 +54,8 @@ EXPECTED_DEFAULTS = {
                          "unseen_weight": 0.1, "max_offset_m": 0.15,
                          "consensus_fraction": 0.25, "consensus_radius_m": 0.02,
                          "log_every": 25, "checkpoint_every": 200}},
+    "animate": {"fps": None, "smooth_sigma": 1.0, "resolution": 160, "influences": 4,
+                "size": 256},
     "evaluate": {"subjects": 5, "seed": 0, "resolution": 256, "samples": 20000,
                  "normal_size": 512, "rows": None, "implicit": None,
                  "implicit_nobodynormal": None, "implicit_7d": None,
@@ -105,7 +107,7 @@ def test_unknown_top_level_key() -> None:
     assert error_of({"threads": 4}).startswith(
         "config key 'threads' is not allowed "
         "(allowed keys: input_dir, memo, frames, segment, hps, normals, refine, reconstruct, "
-        "clean, avatar, synth, train_implicit, train_normals, evaluate)")
+        "clean, avatar, animate, synth, train_implicit, train_normals, evaluate)")
 
 
 def test_avatar_train_defaults_are_the_library_defaults() -> None:
@@ -115,6 +117,15 @@ def test_avatar_train_defaults_are_the_library_defaults() -> None:
     library = AvatarSettings().as_dict()
     for key, value in EXPECTED_DEFAULTS["avatar"]["train"].items():
         assert library[key] == value, key
+
+
+def test_animate_defaults_are_the_stage_defaults() -> None:
+    """The schema's animate defaults are AnimateSettings' (one source of truth)."""
+    import dataclasses
+
+    from icon.stages.animate import AnimateSettings
+
+    assert dataclasses.asdict(AnimateSettings()) == EXPECTED_DEFAULTS["animate"]
 
 
 @pytest.mark.parametrize("cfg, message", [

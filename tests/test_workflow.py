@@ -100,6 +100,24 @@ def test_dry_run_lists_two_jobs_per_subject(tmp_path: Path) -> None:
     assert "'avatar.subjects' names unknown subjects ['nobody']" in result.stdout + result.stderr
 
 
+def test_animate_target_drives_one_subject_by_another(tmp_path: Path) -> None:
+    """results/{subject}/animated/{motion}/motion.mp4: on demand, one job after the
+    avatar of the one subject and the refined bodies of the other."""
+    workdir, config = workdir_with_config(tmp_path, animate={"resolution": 64})
+    write_video(tmp_path / "input" / "walk.mp4", N_VIDEO_FRAMES)
+    write_video(tmp_path / "input" / "jump.mp4", N_VIDEO_FRAMES)
+    result = snakemake("-n", "--directory", workdir, "--configfile", config, "--",
+                       "results/walk/animated/jump/motion.mp4",
+                       "results/walk/animated/jump/motion.glb")
+    output = result.stdout + result.stderr
+    assert result.returncode == 0, output
+    assert job_counts(output) == {"observe": 2, "meshes": 2, "avatar": 1, "animate": 1,
+                                  "total": 6}
+    assert "results/walk/avatar/avatar.pt" in output and "results/jump/refine" in output
+    assert "benchmarks/animate/walk/jump.tsv" in output
+    assert "results/jump/avatar" not in output  # the motion's subject needs no avatar
+
+
 def test_config_errors_stop_the_run_naming_the_key(tmp_path: Path) -> None:
     workdir, config = workdir_with_config(tmp_path, frames={"strid": 2})
     result = snakemake("-n", "--directory", workdir, "--configfile", config)

@@ -515,6 +515,37 @@ properties:
             minimum: 1
             default: 200
 
+  animate:
+    description: >
+      An avatar driven by a video subject's filmed motion (rule animate, on demand:
+      results/{subject}/animated/{motion}/motion.mp4; icon.stages.animate).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      fps:
+        description: Frames per second of the video and the animation (null = the motion's own frame rate).
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        default: null
+      smooth_sigma:
+        description: Temporal smoothing of the motion's rotations and travel, Gaussian sigma in frames (0 = none).
+        type: number
+        minimum: 0
+        default: 1.0
+      resolution:
+        description: Marching-cubes grid of the video's posed avatar meshes.
+        type: integer
+        minimum: 16
+        default: 160
+      influences:
+        description: Joints per vertex in motion.glb (a multiple of 4; 4 is what every viewer reads).
+        type: integer
+        minimum: 4
+        multipleOf: 4
+        default: 4
+      size: {description: Side of the video in pixels, type: integer, minimum: 16, default: 256}
+
   synth:
     description: >
       Synthetic clothed humans (target `synth`): the project's own training and test data.

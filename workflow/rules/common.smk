@@ -44,6 +44,7 @@ def subjects():
 
 wildcard_constraints:
     subject=SUBJECT_PATTERN,
+    motion=SUBJECT_PATTERN,
     frame=FRAME_PATTERN,
     split="train|val|test-fp|test-nfp",
     shard=r"\d{4}",
@@ -83,14 +84,19 @@ def mesh_threads(wildcards):
 
 #: a job's minutes: fixed, and per frame (about twice what one core of the machines
 #: measured takes: python -m icon.bench throughput); multiplied by the attempt
-JOB_MINUTES = {"observe": (3, 0.2), "meshes": (3, 0.5)}
+JOB_MINUTES = {"observe": (3, 0.2), "meshes": (3, 0.5), "animate": (2, 0.1)}
 
 
 def job_minutes(subject, job, attempt):
-    """The time limit (minutes) of ``job`` ("observe" or "meshes") for ``subject`` on its
-    ``attempt``-th try (a retried job gets more time)."""
+    """The time limit (minutes) of ``job`` ("observe", "meshes" or "animate") for
+    ``subject`` on its ``attempt``-th try (a retried job gets more time)."""
     fixed, per_frame = JOB_MINUTES[job]
     return math.ceil((fixed + per_frame * subject_frames(subject)) * attempt)
+
+
+def animate_minutes(wildcards, attempt):
+    """The time limit of an animate job: by the frames of the motion's subject."""
+    return job_minutes(wildcards.motion, "animate", attempt)
 
 
 # The fit settings of config["hps"] (the fields of icon.hps.fit.FitSettings).
