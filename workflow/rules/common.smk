@@ -84,7 +84,7 @@ def mesh_threads(wildcards):
 
 #: a job's minutes: fixed, and per frame (about twice what one core of the machines
 #: measured takes: python -m icon.bench throughput); multiplied by the attempt
-JOB_MINUTES = {"observe": (3, 0.2), "meshes": (3, 0.5), "animate": (2, 0.1)}
+JOB_MINUTES = {"observe": (3, 0.2), "meshes": (3, 0.5), "animate": (2, 0.2)}
 
 
 def job_minutes(subject, job, attempt):
