@@ -4,7 +4,7 @@
 results folder of a video subject B (:func:`read_filmed_motion`: its fitted frames in
 order, their refined bodies, crops and timestamps), puts B's motion in the avatar's world
 and on A's body (:func:`icon.avatar.retarget.retarget_motion`: upright, smoothed, feet on
-the floor, travelling sideways as B did), and writes:
+the floor, travelling sideways as B did), and writes::
 
     motion.mp4            the avatar posed in every frame (pose-dependent shape, colours)
     motion.glb            the rigged, coloured canonical avatar (as ``avatar.glb``) with
@@ -53,7 +53,7 @@ from icon.render.camera import GLTF_FROM_BODY
 from icon.segment import Crop
 from icon.stages.avatar import AVATAR_PT, CANONICAL_PLY, MOTION_TURNTABLE, read_coloured_mesh
 from icon.stages.frames import FRAMES_JSON
-from icon.stages.hps import FIT_INDEX, read_fit_params
+from icon.stages.hps import FIT_INDEX, read_fit_index, read_fit_params
 from icon.stages.per_frame import REFINED_BODY, settings_from
 from icon.stages.segment import SEGMENT_INDEX
 
@@ -103,12 +103,13 @@ def default_out_dir(avatar_dir: str | os.PathLike, motion_dir: str | os.PathLike
 
 def _fitted_frames(motion_dir: Path) -> list[str]:
     index_path = motion_dir / "fit" / FIT_INDEX
-    fix = (f"--motion must be a video subject's results folder (results/B, with fit/ from "
-           f"the workflow: snakemake results/{motion_dir.name}/fit_sheet.png)")
-    if not index_path.is_file():
-        raise MotionInputError(f"{index_path}: no such file, so {motion_dir} has no fitted "
-                               f"bodies; {fix}")
-    index = read_json(index_path)
+    try:
+        index = read_fit_index(motion_dir / "fit")
+    except FileNotFoundError:
+        raise MotionInputError(
+            f"{index_path}: no such file, so {motion_dir} has no fitted bodies; --motion "
+            f"must be a video subject's results folder (results/B, with fit/ from the "
+            f"workflow: snakemake results/{motion_dir.name}/fit_sheet.png)") from None
     frames = list(index.get("fitted") or [])
     if len(frames) < 2:
         why = f" ({index['error']})" if index.get("error") else ""
