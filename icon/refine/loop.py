@@ -112,7 +112,16 @@ class RefineSettings:
         uncovered_weight: weight ``w_U`` of the person-mask pixels the body does not cover,
             relative to body pixels outside the mask (1). 1 is the paper's symmetric
             ``|S_body - S_mask|``, which pulls the body out into loose clothes and hair:
-            the swelling that makes the body worse after ~12 iterations.
+            the swelling that makes the body worse after ~12 iterations. Chosen on the
+            VALIDATION split (``python -m icon.bench refine_tune --subjects 16 --values 160
+            --uncovered 1 0.5 0.25 0.1 --iterations 12 20 --clothed``; 16 val frames,
+            10.03 cm before): after 20 iterations the body is 7.99 / 7.40 / 7.75 / 7.66
+            cm and the clothed Chamfer distance 2.41 / 2.32 / 2.48 / 2.58 cm for 1 / 0.5 /
+            0.25 / 0.1 (after 12: 7.28 / 6.97 / 7.08 / 7.42 cm, Chamfer 2.45 / 2.42 / 2.53 /
+            2.61). So 0.5: per frame the body gets better on 11 of the 16, the mesh on 9.
+            Without normal terms 0.5 gives 7.41 cm after 20 (8.26 at 1), and 0.1 10.35:
+            the less the silhouette pulls outwards, the more the body depends on the
+            normals to fill the clothes.
         front_weight, back_weight: relative weights of the two normal terms inside
             ``lambda_normal`` (both 1: the paper's loss).
         lr: Adam step size (one for all entries). Adam moves an entry by about ``lr`` per
@@ -174,7 +183,7 @@ class RefineSettings:
     iterations: int = 20
     lambda_normal: float = 6.0
     lambda_silhouette: float = 160.0
-    uncovered_weight: float = 1.0
+    uncovered_weight: float = 0.5
     front_weight: float = 1.0
     back_weight: float = 1.0
     lr: float = 0.01

@@ -248,7 +248,7 @@ properties:
           RefineSettings).
         type: number
         minimum: 0
-        default: 1.0
+        default: 0.5
       front_weight:
         description: Relative weight of the front normal term inside lambda_normal.
         type: number
