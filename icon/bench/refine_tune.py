@@ -20,6 +20,9 @@ largest: the loop has no schedule that depends on its length, so the body after 
 iterations of a longer run is the body a k-iteration run returns (its snapshots,
 :attr:`~icon.refine.loop.RefineSettings.snapshot_every`).
 
+``--first N`` starts at val frame N: frames N.. get the same perturbations as in a run
+from 0, so a further batch extends an earlier one.
+
 ``--clothed`` (with ``--iterations``) also reconstructs the clothed surface from the body
 after each of those lengths, at the default weights (final normals predicted from that
 body as :func:`~icon.refine.infer.refine_with_networks` does, the packaged implicit
@@ -46,6 +49,8 @@ VALUES = (40.0, 160.0)
 
 def add_arguments(parser) -> None:
     parser.add_argument("--subjects", type=int, default=8, help="val frames")
+    parser.add_argument("--first", type=int, default=0,
+                        help="index of the first val frame (a further batch of frames)")
     parser.add_argument("--values", type=float, nargs="+", default=list(VALUES),
                         help="lambda_silhouette values to try")
     parser.add_argument("--lambda-normals", dest="lambda_normals", type=float, nargs="+",
@@ -70,8 +75,9 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
         lambda_normals: tuple[float, ...] | None = None, loop_normals: str | None = None,
         loop_checkpoint: str | None = None,
         iterations: tuple[int, ...] | None = None, clothed: bool = False,
-        uncovered: tuple[float, ...] | None = None) -> dict:
+        uncovered: tuple[float, ...] | None = None, first: int = 0) -> dict:
     from icon.body import load_body_model
+    from icon.body.anny_body import example_params
     from icon.body.perturb import perturb_params
     from icon.implicit.features import View
     from icon.implicit.reconstruct import reconstruct
@@ -112,7 +118,11 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
     rng = np.random.default_rng(seed + 1000)  # not the frame bench's perturbation stream
     before: list[float] = []
     after: dict[tuple[float, float, float], list[float]] = {}
-    for index in range(subjects):
+    if first < 0:
+        raise ValueError(f"--first must be >= 0, got {first}")
+    for _ in range(first):  # the skipped frames' draws (their count depends on shapes only)
+        perturb_params(body, example_params(body), rng, scale=1.0)
+    for index in range(first, first + subjects):
         view, = subject_views(body, "val", index, seed)
         camera, rgb, mask, gt = view.camera, view.rgb, view.mask, view.subject.params
         noisy = perturb_params(body, gt, rng, scale=1.0)
@@ -168,7 +178,7 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
     main = defaults.lambda_normal if defaults.lambda_normal in lambda_normals \
         else lambda_normals[0]
     return {
-        "bench": "refine_tune", "split": "val", "frames": subjects,
+        "bench": "refine_tune", "split": "val", "frames": subjects, "first_frame": first,
         "loop_normals": loop_normals, "loop_checkpoint": loop_checkpoint or "packaged",
         "lambda_normal": main,
         "body_err_before_cm": round(float(np.mean(before)), 3),
