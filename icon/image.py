@@ -56,6 +56,22 @@ def bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return (top * (1 - fy) + bottom * fy).astype(np.float32)
 
 
+def masked_bilinear(image: np.ndarray, weight: np.ndarray,
+                    uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bilinear sample of ``image`` (H, W, C) over the pixels where ``weight`` (H, W) is
+    1 (a mask; bool or float in [0, 1]): the sampled value is renormalised by the sampled
+    weight, so a point on a mask's edge takes the colour of the masked pixels only.
+    ``uv``: (N, 2) continuous pixel coordinates (see :func:`bilinear`); points off the
+    image get weight 0. Returns ((N, C) float32 values, (N,) float32 weights)."""
+    h, w = weight.shape
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] <= w) & (uv[:, 1] >= 0) & (uv[:, 1] <= h)
+    wgt = weight.astype(np.float32)[..., None]
+    num = bilinear(image.astype(np.float32) * wgt, uv)
+    den = bilinear(wgt, uv)[:, 0] * inside
+    values = num / np.maximum(den, 1e-6)[:, None]
+    return values, den
+
+
 def resize_mask(mask: np.ndarray, size: int) -> np.ndarray:
     """(H, W) bool or float mask -> (size, size) float32, area-averaged (OpenCV
     ``INTER_AREA``): the fraction of each output pixel that the mask covers."""

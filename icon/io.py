@@ -163,6 +163,29 @@ def write_image(path: str | os.PathLike, image: np.ndarray) -> None:
             raise OSError(f"{path}: OpenCV could not encode an image of shape {image.shape}")
 
 
+def encode_png(image: np.ndarray) -> bytes:
+    """(H, W, 3) uint8 RGB image -> PNG bytes (to embed in another file, e.g. a GLB)."""
+    import cv2
+
+    image = np.asarray(image)
+    if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+        raise ValueError(f"expected an (H, W, 3) uint8 image, got {image.shape} {image.dtype}")
+    ok, png = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise RuntimeError(f"OpenCV could not encode an image of shape {image.shape} as PNG")
+    return png.tobytes()
+
+
+def decode_image(data: bytes) -> np.ndarray:
+    """Encoded image bytes (PNG, JPEG) -> (H, W, 3) uint8 RGB (inverse of :func:`encode_png`)."""
+    import cv2
+
+    decoded = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
+    if decoded is None:
+        raise ValueError("the bytes are not an image OpenCV can decode")
+    return cv2.cvtColor(decoded, cv2.COLOR_BGR2RGB)
+
+
 def read_image(path: str | os.PathLike, *, keep_alpha: bool = False) -> np.ndarray:
     """Read an image as RGB (or RGBA with ``keep_alpha``) uint8.
 

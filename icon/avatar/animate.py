@@ -200,13 +200,19 @@ def _camera_for(vertex_sets, yaw: float, size: int):
 
 
 def render_mesh(vertices: np.ndarray, faces: np.ndarray, camera,
-                colours: np.ndarray | None = None) -> np.ndarray:
+                colours: np.ndarray | None = None,
+                texture: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """(H, W, 3) uint8 shaded image of a mesh (white background): grey, or with (V, 3)
-    uint8 sRGB vertex ``colours``."""
-    from icon.render.raycast import RayCaster, albedo_from_vertex_colors, shade
+    uint8 sRGB vertex ``colours``, or with a ``texture``: ((F, 3, 2) uv of each face's
+    corners, glTF convention (:mod:`icon.geometry.texture`), (T, T, 3) uint8 sRGB image)."""
+    from icon.geometry.texture import uv_to_obj
+    from icon.render.raycast import RayCaster, albedo_from_vertex_colors, sample_texture, shade
 
     maps = RayCaster(vertices, faces, size=camera.image_size).render("front", camera)
-    albedo = albedo_from_vertex_colors(maps, faces, colours, ALBEDO)
+    if texture is None:
+        albedo = albedo_from_vertex_colors(maps, faces, colours, ALBEDO)
+    else:
+        albedo = sample_texture(maps, uv_to_obj(texture[0]), texture[1])
     return shade(maps, albedo, LIGHT, ambient=0.3, background=(1.0, 1.0, 1.0))
 
 
@@ -246,13 +252,15 @@ def render_sequence(meshes, path: str | Path, size: int = 256, fps: float = 8.0,
 
 
 def turntable_png(vertices: np.ndarray, faces: np.ndarray, path: str | Path, views: int = 8,
-                  size: int = 256, colours: np.ndarray | None = None) -> Path:
+                  size: int = 256, colours: np.ndarray | None = None,
+                  texture: tuple[np.ndarray, np.ndarray] | None = None) -> Path:
     """A row of ``views`` renders of one mesh, the camera orbiting it (yaw 0 = the front);
-    grey, or with (V, 3) uint8 vertex ``colours``."""
+    grey, or with (V, 3) uint8 vertex ``colours``, or a ``texture`` (see
+    :func:`render_mesh`)."""
     from icon.io import write_image
 
     yaws = [2.0 * math.pi * k / views for k in range(views)]
-    tiles = [render_mesh(vertices, faces, _camera_for([vertices], yaw, size), colours)
+    tiles = [render_mesh(vertices, faces, _camera_for([vertices], yaw, size), colours, texture)
              for yaw in yaws]
     write_image(path, np.concatenate(tiles, axis=1))
     return Path(path)

@@ -11,6 +11,23 @@ gives the colour, so every vertex has one. The mean is taken in linear RGB.
 
 Visibility is the same per-vertex visibility the avatar's loss weights use
 (:func:`icon.render.raycast.vertex_visibility` of each frame's mesh from its camera).
+
+Texture
+-------
+:func:`canonical_texture` bakes a texture for a UV atlas of the canonical mesh
+(:func:`icon.geometry.texture.uv_atlas`) from the frames' pixels themselves: each texel
+centre is a point on a canonical triangle (:func:`~icon.geometry.texture.rasterise_uv`);
+in each training frame that point sits where the avatar's forward skinning puts the
+triangle (:func:`icon.avatar.animate.skin_vertices` of the canonical mesh, the frame's
+body pose) and is seen at the pixel the frame's camera projects it to. A frame's weight
+at a point is :func:`view_weights` of its posed canonical mesh (the same per-vertex
+visibility, times how squarely the camera faced the surface, ``cos^facing_power``)
+interpolated over the triangle, and zero where the point falls off the person's mask.
+Each texel then takes the weighted mean (linear RGB) of the frames whose weight is at
+least ``best_share`` of its best frame's (the frames that saw it best; a mean over every
+frame would blur the detail frames place a little differently). Texels no frame saw, and
+the space between charts, are filled from their neighbours in the atlas
+(:func:`~icon.geometry.texture.fill_texture`).
 """
 
 from __future__ import annotations
@@ -20,12 +37,23 @@ import dataclasses
 import numpy as np
 import torch
 
+from icon.avatar.animate import skin_vertices
 from icon.body.model import BodyModel, BodyParams
-from icon.image import linear_to_srgb, srgb_to_linear
+from icon.geometry.mesh import vertex_normals_np
+from icon.geometry.texture import UVAtlas, fill_texture, rasterise_uv
+from icon.image import linear_to_srgb, masked_bilinear, srgb_to_linear
+from icon.render.camera import OrthoCamera
+from icon.render.raycast import vertex_visibility
 
 #: neighbours averaged per vertex, and how far they may be (metres, canonical space)
 DEFAULT_K = 8
 DEFAULT_RADIUS_M = 0.03
+#: a frame's weight at a surface point falls as cos(angle to the camera) ** this
+FACING_POWER = 2.0
+#: a texel is coloured by the frames weighing at least this share of its best frame
+BEST_SHARE = 0.7
+#: a sample needs at least this much person-mask weight to count as on the person
+MIN_MASK_WEIGHT = 0.5
 
 
 @dataclasses.dataclass
@@ -111,3 +139,109 @@ def canonical_colours(avatar, body: BodyModel, canonical_vertices: np.ndarray, f
         out[~from_seen] = colours[nearest]
     rgb = np.round(linear_to_srgb(out) * 255.0).astype(np.uint8)
     return CanonicalColours(colours=rgb, seen_fraction=float(from_seen.mean()))
+
+
+@dataclasses.dataclass
+class CanonicalTexture:
+    """What :func:`canonical_texture` returns.
+
+    Attributes:
+        image: (T, T, 3) uint8 sRGB texture (row 0 = v 0, glTF's convention).
+        seen_fraction: share of the texels covered by a chart that some frame saw.
+        covered_fraction: share of the texture's texels covered by a chart.
+    """
+
+    image: np.ndarray
+    seen_fraction: float
+    covered_fraction: float
+
+
+def view_weights(vertices: np.ndarray, faces: np.ndarray, camera: OrthoCamera,
+                 facing_power: float = FACING_POWER) -> np.ndarray:
+    """(V,) float64 in [0, 1]: how well ``camera`` sees each vertex of a mesh.
+
+    ``vertex_visibility * max(0, cos a) ** facing_power``, with ``a`` the angle between
+    the vertex normal and the direction towards the camera (+z of its NDC frame).
+
+    Args:
+        vertices: (V, 3) float, body frame, metres; faces: (F, 3) int (counter-clockwise
+            seen from outside).
+        camera: body frame -> NDC; its ``image_size`` is the visibility render's size.
+    """
+    seen = vertex_visibility(vertices, faces, camera)
+    facing = camera.rotate_normals(vertex_normals_np(vertices, faces))[:, 2]
+    return seen * np.clip(facing, 0.0, None) ** facing_power
+
+
+def canonical_texture(avatar, body: BodyModel, canonical_vertices: np.ndarray,
+                      faces: np.ndarray, atlas: UVAtlas, frames, *,
+                      facing_power: float = FACING_POWER,
+                      best_share: float = BEST_SHARE) -> CanonicalTexture:
+    """Bake the canonical mesh's texture from the frames' pixels (see the module docstring).
+
+    Args:
+        avatar: the trained :class:`~icon.avatar.animate.Avatar`.
+        canonical_vertices: (V, 3) canonical mesh vertices, metres; faces: (F, 3) int.
+        atlas: the mesh's :class:`~icon.geometry.texture.UVAtlas` (``atlas.size`` is the
+            texture's side).
+        frames: sequence of ``(image (S, S, 3) uint8 sRGB, mask (S, S) bool person mask,
+            camera OrthoCamera body frame -> NDC of the image, params BodyParams B = 1)``.
+        facing_power, best_share: see :data:`FACING_POWER`, :data:`BEST_SHARE`.
+    """
+    v_c = np.asarray(canonical_vertices, dtype=np.float32)
+    faces = np.asarray(faces, dtype=np.int64)
+    if not np.array_equal(atlas.vertex_map[atlas.faces], faces):
+        raise ValueError("the atlas is not one of this mesh (its faces differ)")
+    if not 0.0 < best_share <= 1.0:
+        raise ValueError(f"best_share must be in (0, 1], got {best_share}")
+    if not frames:
+        raise ValueError("no frames to bake the texture from")
+    face_id, bary = rasterise_uv(atlas.uv, atlas.faces, atlas.size)
+    covered = face_id >= 0
+    corners = faces[face_id[covered]]  # (N, 3) mesh vertices of each covered texel
+    b = bary[covered].astype(np.float64)  # (N, 3)
+
+    def texel_points(frame):
+        """The frame's camera, its texel pixels (N, 2) and its view weights (N,)."""
+        image, mask, camera, params = frame
+        image = np.asarray(image)
+        if image.ndim != 3 or image.shape[0] != image.shape[1] or image.dtype != np.uint8:
+            raise ValueError(f"frame images must be (S, S, 3) uint8, got {image.shape} "
+                             f"{image.dtype}")
+        if np.shape(mask) != image.shape[:2]:
+            raise ValueError(f"a frame's mask must be {image.shape[:2]}, got {np.shape(mask)}")
+        cam = dataclasses.replace(camera, image_size=image.shape[0])
+        posed = skin_vertices(avatar, v_c, avatar.transforms(body, params)).astype(np.float64)
+        weight = np.einsum("nk,nk->n", b, view_weights(posed, faces, cam, facing_power)[corners])
+        pixels = cam.to_pixels(np.einsum("nk,nkc->nc", b, posed[corners]))
+        return image[..., :3], np.asarray(mask, dtype=bool), pixels, weight
+
+    # pass 1: every frame's weight per texel; pass 2: the colours of the best frames
+    weights = np.zeros((len(frames), len(b)), dtype=np.float32)
+    for i, frame in enumerate(frames):
+        image, mask, pixels, weight = texel_points(frame)
+        _, on_person = masked_bilinear(mask[..., None], mask, pixels)
+        weights[i] = weight * (on_person >= MIN_MASK_WEIGHT)
+    best = weights.max(0)
+    seen = best > 0
+    total = np.zeros((len(b), 3))
+    norm = np.zeros(len(b))
+    for i, frame in enumerate(frames):
+        use = seen & (weights[i] >= best_share * best) & (weights[i] > 0)
+        if not use.any():
+            continue
+        image, mask, pixels, _ = texel_points(frame)
+        values, _ = masked_bilinear(image, mask, pixels[use])
+        w = weights[i, use].astype(np.float64)
+        total[use] += w[:, None] * srgb_to_linear(values / 255.0)
+        norm[use] += w
+    size = atlas.size
+    linear = np.zeros((size, size, 3))
+    known = np.zeros((size, size), dtype=bool)
+    idx = np.flatnonzero(covered.reshape(-1))[seen]
+    linear.reshape(-1, 3)[idx] = total[seen] / norm[seen, None]
+    known.reshape(-1)[idx] = True
+    filled = fill_texture(linear, known)
+    rgb = np.round(linear_to_srgb(filled) * 255.0).astype(np.uint8)
+    return CanonicalTexture(image=rgb, seen_fraction=float(seen.mean()) if len(seen) else 0.0,
+                            covered_fraction=float(covered.mean()))

@@ -72,7 +72,7 @@ import numpy as np
 
 from icon.geometry.check import check_mesh
 from icon.image import linear_to_srgb, srgb_to_linear
-from icon.io import atomic_path
+from icon.io import atomic_path, decode_image, encode_png
 from icon.render.camera import GLTF_FROM_BODY
 
 #: joints per vertex by default: one ``JOINTS_0`` / ``WEIGHTS_0`` set, the one every viewer
@@ -93,6 +93,8 @@ _WEIGHT_SUM_TOL = 1e-5
 #: animation channel paths read and written here, and the width of their values
 _ANIMATED_PATHS = {"rotation": 4, "translation": 3}
 _LINEAR = "LINEAR"
+# sampler enums (section 5.26)
+_LINEAR_FILTER, _LINEAR_MIPMAP_LINEAR, _CLAMP_TO_EDGE = 9729, 9987, 33071
 
 
 @dataclasses.dataclass(frozen=True)
@@ -263,6 +265,14 @@ class _BinaryBuffer:
         self.accessors.append(accessor)
         return len(self.accessors) - 1
 
+    def add_bytes(self, raw: bytes) -> int:
+        """Append raw bytes (an image) as one bufferView without a target; returns the
+        view's index."""
+        self.views.append({"buffer": 0, "byteOffset": self.length, "byteLength": len(raw)})
+        self.chunks.append(raw + b"\0" * (-len(raw) % 4))
+        self.length += len(raw) + (-len(raw) % 4)
+        return len(self.views) - 1
+
     def data(self) -> bytes:
         return b"".join(self.chunks)
 
@@ -284,7 +294,9 @@ def write_rigged_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.nd
                      colours: np.ndarray | None = None, *, name: str = "avatar",
                      influences: int = DEFAULT_INFLUENCES,
                      joint_rest_rotations: np.ndarray | None = None,
-                     animation: JointAnimation | None = None) -> Path:
+                     animation: JointAnimation | None = None,
+                     uvs: np.ndarray | None = None, texture: np.ndarray | None = None
+                     ) -> Path:
     """Write a skinned mesh and its skeleton as a glTF 2.0 binary file, atomically.
 
     Args:
@@ -308,6 +320,11 @@ def write_rigged_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.nd
             joint positions' own pose).
         animation: optional keyframed motion of the joint nodes (names of
             ``joint_names``), written as one glTF animation (see the module docstring).
+        uvs: optional (V, 2) texture coordinates in [0, 1], glTF convention (v down,
+            :mod:`icon.geometry.texture`), stored as ``TEXCOORD_0``; with ``texture``.
+        texture: optional (T, T, 3) uint8 sRGB image, embedded as a PNG and used as the
+            material's ``baseColorTexture``. glTF multiplies the texture by ``COLOR_0``,
+            so a textured file normally has no ``colours``.
 
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
@@ -367,6 +384,24 @@ def write_rigged_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.nd
         c = np.concatenate([srgb_to_linear(c[:, :3]), c[:, 3:]], axis=1)
         attributes["COLOR_0"] = buf.add(c.astype(np.float32), _FLOAT, f"VEC{c.shape[1]}",
                                         _ARRAY_BUFFER)
+    material: dict[str, Any] = {"name": "skin", "pbrMetallicRoughness": {
+        "baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0,
+        "roughnessFactor": 0.8}}
+    textured: dict[str, Any] = {}
+    if (uvs is None) != (texture is None):
+        raise ValueError("uvs and texture come together")
+    if uvs is not None:
+        uv = np.asarray(uvs, dtype=np.float32)
+        if uv.shape != (n_vert, 2) or not np.isfinite(uv).all():
+            raise ValueError(f"uvs must be finite (V, 2) = ({n_vert}, 2), got {uv.shape}")
+        attributes["TEXCOORD_0"] = buf.add(uv, _FLOAT, "VEC2", _ARRAY_BUFFER)
+        image = buf.add_bytes(encode_png(texture))
+        material["pbrMetallicRoughness"]["baseColorTexture"] = {"index": 0}
+        textured = {"images": [{"bufferView": image, "mimeType": "image/png"}],
+                    "samplers": [{"magFilter": _LINEAR_FILTER,
+                                  "minFilter": _LINEAR_MIPMAP_LINEAR,
+                                  "wrapS": _CLAMP_TO_EDGE, "wrapT": _CLAMP_TO_EDGE}],
+                    "textures": [{"sampler": 0, "source": 0}]}
     # indices must not use the component type's maximum (primitive restart value)
     index_component = _UNSIGNED_SHORT if n_vert < 65535 else _UNSIGNED_INT
     indices = buf.add(faces.reshape(-1), index_component, "SCALAR", _ELEMENT_ARRAY_BUFFER)
@@ -403,9 +438,8 @@ def write_rigged_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.nd
         "meshes": [{"name": name, "primitives": [
             {"attributes": attributes, "indices": indices, "mode": _TRIANGLES, "material": 0}]}],
         # the default glTF material is fully metallic; a matte dielectric reads better
-        "materials": [{"name": "skin", "pbrMetallicRoughness": {
-            "baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0,
-            "roughnessFactor": 0.8}}],
+        "materials": [material],
+        **textured,
         "skins": [{"name": f"{name}_skeleton", "joints": list(range(n_joint)),
                    "skeleton": root, "inverseBindMatrices": ibm}],
         "accessors": buf.accessors,
@@ -542,7 +576,8 @@ def body_node_rotations(body, body_pose, global_orient=None) -> np.ndarray:
 def rigged_avatar_glb(avatar, body, vertices: np.ndarray, faces: np.ndarray,
                       path: str | os.PathLike, colours: np.ndarray | None = None, *,
                       influences: int = DEFAULT_INFLUENCES,
-                      animation: JointAnimation | None = None) -> Path:
+                      animation: JointAnimation | None = None,
+                      atlas=None, texture: np.ndarray | None = None) -> Path:
     """Write a trained avatar's canonical mesh as a rigged ``.glb``, bound in its canonical pose.
 
     The mesh (:func:`icon.avatar.animate.canonical_mesh`) is bound where it was learned,
@@ -561,6 +596,9 @@ def rigged_avatar_glb(avatar, body, vertices: np.ndarray, faces: np.ndarray,
         path: output ``.glb``; colours: optional (V, 3) sRGB (see :func:`write_rigged_glb`).
         animation: optional motion (:func:`gltf_animation_from_body_params` with the
             avatar's shape), written as the file's glTF animation.
+        atlas, texture: optional :class:`~icon.geometry.texture.UVAtlas` of the mesh and
+            its (T, T, 3) uint8 sRGB texture: the file then holds the atlas's vertices
+            (the mesh's, split at the seams; ``colours`` follow them) with their UVs.
     """
     import torch
 
@@ -572,11 +610,18 @@ def rigged_avatar_glb(avatar, body, vertices: np.ndarray, faces: np.ndarray,
     w = torch.cat(weights).double().cpu().numpy()
     zero = _zero_pose(body, avatar.body_shape[0])
     rest = body_node_rotations(body, avatar.canonical_pose.detach().cpu().numpy())
+    uvs = None
+    if atlas is not None:
+        if not np.array_equal(atlas.vertex_map[atlas.faces], np.asarray(faces)):
+            raise ValueError("the atlas is not one of this mesh (its faces differ)")
+        keep = atlas.vertex_map
+        vertices, faces, w, uvs = np.asarray(vertices)[keep], atlas.faces, w[keep], atlas.uv
+        colours = None if colours is None else np.asarray(colours)[keep]
     return write_rigged_glb(path, vertices, faces, w, body.all_joint_names,
                             body_joint_parents(body),
                             zero.joints[0].detach().cpu().double().numpy(), colours,
                             name="avatar", influences=influences, joint_rest_rotations=rest,
-                            animation=animation)
+                            animation=animation, uvs=uvs, texture=texture)
 
 
 def gltf_pose_from_body_params(body, params, index: int = 0
@@ -703,6 +748,20 @@ def _skin_attributes(header: Mapping[str, Any], binary: bytes,
     return np.concatenate(joints, axis=1), np.concatenate(weights, axis=1)
 
 
+def _read_base_texture(header: Mapping[str, Any], binary: bytes,
+                       material: int | None) -> np.ndarray | None:
+    """(H, W, 3) uint8 image of a material's ``baseColorTexture`` (embedded), or None."""
+    if material is None:
+        return None
+    ref = header["materials"][material].get("pbrMetallicRoughness", {}).get("baseColorTexture")
+    if ref is None:
+        return None
+    view = header["bufferViews"][header["images"][header["textures"][ref["index"]]["source"]]
+                                 ["bufferView"]]
+    start = view.get("byteOffset", 0)
+    return decode_image(binary[start:start + view["byteLength"]])
+
+
 def read_rigged_glb(path: str | os.PathLike) -> dict[str, Any]:
     """Read a rigged ``.glb`` (one skinned mesh, one skin) back, glTF frame.
 
@@ -717,6 +776,8 @@ def read_rigged_glb(path: str | os.PathLike) -> dict[str, Any]:
         - ``joints`` (V, K) int64 skin-joint indices; ``weights`` (V, K) float64 (K = 4
           per ``JOINTS_n`` / ``WEIGHTS_n`` set);
         - ``colours`` (V, 3|4) sRGB float in [0, 1], or None;
+        - ``uvs`` (V, 2) float64 ``TEXCOORD_0`` (glTF convention), or None; ``texture``
+          (T, T, 3) uint8 sRGB, the base colour texture's image, or None;
         - ``joint_names`` list of J names; ``joint_parents`` (J,) int64 skin-joint index
           of each joint's parent joint (-1 for the root); ``skeleton`` the root's index;
         - ``translations`` (J, 3), ``rotations`` (J, 4) xyzw, ``scales`` (J, 3): the joint
@@ -748,6 +809,10 @@ def read_rigged_glb(path: str | os.PathLike) -> dict[str, Any]:
         c = np.asarray(_read_accessor(header, binary, attr["COLOR_0"]), dtype=np.float64)
         colours = np.concatenate([linear_to_srgb(c[:, :3]), c[:, 3:]], axis=1)
 
+    uvs = (np.asarray(_read_accessor(header, binary, attr["TEXCOORD_0"]), dtype=np.float64)
+           if "TEXCOORD_0" in attr else None)
+    texture = _read_base_texture(header, binary, prim[0].get("material"))
+
     # cross-check against trimesh's independent decoding of the same file
     scene = trimesh.load_scene(str(path), file_type="glb")
     geometry = list(scene.geometry.values())
@@ -778,6 +843,8 @@ def read_rigged_glb(path: str | os.PathLike) -> dict[str, Any]:
         "joints": joints,
         "weights": weights,
         "colours": colours,
+        "uvs": uvs,
+        "texture": texture,
         "joint_names": names,
         "joint_parents": joint_parents,
         "skeleton": slot.get(skin.get("skeleton", joint_nodes[0]), 0),

@@ -36,7 +36,7 @@ import numpy as np
 
 from icon.geometry.check import check_mesh
 from icon.geometry.mesh import smooth_vertex_values, vertex_adjacency
-from icon.image import bilinear
+from icon.image import masked_bilinear
 from icon.render.camera import OrthoCamera
 
 #: rules for vertices the camera does not see
@@ -111,20 +111,6 @@ def visible_vertices(vertices: np.ndarray, faces: np.ndarray, camera: OrthoCamer
     return used & (t >= (start_z - ndc[:, 2]) - depth_tolerance)
 
 
-def _masked_bilinear(image: np.ndarray, weight: np.ndarray,
-                     uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Bilinear sample of ``image`` (H, W, C) over the pixels where ``weight`` (H, W) is
-    1: the sampled value is renormalised by the sampled weight. Points off the image get
-    weight 0. Returns ((N, C) float32 values, (N,) float32 weights)."""
-    h, w = weight.shape
-    inside = (uv[:, 0] >= 0) & (uv[:, 0] <= w) & (uv[:, 1] >= 0) & (uv[:, 1] <= h)
-    wgt = weight.astype(np.float32)[..., None]
-    num = bilinear(image.astype(np.float32) * wgt, uv)
-    den = bilinear(wgt, uv)[:, 0] * inside
-    values = num / np.maximum(den, 1e-6)[:, None]
-    return values, den
-
-
 def diffuse_colours(colours: np.ndarray, known: np.ndarray, faces: np.ndarray, *,
                     smooth_iterations: int = FILL_SMOOTH_ITERATIONS,
                     adjacency=None) -> np.ndarray:
@@ -192,7 +178,7 @@ def vertex_colours(vertices: np.ndarray, faces: np.ndarray, image_rgb: np.ndarra
     size = img.shape[0]
     cam = dataclasses.replace(camera, image_size=size)
     weight = np.ones(img.shape[:2], dtype=np.float32) if mask is None else mask
-    sampled, on_person = _masked_bilinear(img, weight, cam.to_pixels(v))
+    sampled, on_person = masked_bilinear(img, weight, cam.to_pixels(v))
     on_person = on_person >= _MIN_MASK_WEIGHT
     seen = visible_vertices(v, f, cam, depth_tolerance=depth_tolerance) & on_person
     known = on_person if unseen == "ray" else seen

@@ -31,10 +31,13 @@ from pathlib import Path
 import numpy as np
 
 from icon.geometry.check import check_mesh
+from icon.geometry.texture import uv_to_obj
 from icon.image import srgb_to_linear
-from icon.io import atomic_path, write_bytes
+from icon.io import atomic_path, write_bytes, write_image, write_text
 from icon.render.camera import GLTF_FROM_BODY
 
+#: the material name of a textured OBJ
+OBJ_MATERIAL = "texture"
 #: accepted ``colour_space`` values of :func:`write_glb`
 GLB_COLOUR_SPACES = ("linear", "srgb")
 
@@ -61,25 +64,56 @@ def _colours_u8(colours, n: int) -> np.ndarray | None:
 
 
 def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
-              colours: np.ndarray | None = None) -> Path:
-    """Wavefront OBJ with optional per-vertex RGB (alpha is dropped: OBJ has none).
+              colours: np.ndarray | None = None, *, uv: np.ndarray | None = None,
+              uv_faces: np.ndarray | None = None, texture: np.ndarray | None = None) -> Path:
+    """Wavefront OBJ with optional per-vertex RGB (alpha is dropped: OBJ has none) and an
+    optional texture.
+
+    With a texture, ``vt`` lines hold ``uv`` in OBJ's convention (v up; converted from
+    glTF's by :func:`icon.geometry.texture.uv_to_obj`), faces read ``f v/vt ...``, and two
+    files are written beside ``path``: ``<stem>.mtl`` (one material, ``map_Kd``) and
+    ``<stem>.png`` (the texture).
 
     Args:
         vertices: (V, 3) float, written as given (body frame, metres).
         faces: (F, 3) int, 0-based (written 1-based).
         colours: (V, 3|4) uint8 or float in [0, 1]; None = no colours.
+        uv: optional (T, 2) float in [0, 1], glTF convention (v down); uv_faces: (F, 3)
+            int into ``uv``, the corners of ``faces`` in order.
+        texture: (H, W, 3) uint8 sRGB image, with ``uv``.
     """
     v, f, c = _check(vertices, faces, colours)
+    path = Path(path)
     head = "# icon mesh: body frame (Z up, facing -Y), metres\n"
+    if (uv is None) != (texture is None) or (uv is None) != (uv_faces is None):
+        raise ValueError("uv, uv_faces and texture come together")
+    if texture is not None:
+        uv = np.asarray(uv, dtype=np.float64)
+        uv_faces = np.asarray(uv_faces, dtype=np.int64)
+        if uv.ndim != 2 or uv.shape[1] != 2 or uv_faces.shape != f.shape:
+            raise ValueError(f"uv must be (T, 2) and uv_faces {f.shape}, got {uv.shape} "
+                             f"and {uv_faces.shape}")
+        if len(uv_faces) and (uv_faces.min() < 0 or uv_faces.max() >= len(uv)):
+            raise ValueError("uv_faces index outside uv")
+        head += f"mtllib {path.stem}.mtl\nusemtl {OBJ_MATERIAL}\n"
     if c is None:
         rows, line = v, "v %.6f %.6f %.6f\n"
     else:
         rows = np.concatenate([v, c[:, :3].astype(np.float64) / 255.0], axis=1)
         line = "v %.6f %.6f %.6f %.6f %.6f %.6f\n"
     text = head + (line * len(rows)) % tuple(rows.ravel().tolist())
-    text += ("f %d %d %d\n" * len(f)) % tuple((f + 1).ravel().tolist())
+    if texture is None:
+        text += ("f %d %d %d\n" * len(f)) % tuple((f + 1).ravel().tolist())
+    else:
+        text += ("vt %.6f %.6f\n" * len(uv)) % tuple(uv_to_obj(uv).ravel().tolist())
+        corners = np.stack([f + 1, uv_faces + 1], axis=2)  # (F, 3, 2): v/vt
+        text += ("f %d/%d %d/%d %d/%d\n" * len(f)) % tuple(corners.ravel().tolist())
+        write_image(path.with_suffix(".png"), np.asarray(texture)[..., :3])
+        write_text(path.with_suffix(".mtl"),
+                   f"# icon texture material\nnewmtl {OBJ_MATERIAL}\nKa 1 1 1\nKd 1 1 1\n"
+                   f"Ks 0 0 0\nillum 1\nmap_Kd {path.stem}.png\n")
     write_bytes(path, text.encode("ascii"))
-    return Path(path)
+    return path
 
 
 def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
