@@ -147,11 +147,13 @@ class CanonicalTexture:
 
     Attributes:
         image: (T, T, 3) uint8 sRGB texture (row 0 = v 0, glTF's convention).
+        seen: (T, T) bool, the texels coloured from frames (the rest are filled).
         seen_fraction: share of the texels covered by a chart that some frame saw.
         covered_fraction: share of the texture's texels covered by a chart.
     """
 
     image: np.ndarray
+    seen: np.ndarray
     seen_fraction: float
     covered_fraction: float
 
@@ -243,5 +245,5 @@ def canonical_texture(avatar, body: BodyModel, canonical_vertices: np.ndarray,
     known.reshape(-1)[idx] = True
     filled = fill_texture(linear, known)
     rgb = np.round(linear_to_srgb(filled) * 255.0).astype(np.uint8)
-    return CanonicalTexture(image=rgb, seen_fraction=float(seen.mean()) if len(seen) else 0.0,
+    return CanonicalTexture(image=rgb, seen=known, seen_fraction=float(seen.mean()) if len(seen) else 0.0,
                             covered_fraction=float(covered.mean()))
