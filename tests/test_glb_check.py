@@ -109,6 +109,40 @@ def test_rigged_avatar_glb_passes_the_khronos_validator(body, tmp_path):
 
 
 @needs_validator
+def test_textured_avatar_glb_passes_the_khronos_validator(body, tmp_path):
+    """The avatar stage's textured GLB: the canonical mesh split at its atlas's seams,
+    TEXCOORD_0, an embedded PNG as the base colour texture; it reads back."""
+    from icon.avatar.animate import canonical_mesh
+    from icon.avatar.export import read_rigged_glb, rigged_avatar_glb, validate_glb
+    from icon.avatar.train import AvatarSettings, build_avatar
+    from icon.body.anny_body import example_params
+    from icon.geometry.texture import uv_atlas
+
+    torch.manual_seed(0)
+    tiny = AvatarSettings(skin_width=16, skin_depth=1, sdf_width=16, sdf_depth=2,
+                          sdf_frequencies=2, pose_dim=4, weight_grid_voxel_m=0.05)
+    avatar = build_avatar(body, example_params(body).shape, tiny)
+    v, f, _ = canonical_mesh(avatar, resolution=32)
+    atlas = uv_atlas(v, f, size=64)
+    texture = np.random.default_rng(0).integers(0, 256, (64, 64, 3), dtype=np.uint8)
+    path = rigged_avatar_glb(avatar, body, v, f, tmp_path / "textured.glb", atlas=atlas,
+                             texture=texture)
+    report = assert_clean(path)
+    info = report["info"]
+    assert (info["totalVertexCount"], info["totalTriangleCount"]) == (len(atlas.uv), len(f))
+    assert info["maxAttributes"] == 4  # POSITION, JOINTS_0, WEIGHTS_0, TEXCOORD_0
+    validate_glb(path)
+    back = read_rigged_glb(path)
+    assert np.array_equal(back["texture"], texture) and back["colours"] is None
+    assert np.array_equal(back["uvs"], atlas.uv.astype(np.float64))
+    assert np.array_equal(back["faces"], atlas.faces)
+    # the split vertices are the mesh's, in the glTF frame
+    from icon.render.camera import GLTF_FROM_BODY
+
+    assert np.allclose(back["vertices"] @ GLTF_FROM_BODY, v[atlas.vertex_map], atol=1e-6)
+
+
+@needs_validator
 def test_animated_avatar_glb_passes_the_khronos_validator(body, tmp_path):
     """What `icon animate` writes: the avatar's rigged, coloured mesh with a motion as a
     glTF animation (LINEAR rotation channels of the driven joints, the root's translation)."""

@@ -342,3 +342,27 @@ def test_turntable_views_share_a_scale_and_mirror(tmp_path, posed_body) -> None:
     for c in cams:  # every view holds the whole mesh
         uv = c.to_pixels(v)
         assert uv.min() >= 0 and uv.max() <= 160
+
+
+def test_textured_obj_writes_its_material_and_image(tmp_path):
+    """f v/vt lines over the mesh's own vertices, vt in OBJ's convention (v up), a .mtl
+    with map_Kd and the PNG beside; trimesh reads the texture back."""
+    import trimesh
+
+    from icon.io import read_image
+
+    v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]])
+    f = np.array([[0, 1, 2], [1, 3, 2]])
+    uv = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [0.5, 0.5]])
+    uv_faces = np.array([[0, 1, 2], [1, 3, 4]])  # a seam: vertex 2 has two uvs
+    texture = np.random.default_rng(0).integers(0, 256, (8, 8, 3), dtype=np.uint8)
+    path = write_obj(tmp_path / "m.obj", v, f, uv=uv, uv_faces=uv_faces, texture=texture)
+    text = path.read_text()
+    assert "mtllib m.mtl" in text and "f 2/2 4/4 3/5" in text and "vt 0.500000 0.500000" in text
+    assert text.splitlines()[7] == "vt 0.000000 1.000000"  # uv (0, 0) -> vt (0, 1)
+    assert "map_Kd m.png" in (tmp_path / "m.mtl").read_text()
+    assert np.array_equal(read_image(tmp_path / "m.png"), texture)
+    mesh = trimesh.load(path, process=False, force="mesh")
+    assert isinstance(mesh.visual, trimesh.visual.TextureVisuals)
+    with pytest.raises(ValueError, match="come together"):
+        write_obj(tmp_path / "n.obj", v, f, uv=uv, uv_faces=uv_faces)
