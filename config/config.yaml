@@ -83,6 +83,7 @@ avatar:
   max_frames: 48     # train on at most this many frames, evenly spaced
   resolution: 160    # marching-cubes grid of the avatar meshes
   influences: 4      # joints per vertex in avatar.glb
+  texture_size: 1024 # texels per side of the baked texture (0: vertex colours only)
   motion: {family: dance, keys: 4, frames_per_key: 6, seed: 0}
   train: {}          # overrides of icon.avatar.train.AvatarSettings
 

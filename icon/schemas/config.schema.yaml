@@ -445,6 +445,16 @@ properties:
         minimum: 4
         multipleOf: 4
         default: 4
+      texture_size:
+        description: >
+          Side in texels of the avatar's texture (a UV atlas of the canonical mesh, xatlas;
+          baked from the frames' pixels, each texel from the frames that saw it best), in
+          avatar.glb and canonical.obj (+ .mtl, .png). 0 = no texture (vertex colours
+          only). Vertex colours stay in canonical.ply and canonical.obj as the fallback.
+        type: integer
+        minimum: 0
+        maximum: 8192
+        default: 1024
       motion:
         description: >
           The built-in motion of the animation (icon.avatar.motion.builtin_motion): key

@@ -11,19 +11,24 @@ frame's camera), and then:
 2. trains the avatar (:func:`icon.avatar.train.train_avatar`, the settings of the
    workflow's ``avatar.train`` section) in ``train_dir``, which is kept between runs so
    that an interrupted training resumes (a run for other inputs or settings starts afresh);
-3. meshes the canonical shape, colours it from the frames (:mod:`icon.avatar.colour`) and
-   exports it as a rigged glTF binary bound in the canonical pose
-   (:func:`icon.avatar.export.rigged_avatar_glb`), checked by reading it back;
+3. meshes the canonical shape, colours its vertices from the frames' coloured meshes
+   (:mod:`icon.avatar.colour`) and, unless ``texture_size`` is 0, cuts it into a UV atlas
+   (:func:`icon.geometry.texture.uv_atlas`) and bakes a texture from the frames' crops
+   (:func:`icon.avatar.colour.canonical_texture`); exports it as a rigged glTF binary
+   bound in the canonical pose (:func:`icon.avatar.export.rigged_avatar_glb`; textured,
+   or with vertex colours), checked by reading it back;
 4. animates it to a built-in motion it was not trained on (:mod:`icon.avatar.motion`).
 
 Outputs (``out_dir``, written atomically as one folder)::
 
-    avatar.glb        the rigged, coloured canonical mesh (Blender / game engines)
+    avatar.glb        the rigged, textured (or vertex-coloured) canonical mesh
     canonical.ply     the same mesh with vertex colours
+    canonical.obj, canonical.mtl, canonical.png   with a texture: the mesh with its UVs,
+                      vertex colours, material and texture image
     avatar.pt         the trained avatar (icon.avatar.animate.load_avatar)
     motion.gif        the avatar dancing (the motion's poses, coloured)
     motion_turntable.png   the first pose of the motion from 8 yaws
-    canonical_turntable.png  the canonical, coloured avatar from 4 yaws
+    canonical_turntable.png  the canonical avatar from 4 yaws (textured if it has one)
     loss_curve.png    training losses
     avatar.json       settings, frames used, timings, visibility and colour figures
 """
@@ -53,6 +58,9 @@ LOSS_CURVE, AVATAR_RECORD = "loss_curve.png", "avatar.json"
 #: the files of the stage's folder (the workflow's rule lists the same)
 AVATAR_FILES = (AVATAR_GLB, CANONICAL_PLY, AVATAR_PT, MOTION_GIF, MOTION_TURNTABLE,
                 CANONICAL_TURNTABLE, LOSS_CURVE, AVATAR_RECORD)
+#: the files a textured avatar adds (the OBJ names its material and image after itself)
+CANONICAL_OBJ = "canonical.obj"
+TEXTURE_FILES = (CANONICAL_OBJ, "canonical.mtl", "canonical.png")
 
 
 class AvatarInputError(UserError):
@@ -68,6 +76,7 @@ class AvatarStageSettings:
         max_frames: train on at most this many frames, evenly spaced (None: all).
         resolution: marching-cubes grid of the canonical and posed meshes.
         influences: joints per vertex in the GLB (a multiple of 4).
+        texture_size: side of the baked texture, texels (0: vertex colours only).
         motion: ``family`` (a pose family of icon.synth.poses), ``keys``,
             ``frames_per_key``, ``seed`` of :func:`icon.avatar.motion.builtin_motion`.
         train: overrides of :class:`icon.avatar.train.AvatarSettings` fields.
@@ -77,6 +86,7 @@ class AvatarStageSettings:
     max_frames: int | None = 48
     resolution: int = 160
     influences: int = 4
+    texture_size: int = 1024
     motion: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     train: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
@@ -86,6 +96,8 @@ class AvatarStageSettings:
         if self.max_frames is not None and self.max_frames < self.min_frames:
             raise ValueError(f"avatar max_frames ({self.max_frames}) is below min_frames "
                              f"({self.min_frames})")
+        if self.texture_size < 0:
+            raise ValueError(f"avatar texture_size must be >= 0, got {self.texture_size}")
 
 
 def _settings(settings: Mapping[str, Any] | AvatarStageSettings | None) -> AvatarStageSettings:
@@ -141,8 +153,8 @@ def read_coloured_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray,
 def build_avatar(mesh_paths: Sequence[str | os.PathLike],
                  body_paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
                  train_dir: str | os.PathLike,
-                 settings: Mapping[str, Any] | AvatarStageSettings | None = None
-                 ) -> dict[str, Any]:
+                 settings: Mapping[str, Any] | AvatarStageSettings | None = None,
+                 crop_paths: Sequence[str | os.PathLike] | None = None) -> dict[str, Any]:
     """Train, colour, export and animate one subject's avatar (see the module docstring).
 
     Args:
@@ -151,6 +163,8 @@ def build_avatar(mesh_paths: Sequence[str | os.PathLike],
         out_dir: the stage's folder (replaced atomically).
         train_dir: the training folder (checkpoint, history; kept for resumption).
         settings: :class:`AvatarStageSettings` or the workflow's ``avatar`` section.
+        crop_paths: the same frames' RGBA crops (``segment/{frame}.png``), same order:
+            the texture's pixels (needed unless ``texture_size`` is 0).
 
     Returns:
         What was written to ``avatar.json``.
@@ -162,14 +176,16 @@ def build_avatar(mesh_paths: Sequence[str | os.PathLike],
     import torch
 
     from icon.avatar.animate import animate, canonical_mesh, load_avatar, turntable_png
-    from icon.avatar.colour import canonical_colours
+    from icon.avatar.colour import canonical_colours, canonical_texture
     from icon.avatar.export import read_rigged_glb, rigged_avatar_glb, validate_glb
     from icon.avatar.motion import builtin_motion
     from icon.avatar.train import train_avatar
     from icon.body import load_body_model
-    from icon.post.export import write_ply
+    from icon.geometry.texture import uv_atlas
+    from icon.post.export import write_obj, write_ply
     from icon.render.raycast import vertex_visibility
     from icon.stages.hps import read_fit_params
+    from icon.stages.per_frame import read_crop
 
     t0 = time.perf_counter()
     s = _settings(settings)
@@ -182,12 +198,17 @@ def build_avatar(mesh_paths: Sequence[str | os.PathLike],
             f"{out_dir}: {len(mesh_paths)} reconstructed frame(s), the avatar needs at least "
             f"{s.min_frames} (config avatar.min_frames); give the subject more frames "
             "(frames.max_frames, frames.fps) or leave it out of avatar.subjects")
+    if s.texture_size and (crop_paths is None or len(crop_paths) != len(mesh_paths)):
+        raise AvatarInputError(f"a textured avatar needs one crop per frame: {len(mesh_paths)} "
+                               f"meshes, {0 if crop_paths is None else len(crop_paths)} crops "
+                               "(or set avatar.texture_size to 0)")
     chosen = even_subset(len(mesh_paths), s.max_frames)
     body = load_body_model("anny")
-    meshes, colours, params, visible = [], [], [], []
+    meshes, colours, params, visible, cameras = [], [], [], [], []
     for i in chosen:
         v, f, c = read_coloured_mesh(mesh_paths[i])
         p, camera = read_fit_params(body_paths[i], body)
+        cameras.append(camera)
         meshes.append((v, f))
         colours.append(c)
         params.append(p)
@@ -204,24 +225,43 @@ def build_avatar(mesh_paths: Sequence[str | os.PathLike],
     painted = canonical_colours(avatar, body, verts_c,
                                 [(v, c, vis, p) for (v, _), c, vis, p in
                                  zip(meshes, colours, visible, params, strict=True)])
+    texture = atlas = None
+    t_texture = time.perf_counter()
+    if s.texture_size:
+        atlas = uv_atlas(verts_c, faces_c, size=s.texture_size)
+        t_atlas = time.perf_counter() - t_texture
+        views = []
+        for i, camera, p in zip(chosen, cameras, params, strict=True):
+            rgb, mask = read_crop(crop_paths[i])
+            views.append((rgb, mask, camera, p))
+        texture = canonical_texture(avatar, body, verts_c, faces_c, atlas, views)
+        del views
+    t_texture = time.perf_counter() - t_texture
     motion_cfg = {"family": "dance", "keys": 4, "frames_per_key": 6, "seed": 0,
                   **dict(s.motion)}
     poses = builtin_motion(body, shape[0], **motion_cfg)
     train_dir = Path(train_dir)
     with atomic_directory(out_dir) as tmp:
+        # glTF multiplies a texture by COLOR_0: a textured file has no vertex colours
         glb = rigged_avatar_glb(avatar, body, verts_c, faces_c, tmp / AVATAR_GLB,
-                                painted.colours, influences=s.influences)
+                                None if texture else painted.colours, influences=s.influences,
+                                atlas=atlas, texture=None if texture is None else texture.image)
         validate_glb(glb)
         back = read_rigged_glb(glb)
-        if len(back["vertices"]) != len(verts_c):
+        wrote = len(verts_c) if atlas is None else len(atlas.uv)
+        if len(back["vertices"]) != wrote or (texture is not None and back["texture"] is None):
             raise RuntimeError(f"{glb}: read back {len(back['vertices'])} vertices, wrote "
-                               f"{len(verts_c)}")
+                               f"{wrote}")
         write_ply(tmp / CANONICAL_PLY, verts_c, faces_c, painted.colours)
+        if texture is not None:
+            write_obj(tmp / CANONICAL_OBJ, verts_c, faces_c, painted.colours, uv=atlas.uv,
+                      uv_faces=atlas.faces, texture=texture.image)
         shutil.copyfile(train_dir / "avatar.pt", tmp / AVATAR_PT)
         load_avatar(tmp / AVATAR_PT)  # the copy loads
         shutil.copyfile(train_dir / "loss_curve.png", tmp / LOSS_CURVE)
         turntable_png(verts_c, faces_c, tmp / CANONICAL_TURNTABLE, views=4,
-                      colours=painted.colours)
+                      colours=painted.colours,
+                      texture=None if texture is None else (atlas.face_uvs(), texture.image))
         posed = animate(avatar, body, poses, tmp, resolution=s.resolution,
                         colours=(verts_c, painted.colours), name=MOTION_GIF)
         (tmp / "turntable.png").rename(tmp / MOTION_TURNTABLE)
@@ -232,6 +272,11 @@ def build_avatar(mesh_paths: Sequence[str | os.PathLike],
             "visible_fraction": [round(float(v.mean()), 4) for v in visible],
             "canonical_vertices": len(verts_c),
             "colour_seen_fraction": round(painted.seen_fraction, 4),
+            "texture": None if texture is None else {
+                "size": s.texture_size, "atlas_vertices": len(atlas.uv),
+                "covered_fraction": round(texture.covered_fraction, 4),
+                "seen_fraction": round(texture.seen_fraction, 4),
+                "seconds": {"atlas": round(t_atlas, 1), "bake": round(t_texture - t_atlas, 1)}},
             "canonical_kept": [round(k, 4) for k in avatar.meta.get("kept", [])],
             "motion": dict(motion_cfg, frames=poses.batch_size),
             "motion_vertices_mean": int(np.mean([len(m.vertices) for m in posed])),

@@ -11,7 +11,7 @@ from icon.io import read_image, read_json, write_json
 from icon.post.export import write_ply
 from icon.stages import avatar as stage
 
-TINY = {"resolution": 40, "motion": {"keys": 2, "frames_per_key": 2},
+TINY = {"resolution": 40, "texture_size": 0, "motion": {"keys": 2, "frames_per_key": 2},
         "train": {"points_per_frame": 256, "skin_steps": 2, "skin_points_per_step": 64,
                   "skin_width": 16, "skin_depth": 1, "shape_steps": 2,
                   "shape_points_per_step": 64, "sdf_width": 16, "sdf_depth": 2, "pose_dim": 4,
@@ -44,6 +44,22 @@ def frames(body, tmp_path_factory):
         meshes.append(root / "coloured" / frame / "mesh.ply")
         bodies.append(root / "refine" / frame / "refined_body.json")
     return meshes, bodies
+
+
+@pytest.fixture(scope="module")
+def crops(frames):
+    """The frames' RGBA crops as the segment stage leaves them: the frames' red, the whole
+    crop the person (``segment/{frame}.png`` beside ``coloured/``)."""
+    from icon.io import write_image
+
+    paths = []
+    for mesh in frames[0]:
+        path = mesh.parent.parent.parent / "segment" / f"{mesh.parent.name}.png"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_image(path, np.broadcast_to(np.array([210, 40, 30, 255], np.uint8),
+                                          (512, 512, 4)).copy())
+        paths.append(path)
+    return paths
 
 
 @pytest.fixture(scope="module")
@@ -149,3 +165,32 @@ def test_even_subset():
     assert stage.even_subset(5, None) == [0, 1, 2, 3, 4]
     assert stage.even_subset(10, 3) == [0, 4, 9] or stage.even_subset(10, 3) == [0, 5, 9]
     assert stage.even_subset(2, 5) == [0, 1]
+
+
+def test_a_textured_avatar_writes_its_texture(frames, crops, tmp_path):
+    """texture_size > 0: an atlas, a texture baked from the crops (the frames' red) in the
+    GLB (no vertex colours there: glTF would multiply them in) and in canonical.obj (+ .mtl,
+    .png, with the vertex colours kept); run after run, the same bytes."""
+    from icon.avatar.export import read_rigged_glb, validate_glb
+
+    textured = {**TINY, "texture_size": 64}
+    record = stage.build_avatar(*frames, tmp_path / "a", tmp_path / "t", textured,
+                                crop_paths=crops)
+    for name in stage.AVATAR_FILES + stage.TEXTURE_FILES:
+        assert (tmp_path / "a" / name).is_file(), name
+    tex = record["texture"]
+    assert tex["size"] == 64 and tex["atlas_vertices"] > record["canonical_vertices"]
+    assert 0.3 < tex["seen_fraction"] < 1.0 and 0.2 < tex["covered_fraction"] < 1.0
+    validate_glb(tmp_path / "a" / stage.AVATAR_GLB)
+    data = read_rigged_glb(tmp_path / "a" / stage.AVATAR_GLB)
+    assert data["colours"] is None and len(data["uvs"]) == tex["atlas_vertices"]
+    assert data["texture"].shape == (64, 64, 3)
+    assert np.abs(data["texture"].astype(int) - (210, 40, 30)).max() <= 2
+    assert np.array_equal(read_image(tmp_path / "a" / "canonical.png"), data["texture"])
+    obj = (tmp_path / "a" / stage.CANONICAL_OBJ).read_text()
+    assert "mtllib canonical.mtl" in obj and obj.count("\nvt ") == tex["atlas_vertices"]
+    stage.build_avatar(*frames, tmp_path / "b", tmp_path / "t", textured, crop_paths=crops)
+    for name in (stage.AVATAR_GLB, *stage.TEXTURE_FILES):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    with pytest.raises(stage.AvatarInputError, match="one crop per frame"):
+        stage.build_avatar(*frames, tmp_path / "c", tmp_path / "t", textured)

@@ -18,4 +18,5 @@ with job_log(snakemake.log[0]):
         Path(snakemake.output.record).parent,
         snakemake.params.train_dir,
         snakemake.params.settings,
+        crop_paths=[Path(snakemake.input.segment) / f"{f}.png" for f in frames],
     )
