@@ -292,9 +292,9 @@ def test_tiny_demo_run_end_to_end(tmp_path: Path) -> None:
         assert (workdir / f"results/demo/coloured/{frame}/turntable.png").is_file()
     assert (workdir / "results/demo/mesh_sheet.png").is_file()
     # the avatar of the video: every output, a GLB that reads back, the frames it used
-    from icon.stages.avatar import AVATAR_FILES
+    from icon.stages.avatar import AVATAR_FILES, TEXTURE_FILES
 
-    for name in AVATAR_FILES:
+    for name in AVATAR_FILES + TEXTURE_FILES:
         assert (workdir / f"results/demo/avatar/{name}").is_file(), name
     record = read_json(workdir / "results/demo/avatar/avatar.json")
     assert record["frames"] == fit["fitted"] and record["motion"]["frames"] == 4
@@ -302,7 +302,9 @@ def test_tiny_demo_run_end_to_end(tmp_path: Path) -> None:
 
     validate_glb(workdir / "results/demo/avatar/avatar.glb")
     glb = read_rigged_glb(workdir / "results/demo/avatar/avatar.glb")
-    assert glb["colours"] is not None and len(glb["vertices"]) == record["canonical_vertices"]
+    # textured (TINY_AVATAR: 64 texels): UVs and an image, no vertex colours
+    assert glb["colours"] is None and glb["texture"].shape == (64, 64, 3)
+    assert len(glb["vertices"]) == record["texture"]["atlas_vertices"]
     assert (workdir / "results/demo/avatar_train/checkpoint.pt").is_file()
     # nothing to do on a second run
     again = snakemake("-n", "--directory", workdir, "--configfile", config)

@@ -245,5 +245,6 @@ def canonical_texture(avatar, body: BodyModel, canonical_vertices: np.ndarray,
     known.reshape(-1)[idx] = True
     filled = fill_texture(linear, known)
     rgb = np.round(linear_to_srgb(filled) * 255.0).astype(np.uint8)
-    return CanonicalTexture(image=rgb, seen=known, seen_fraction=float(seen.mean()) if len(seen) else 0.0,
+    return CanonicalTexture(image=rgb, seen=known,
+                            seen_fraction=float(seen.mean()) if len(seen) else 0.0,
                             covered_fraction=float(covered.mean()))

@@ -43,7 +43,7 @@ TINY_TRAININGS = {
     "train_normals": {"steps": 40, "batch_size": 2, "crop": 32, "val_every": 20,
                       "checkpoint_every": 4, "val_samples": 1, "precision": "fp32"},
 }
-TINY_AVATAR = {"resolution": 48, "motion": {"keys": 2, "frames_per_key": 2},
+TINY_AVATAR = {"resolution": 48, "texture_size": 64, "motion": {"keys": 2, "frames_per_key": 2},
                "train": {"points_per_frame": 256, "skin_steps": 30, "shape_steps": 30,
                          "pose_dim": 4, "log_every": 5, "checkpoint_every": 5}}
 #: the upstream stages of the avatar, as small as they run

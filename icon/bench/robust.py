@@ -885,7 +885,7 @@ def _frames_child(source: Path, out: Path, pipe: Any) -> None:
 #: the avatar stage at a size that trains in seconds (its code path, not a useful avatar)
 #: (the workflow tests use it too)
 TINY_AVATAR: dict[str, Any] = {
-    "resolution": 48, "motion": {"keys": 2, "frames_per_key": 2},
+    "resolution": 48, "texture_size": 64, "motion": {"keys": 2, "frames_per_key": 2},
     "train": {"points_per_frame": 256, "skin_steps": 4, "shape_steps": 4, "pose_dim": 4,
               "log_every": 2, "checkpoint_every": 2}}
 
