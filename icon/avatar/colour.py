@@ -23,11 +23,15 @@ body pose) and is seen at the pixel the frame's camera projects it to. A frame's
 at a point is :func:`view_weights` of its posed canonical mesh (the same per-vertex
 visibility, times how squarely the camera faced the surface, ``cos^facing_power``)
 interpolated over the triangle, and zero where the point falls off the person's mask.
-Each texel then takes the weighted mean (linear RGB) of the frames whose weight is at
-least ``best_share`` of its best frame's (the frames that saw it best; a mean over every
-frame would blur the detail frames place a little differently). Texels no frame saw, and
-the space between charts, are filled from their neighbours in the atlas
-(:func:`~icon.geometry.texture.fill_texture`).
+A texel counts as seen when its best frame's weight is at least ``min_weight`` (grazing
+views leave speckles), and then takes the weighted mean (linear RGB) of the frames whose
+weight is at least ``best_share`` of its best frame's (the frames that saw it best; a mean
+over every frame would blur the detail frames place a little differently). Texels no
+frame saw take the vertex colours (:func:`canonical_colours`, the fallback) interpolated
+over their triangle, or without those their neighbours' colours in the atlas; the space
+between charts is filled from the charts
+(:func:`~icon.geometry.texture.fill_texture`), so bilinear sampling at a seam reads no
+background.
 """
 
 from __future__ import annotations
@@ -54,6 +58,9 @@ FACING_POWER = 2.0
 BEST_SHARE = 0.7
 #: a sample needs at least this much person-mask weight to count as on the person
 MIN_MASK_WEIGHT = 0.5
+#: a texel counts as seen when its best frame's weight is at least this (cos^2 = 0.1: the
+#: camera within ~72 degrees of the surface normal); grazing views leave speckles
+MIN_WEIGHT = 0.1
 
 
 @dataclasses.dataclass
@@ -176,9 +183,10 @@ def view_weights(vertices: np.ndarray, faces: np.ndarray, camera: OrthoCamera,
 
 
 def canonical_texture(avatar, body: BodyModel, canonical_vertices: np.ndarray,
-                      faces: np.ndarray, atlas: UVAtlas, frames, *,
-                      facing_power: float = FACING_POWER,
-                      best_share: float = BEST_SHARE) -> CanonicalTexture:
+                      faces: np.ndarray, atlas: UVAtlas, frames,
+                      fallback_colours: np.ndarray | None = None, *,
+                      facing_power: float = FACING_POWER, best_share: float = BEST_SHARE,
+                      min_weight: float = MIN_WEIGHT) -> CanonicalTexture:
     """Bake the canonical mesh's texture from the frames' pixels (see the module docstring).
 
     Args:
@@ -188,7 +196,12 @@ def canonical_texture(avatar, body: BodyModel, canonical_vertices: np.ndarray,
             texture's side).
         frames: sequence of ``(image (S, S, 3) uint8 sRGB, mask (S, S) bool person mask,
             camera OrthoCamera body frame -> NDC of the image, params BodyParams B = 1)``.
-        facing_power, best_share: see :data:`FACING_POWER`, :data:`BEST_SHARE`.
+        fallback_colours: optional (V, 3) uint8 sRGB vertex colours (:func:`canonical_colours`)
+            for the texels no frame saw, interpolated over their triangle; None: those
+            texels are filled from their neighbours in the atlas like the space between
+            charts.
+        facing_power, best_share, min_weight: see :data:`FACING_POWER`,
+            :data:`BEST_SHARE`, :data:`MIN_WEIGHT`.
     """
     v_c = np.asarray(canonical_vertices, dtype=np.float32)
     faces = np.asarray(faces, dtype=np.int64)
@@ -196,6 +209,9 @@ def canonical_texture(avatar, body: BodyModel, canonical_vertices: np.ndarray,
         raise ValueError("the atlas is not one of this mesh (its faces differ)")
     if not 0.0 < best_share <= 1.0:
         raise ValueError(f"best_share must be in (0, 1], got {best_share}")
+    if fallback_colours is not None and np.shape(fallback_colours) != (len(v_c), 3):
+        raise ValueError(f"fallback_colours must be (V, 3) = ({len(v_c)}, 3), got "
+                         f"{np.shape(fallback_colours)}")
     if not frames:
         raise ValueError("no frames to bake the texture from")
     face_id, bary = rasterise_uv(atlas.uv, atlas.faces, atlas.size)
@@ -203,48 +219,53 @@ def canonical_texture(avatar, body: BodyModel, canonical_vertices: np.ndarray,
     corners = faces[face_id[covered]]  # (N, 3) mesh vertices of each covered texel
     b = bary[covered].astype(np.float64)  # (N, 3)
 
-    def texel_points(frame):
-        """The frame's camera, its texel pixels (N, 2) and its view weights (N,)."""
-        image, mask, camera, params = frame
+    # pass 1: every frame's weight per texel (and its texels' pixels, kept as float32)
+    weights = np.zeros((len(frames), len(b)), dtype=np.float32)
+    pixels = np.zeros((len(frames), len(b), 2), dtype=np.float32)
+    for i, (image, mask, camera, params) in enumerate(frames):
         image = np.asarray(image)
         if image.ndim != 3 or image.shape[0] != image.shape[1] or image.dtype != np.uint8:
-            raise ValueError(f"frame images must be (S, S, 3) uint8, got {image.shape} "
+            raise ValueError(f"frame {i}: images must be (S, S, 3) uint8, got {image.shape} "
                              f"{image.dtype}")
         if np.shape(mask) != image.shape[:2]:
-            raise ValueError(f"a frame's mask must be {image.shape[:2]}, got {np.shape(mask)}")
+            raise ValueError(f"frame {i}: the mask must be {image.shape[:2]}, got "
+                             f"{np.shape(mask)}")
         cam = dataclasses.replace(camera, image_size=image.shape[0])
         posed = skin_vertices(avatar, v_c, avatar.transforms(body, params)).astype(np.float64)
         weight = np.einsum("nk,nk->n", b, view_weights(posed, faces, cam, facing_power)[corners])
-        pixels = cam.to_pixels(np.einsum("nk,nkc->nc", b, posed[corners]))
-        return image[..., :3], np.asarray(mask, dtype=bool), pixels, weight
-
-    # pass 1: every frame's weight per texel; pass 2: the colours of the best frames
-    weights = np.zeros((len(frames), len(b)), dtype=np.float32)
-    for i, frame in enumerate(frames):
-        image, mask, pixels, weight = texel_points(frame)
-        _, on_person = masked_bilinear(mask[..., None], mask, pixels)
+        pixels[i] = cam.to_pixels(np.einsum("nk,nkc->nc", b, posed[corners]))
+        mask = np.asarray(mask, dtype=bool)
+        _, on_person = masked_bilinear(mask[..., None], mask, pixels[i].astype(np.float64))
         weights[i] = weight * (on_person >= MIN_MASK_WEIGHT)
     best = weights.max(0)
-    seen = best > 0
+    seen = best >= min_weight
+    # pass 2: the colours of the frames that saw each texel best
     total = np.zeros((len(b), 3))
     norm = np.zeros(len(b))
-    for i, frame in enumerate(frames):
-        use = seen & (weights[i] >= best_share * best) & (weights[i] > 0)
-        if not use.any():
-            continue
-        image, mask, pixels, _ = texel_points(frame)
-        values, _ = masked_bilinear(image, mask, pixels[use])
-        w = weights[i, use].astype(np.float64)
-        total[use] += w[:, None] * srgb_to_linear(values / 255.0)
-        norm[use] += w
+    for i, (image, mask, _, _) in enumerate(frames):
+        use = seen & (weights[i] >= best_share * best) & (weights[i] >= min_weight)
+        if use.any():
+            values, _ = masked_bilinear(np.asarray(image)[..., :3], np.asarray(mask, dtype=bool),
+                                        pixels[i, use].astype(np.float64))
+            w = weights[i, use].astype(np.float64)
+            total[use] += w[:, None] * srgb_to_linear(values / 255.0)
+            norm[use] += w
+    texel = np.zeros((len(b), 3))
+    texel[seen] = total[seen] / norm[seen, None]
+    known = seen.copy()
+    if fallback_colours is not None:
+        fallback = srgb_to_linear(np.asarray(fallback_colours)[:, :3] / 255.0)
+        texel[~seen] = np.einsum("nk,nkc->nc", b[~seen], fallback[corners[~seen]])
+        known[:] = True
     size = atlas.size
     linear = np.zeros((size, size, 3))
-    known = np.zeros((size, size), dtype=bool)
-    idx = np.flatnonzero(covered.reshape(-1))[seen]
-    linear.reshape(-1, 3)[idx] = total[seen] / norm[seen, None]
-    known.reshape(-1)[idx] = True
-    filled = fill_texture(linear, known)
+    known_map = np.zeros((size, size), dtype=bool)
+    linear[covered] = texel
+    known_map[covered] = known
+    filled = fill_texture(linear, known_map)
     rgb = np.round(linear_to_srgb(filled) * 255.0).astype(np.uint8)
-    return CanonicalTexture(image=rgb, seen=known,
+    seen_map = np.zeros((size, size), dtype=bool)
+    seen_map[covered] = seen
+    return CanonicalTexture(image=rgb, seen=seen_map,
                             seen_fraction=float(seen.mean()) if len(seen) else 0.0,
                             covered_fraction=float(covered.mean()))

@@ -234,7 +234,7 @@ def build_avatar(mesh_paths: Sequence[str | os.PathLike],
         for i, camera, p in zip(chosen, cameras, params, strict=True):
             rgb, mask = read_crop(crop_paths[i])
             views.append((rgb, mask, camera, p))
-        texture = canonical_texture(avatar, body, verts_c, faces_c, atlas, views)
+        texture = canonical_texture(avatar, body, verts_c, faces_c, atlas, views, painted.colours)
         del views
     t_texture = time.perf_counter() - t_texture
     motion_cfg = {"family": "dance", "keys": 4, "frames_per_key": 6, "seed": 0,

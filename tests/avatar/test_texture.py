@@ -104,5 +104,13 @@ def test_the_mask_keeps_the_background_out(body, scene):
     nobody = np.zeros((SIZE, SIZE), dtype=bool)
     tex = canonical_texture(avatar, body, v, f, atlas, [(image, nobody, front, params)])
     assert tex.seen_fraction == 0.0 and not tex.seen.any()
+    # the vertex colours are the fallback of the texels no frame saw
+    green = np.tile(np.array([[40, 200, 60]], np.uint8), (len(v), 1))
+    tex = canonical_texture(avatar, body, v, f, atlas, [(image, nobody, front, params)], green)
+    assert np.all(tex.image == (40, 200, 60))
+    seen_front = canonical_texture(avatar, body, v, f, atlas,
+                                   [(image, ~nobody, front, params)], green)
+    unseen = ~seen_front.seen & (rasterise_uv(atlas.uv, atlas.faces, SIZE)[0] >= 0)
+    assert unseen.any() and np.all(seen_front.image[unseen] == (40, 200, 60))
     with pytest.raises(ValueError, match="not one of this mesh"):
         canonical_texture(avatar, body, v, f[::-1], atlas, [(image, nobody, front, params)])
