@@ -20,6 +20,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import jsonschema
 import yaml
 
 from icon.errors import UserError
@@ -95,8 +96,6 @@ def validate_config(cfg: Mapping[str, Any],
     Raises:
         ConfigError: one line per problem, each naming the dotted key path.
     """
-    import jsonschema
-
     schema = load_schema(schema_path)
     filled = copy.deepcopy(dict(cfg))
     _fill_defaults(filled, schema)

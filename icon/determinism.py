@@ -30,6 +30,7 @@ import contextlib
 from collections.abc import Iterator
 
 import torch
+import torch.utils.deterministic as det
 
 
 @contextlib.contextmanager
@@ -41,8 +42,6 @@ def deterministic() -> Iterator[None]:
     Uninitialised memory is not filled (``torch.utils.deterministic``): the project never
     reads it, and filling every ``torch.empty`` would cost time for nothing.
     """
-    import torch.utils.deterministic as det
-
     was_on = torch.are_deterministic_algorithms_enabled()
     was_warn = torch.is_deterministic_algorithms_warn_only_enabled()
     was_fill = det.fill_uninitialized_memory

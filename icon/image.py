@@ -7,6 +7,7 @@ v down, pixel (i, j) covering [j, j + 1) x [i, i + 1), so pixel centres sit at +
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 
@@ -59,7 +60,5 @@ def bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
 def resize_mask(mask: np.ndarray, size: int) -> np.ndarray:
     """(H, W) bool or float mask -> (size, size) float32, area-averaged (OpenCV
     ``INTER_AREA``): the fraction of each output pixel that the mask covers."""
-    import cv2
-
     m = np.asarray(mask, dtype=np.float32)
     return cv2.resize(m, (size, size), interpolation=cv2.INTER_AREA)

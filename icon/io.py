@@ -13,6 +13,7 @@ import json
 import os
 import shutil
 import tempfile
+import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -148,7 +149,7 @@ def write_image(path: str | os.PathLike, image: np.ndarray) -> None:
         image: (H, W) gray, (H, W, 3) RGB or (H, W, 4) RGBA, uint8 or uint16, RGB order
             (converted to OpenCV's BGR order here, the one place that knows about it).
     """
-    import cv2
+    import cv2  # lazy: the Snakefile imports icon.io when parsed; cv2 would add 50 ms to it
 
     image = np.asarray(image)
     if image.ndim == 3 and image.shape[2] == 3:
@@ -170,7 +171,7 @@ def read_image(path: str | os.PathLike, *, keep_alpha: bool = False) -> np.ndarr
         FileNotFoundError: the file does not exist.
         ValueError: the file exists but is not a readable image.
     """
-    import cv2
+    import cv2  # lazy: not at Snakefile parse time (see write_image)
 
     path = Path(path)
     if not path.is_file():
@@ -205,8 +206,6 @@ def check_checkpoint(path: str | os.PathLike, what: str) -> Path:
     Raises:
         CheckpointError: naming the file, what is wrong and what to do.
     """
-    import zipfile
-
     path = Path(path)
     fix = ("point it at a checkpoint written by the project's training (or null for the "
            "packaged one), or rebuild it with its training command")

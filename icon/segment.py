@@ -167,7 +167,7 @@ def crop_to_frame(points_px: Any, crop: Crop | Mapping[str, Any], size: int) -> 
 def create_segmenter() -> Any:
     """A MediaPipe Pose with segmentation for still images (:data:`POSE_MODEL_COMPLEXITY`),
     the segment stage's; use it as a context manager, or call ``close()``."""
-    import mediapipe as mp
+    import mediapipe as mp  # lazy: 0.8 s to import; the Snakefile's parse imports this module
 
     return mp.solutions.pose.Pose(static_image_mode=True, model_complexity=POSE_MODEL_COMPLEXITY,
                                   enable_segmentation=True)
@@ -194,7 +194,7 @@ def crop_camera(camera: OrthoCamera, crop: Crop | Mapping[str, Any], size: int) 
         crop: the crop in source-frame pixels.
         size: side of the resampled crop, pixels.
     """
-    from icon.render.camera import OrthoCamera  # here: it imports torch, the stage does not
+    from icon.render.camera import OrthoCamera  # lazy: it imports torch, the stage does not
 
     k, offset = _crop_ndc(crop, camera.image_size)
     return OrthoCamera(rotation=np.array(camera.rotation, dtype=np.float64),
@@ -209,7 +209,7 @@ def uncrop_camera(camera: OrthoCamera, crop: Crop | Mapping[str, Any],
     carried back to the NDC of the square source frame of ``frame_size`` pixels it was cut
     from, so that ``crop_camera(uncrop_camera(c, crop, w), crop, c.image_size) == c``.
     """
-    from icon.render.camera import OrthoCamera
+    from icon.render.camera import OrthoCamera  # lazy: it imports torch, the stage does not
 
     k, offset = _crop_ndc(crop, frame_size)
     return OrthoCamera(rotation=np.array(camera.rotation, dtype=np.float64),
@@ -232,7 +232,7 @@ def crop_image(image: np.ndarray, crop: Crop | Mapping[str, Any], size: int) -> 
     Returns:
         (size, size[, C]) array of ``image``'s dtype.
     """
-    import cv2
+    import cv2  # lazy: the Snakefile's parse imports this module, without cv2
 
     c = Crop.from_any(crop)
     height, width = image.shape[:2]
@@ -265,7 +265,7 @@ def largest_component(mask: np.ndarray) -> tuple[np.ndarray, int, tuple[int, int
         pixels, and its bbox ``(x0, y0, x1, y1)`` in pixels (exclusive ends), or
         ``(all False, 0, None)`` for an empty mask.
     """
-    import cv2
+    import cv2  # lazy: the Snakefile's parse imports this module, without cv2
 
     if mask.ndim != 2:
         raise ValueError(f"mask must have shape (H, W), got {mask.shape}")

@@ -11,14 +11,14 @@ from collections.abc import Callable
 
 import torch
 
+from icon.body.anny_body import AnnyBody
+from icon.body.anny_body import setup_cache as _setup
 from icon.body.keypoints import COCO17, KEYPOINT_SETS, MEDIAPIPE33, correspondence
 from icon.body.model import BodyModel, BodyOutput, BodyParams, lbs
 from icon.body.parts import PART_NAMES
 
 
 def _anny(**kwargs) -> BodyModel:
-    from icon.body.anny_body import AnnyBody
-
     return AnnyBody(**kwargs)
 
 
@@ -36,8 +36,6 @@ def load_body_model(backend: str = "anny", *, dtype: torch.dtype = torch.float32
 
 def setup_cache() -> str:
     """Build the anny model cache once (set-up; see :func:`icon.body.anny_body.setup_cache`)."""
-    from icon.body.anny_body import setup_cache as _setup
-
     return _setup()
 
 

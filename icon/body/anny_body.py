@@ -14,6 +14,7 @@ proportions. The default is anny's own, 0.5 everywhere.
 
 from __future__ import annotations
 
+import fcntl
 import functools
 import math
 import os
@@ -120,7 +121,7 @@ def _part_of_bone(bone: str) -> str:
 
 def _configure_cache() -> None:
     """Point anny and warp at the project's cache (done when a model is built, not on import)."""
-    import anny.paths
+    import anny.paths  # lazy: anny takes 1.3 s to import; only building a model needs it
 
     anny.paths.set_anny_cache_path(anny_cache_dir())
     os.environ.setdefault("WARP_CACHE_PATH", str(warp_cache_dir()))
@@ -129,7 +130,7 @@ def _configure_cache() -> None:
 @functools.cache
 def _load_anny_module():
     _configure_cache()
-    import anny
+    import anny  # lazy: after _configure_cache, which points anny at the cache
 
     return anny
 
@@ -141,8 +142,6 @@ def _cache_ready() -> bool:
 def _build_cache_locked(anny) -> None:
     """Build anny's cache under an exclusive file lock, so that parallel jobs that find it
     missing do not race (the first builds, the others wait and then read it)."""
-    import fcntl
-
     folder = anny_cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     with open(folder / ".build.lock", "w") as lock:
@@ -258,7 +257,7 @@ class AnnyBody(BodyModel):
 
     def _pose_matrices(self, params: BodyParams) -> torch.Tensor:
         """(B, 104, 4, 4) anny local-ref deltas from our parameters."""
-        import roma
+        import roma  # lazy: roma takes 1.2 s (torch._dynamo); anny has loaded it by now
 
         b = params.batch_size
         kw = {"dtype": params.body_pose.dtype, "device": params.body_pose.device}

@@ -16,6 +16,8 @@ import numpy as np
 import torch
 
 from icon.body.model import BodyModel, BodyParams
+from icon.geometry.mesh import smooth_vertex_values, vertex_normals_np
+from icon.geometry.query import MeshQuery
 
 #: the paper's pose noise amplitude (radians per axis-angle entry)
 POSE_SCALE = 0.15
@@ -98,9 +100,6 @@ def clothes_gap(body_vertices: np.ndarray, faces: np.ndarray, cloth_vertices: np
         clothed surface where the vertex is inside the clothes, 0 where it is outside
         (bare skin: the clothed mesh is the body there), capped and smoothed.
     """
-    from icon.geometry.mesh import smooth_vertex_values
-    from icon.geometry.query import MeshQuery
-
     found = MeshQuery(cloth_vertices, cloth_faces).closest(body_vertices, sign=True)
     gap = np.where(found.inside, np.minimum(found.distance, max_gap), 0.0)
     return smooth_vertex_values(gap, faces, smooth_iterations).astype(np.float32)
@@ -120,7 +119,5 @@ def fill_clothes(vertices: np.ndarray, faces: np.ndarray, gap: np.ndarray,
     Returns:
         (V, 3) float32 vertices.
     """
-    from icon.geometry.mesh import vertex_normals_np
-
     normals = vertex_normals_np(vertices, faces)
     return (vertices + float(fraction) * gap[:, None] * normals).astype(np.float32)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from scipy.sparse import coo_matrix
 
 
 def face_normals(vertices: torch.Tensor, faces: torch.Tensor,
@@ -80,8 +81,6 @@ def mesh_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def vertex_adjacency(faces: np.ndarray, num_vertices: int):
     """(V, V) scipy CSR matrix, 1 where two vertices share an edge."""
-    from scipy.sparse import coo_matrix
-
     edges, _ = mesh_edges(faces)
     i = np.concatenate([edges[:, 0], edges[:, 1]])
     j = np.concatenate([edges[:, 1], edges[:, 0]])

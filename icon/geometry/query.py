@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import open3d as o3d
 
 from icon.geometry.check import check_mesh
 
@@ -58,8 +59,6 @@ class MeshQuery:
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray):
-        import open3d as o3d
-
         v, f = check_mesh(vertices, faces)  # open3d takes out-of-range indices silently
         self.vertices = np.ascontiguousarray(v, dtype=np.float32)
         self.faces = np.ascontiguousarray(f)

@@ -57,6 +57,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from skimage.measure import marching_cubes
 
 #: a field: (N, 3) float32 points, same frame as the bounds -> (N,) values
 Field = Callable[[np.ndarray], np.ndarray]
@@ -369,8 +370,6 @@ def _marching_cubes(u: np.ndarray, lo: np.ndarray, step: np.ndarray,
                     ) -> tuple[np.ndarray, np.ndarray]:
     """Triangulate ``u = 0`` (positive inside) of a (n0, n1, n2) grid -> vertices (V, 3)
     float32 in the field's frame, faces (F, 3) int64 oriented outward."""
-    from skimage.measure import marching_cubes
-
     padded = _pad_outside(u)
     if not padded.max() > 0:  # nothing inside (the padding is strictly outside)
         return np.zeros((0, 3), dtype=np.float32), np.zeros((0, 3), dtype=np.int64)

@@ -52,6 +52,8 @@ def mesh_topology(faces: np.ndarray) -> MeshTopology:
     Args:
         faces: (F, 3) int triangles, counter-clockwise = outward.
     """
+    # lazy: the Snakefile's parse imports this module (icon.stages.reconstruct); scipy
+    # would add 0.3 s to every dry run
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -93,6 +95,7 @@ def face_components(faces: np.ndarray, num_vertices: int) -> tuple[np.ndarray, i
             (0 = the largest; ties by first face).
         count: number of pieces (vertices used by no face form none).
     """
+    # lazy: not at Snakefile parse time (see mesh_topology)
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 

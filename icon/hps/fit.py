@@ -55,11 +55,13 @@ import math
 import numpy as np
 import torch
 
+from icon.body import BodyParams
 from icon.body.keypoints import MEDIAPIPE33
 from icon.determinism import deterministic
 from icon.hps.lifter import lift_observations, lifter_of
 from icon.image import resize_mask
 from icon.render.camera import FRONT_VIEW, OrthoCamera
+from icon.render.diff import DiffRenderer
 
 #: MediaPipe world (x right, y down, z away) -> camera frame (x right, y up, z to viewer)
 MP_WORLD_TO_CAMERA = np.diag([1.0, -1.0, -1.0])
@@ -147,7 +149,7 @@ class FitResult:
 
 
 def _rotvec_from_matrix(r: np.ndarray) -> np.ndarray:
-    import roma
+    import roma  # lazy: roma takes 1.2 s to import (torch._dynamo); only this needs it
 
     return roma.rotmat_to_rotvec(torch.as_tensor(r, dtype=torch.float64)).numpy()
 
@@ -214,9 +216,6 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
     Returns:
         One :class:`FitResult` per observation, in order.
     """
-    from icon.body import BodyParams
-    from icon.render.diff import DiffRenderer
-
     s = settings or FitSettings()
     if not observations:
         return []
@@ -321,8 +320,6 @@ def _initial_camera(kp_body: torch.Tensor, kp_obs: torch.Tensor, w: torch.Tensor
 
 def _results(body, observations, shape, orient, pose, log_scale, offset, rotation, losses,
              size, video, sources) -> list[FitResult]:
-    from icon.body import BodyParams
-
     n = len(observations)
     results = []
     with torch.no_grad():

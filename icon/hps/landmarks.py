@@ -135,7 +135,7 @@ def create_pose() -> Any:
     Create one per subject and reuse it for all its frames (the first ``process`` call
     loads the graph, ~0.2 s); use it as a context manager, or call ``close()``.
     """
-    import mediapipe as mp
+    import mediapipe as mp  # lazy: 0.8 s to import; the fit uses this module's tables only
 
     return mp.solutions.pose.Pose(static_image_mode=True,
                                   model_complexity=POSE_MODEL_COMPLEXITY,
@@ -209,7 +209,7 @@ def observation_from(landmarks: Landmarks, mask: np.ndarray) -> Observation:
     Returns:
         :class:`icon.hps.fit.Observation` with copies of the arrays.
     """
-    from icon.hps.fit import Observation
+    from icon.hps.fit import Observation  # lazy: icon.hps.fit imports this module
 
     mask = np.asarray(mask)
     if mask.ndim != 2 or mask.shape[0] != mask.shape[1]:

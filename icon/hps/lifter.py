@@ -34,8 +34,11 @@ truth mirrored, left and right swapped) for a second sample.
 
 from __future__ import annotations
 
+import argparse
+import copy
 import dataclasses
 import functools
+import json
 import logging
 import math
 import os
@@ -48,8 +51,20 @@ import torch
 from torch import nn
 
 from icon import weights
-from icon.body.keypoints import MEDIAPIPE33
-from icon.hps.landmarks import MIRROR_INDEX
+from icon.body import BodyParams, load_body_model
+from icon.body.keypoints import MEDIAPIPE33, MEDIAPIPE_TO_COCO
+from icon.hps.landmarks import MIRROR_INDEX, create_pose
+from icon.hps.observe import observe_frame
+from icon.io import atomic_path
+from icon.metrics.align import similarity_align
+from icon.segment import create_segmenter
+from icon.synth.generate import (
+    SynthSettings,
+    data_settings,
+    subject_views,
+    synthetic_data_arguments,
+)
+from icon.synth.poses import families_for_split, split_family
 from icon.training import save_checkpoint
 
 if TYPE_CHECKING:
@@ -165,7 +180,7 @@ def image_agreement(keypoints_px: np.ndarray, visibility: np.ndarray,
     the fit (:data:`icon.hps.fit.BONES`) in 2D and the same bone's (x, y) in 3D. Both
     frames have x to the right and y down, so 1 is perfect agreement; a negative value
     is a body upside down or turned about relative to what the image shows."""
-    from icon.hps.fit import BONES
+    from icon.hps.fit import BONES  # lazy: icon.hps.fit imports this module
 
     a = np.array([_I[p] for p, _ in BONES])
     b = np.array([_I[q] for _, q in BONES])
@@ -248,12 +263,7 @@ def landmark_samples(split: str, indices: Iterable[int], seed: int = 0,
         ``mirrored`` (N,).
     """
 
-    from icon.body import BodyParams, load_body_model
-    from icon.hps.fit import MP_WORLD_TO_CAMERA
-    from icon.hps.landmarks import create_pose
-    from icon.hps.observe import observe_frame
-    from icon.segment import create_segmenter
-    from icon.synth.generate import SynthSettings, data_settings, subject_views
+    from icon.hps.fit import MP_WORLD_TO_CAMERA  # lazy: icon.hps.fit imports this module
 
     body = load_body_model("anny")
     settings = SynthSettings(size=512, views=views, resolution=128,
@@ -323,9 +333,6 @@ def evaluate(net: LandmarkLifter | None, data: Mapping[str, np.ndarray]) -> dict
     hip-centred) against the truth: ``mpjpe_mm`` (hip-centred), ``pa_mpjpe_mm`` (after a
     similarity alignment per sample), ``depth_mm`` (mean |z| error, hip-centred), over the
     17 landmarks that are COCO-17 keypoints."""
-    from icon.body.keypoints import MEDIAPIPE_TO_COCO
-    from icon.metrics.align import similarity_align
-
     idx = [_I[n] for n in MEDIAPIPE_TO_COCO]
     if net is None:
         w = np.asarray(data["world"], np.float64)
@@ -350,8 +357,6 @@ def train_lifter(train: Mapping[str, np.ndarray], val: Mapping[str, np.ndarray],
         ``(net, history)``: the net in eval mode and ``{"settings", "val": [{step, ...}],
         "best_step", "mediapipe": errors of the world landmarks on val}``.
     """
-    import copy
-
     s = settings or TrainSettings()
     torch.manual_seed(s.seed)
     gen = torch.Generator().manual_seed(s.seed)
@@ -396,8 +401,6 @@ def split_by_family(data: Mapping[str, np.ndarray], split: str, families: Iterab
                     ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """``data`` (of :func:`landmark_samples` on ``split``) parted into the samples whose
     subject's pose family is not / is one of ``families``."""
-    from icon.synth.poses import families_for_split, split_family
-
     families = set(families)
     unknown = families - set(families_for_split(split))
     if unknown:
@@ -413,8 +416,6 @@ def _load_samples(paths: Iterable[str]) -> dict[str, np.ndarray]:
 
 
 def _main_data(args) -> None:
-    from icon.io import atomic_path
-
     def save(data: dict[str, np.ndarray]) -> None:
         with atomic_path(args.out) as tmp:
             np.savez_compressed(tmp, **data)
@@ -426,10 +427,6 @@ def _main_data(args) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    import argparse
-
-    from icon.synth.generate import synthetic_data_arguments
-
     parser = argparse.ArgumentParser(prog="python -m icon.hps.lifter", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -457,8 +454,6 @@ def main(argv: list[str] | None = None) -> None:
     if args.command == "data":
         _main_data(args)
     else:
-        import json
-
         settings = TrainSettings(**{f.name: getattr(args, f.name)
                                     for f in dataclasses.fields(TrainSettings)})
         train, val = _load_samples(args.train), _load_samples(args.val)

@@ -62,6 +62,8 @@ def observe_frame(segment_pose: Any, landmark_pose: Any, rgb: np.ndarray,
         :class:`FrameObservation`; ``reason`` starts with ``"segment: "`` or
         ``"landmarks: "`` for the stage that dropped the frame.
     """
+    # lazy: the Snakefile's parse imports this module (STAGE_KEYS), and icon.hps.landmarks
+    # imports torch (through icon.body)
     from icon.hps.landmarks import detect_landmarks, mask_from_alpha
 
     record, rgba = segment_image(segment_pose, rgb, **dict(segment_settings or {}))
@@ -80,7 +82,7 @@ STAGE_KEYS = ("params_dir", "video")
 def fit_settings(hps_section: Mapping[str, Any] | None) -> Any:
     """:class:`icon.hps.fit.FitSettings` of the workflow's ``hps`` section (its stage keys,
     :data:`STAGE_KEYS`, left out); an unknown key is a ValueError."""
-    from icon.hps.fit import FitSettings
+    from icon.hps.fit import FitSettings  # lazy: torch, not at Snakefile parse time
 
     return settings_of(FitSettings, {k: v for k, v in (hps_section or {}).items()
                                        if k not in STAGE_KEYS})

@@ -35,10 +35,12 @@ import dataclasses
 
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 
 from icon.body.model import BodyModel, BodyParams
 from icon.geometry.check import check_mesh
 from icon.geometry.query import MeshQuery
+from icon.metrics.surface import sample_surface
 from icon.render.camera import OrthoCamera
 
 #: Geman-McClure scale of the coverage term (metres): about a suit's thickness
@@ -160,9 +162,6 @@ def fit_body_to_scan(body: BodyModel, scan_vertices: np.ndarray, scan_faces: np.
     Returns:
         The :class:`ScanFitResult`.
     """
-    from scipy.spatial import cKDTree
-
-    from icon.metrics.surface import sample_surface
 
     s = settings or ScanFitSettings()
     sv, sf = check_mesh(scan_vertices, scan_faces, name="scan", allow_empty=False)

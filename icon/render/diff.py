@@ -36,9 +36,11 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F
+from scipy.spatial import cKDTree
 
 from icon.geometry.mesh import face_normals, mesh_edges, vertex_normals
 
@@ -137,8 +139,6 @@ def rasterize(vertices_ndc: torch.Tensor, faces: torch.Tensor,
 def _dilate(mask: torch.Tensor, radius: int) -> torch.Tensor:
     """Binary dilation of an (H, W) bool mask by a (2r+1)^2 square (Chebyshev radius r)."""
     if mask.device.type == "cpu":
-        import cv2
-
         kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
         out = cv2.dilate(mask.numpy().astype(np.uint8), kernel)
         return torch.from_numpy(out.astype(bool))
@@ -227,8 +227,6 @@ class DiffRenderer:
             e, mid = e[keep], mid[keep]
         if len(e) == 0:
             return sil
-        from scipy.spatial import cKDTree
-
         k = min(self.knn, len(e))
         p = self._pixel_uv[band_pix].to(uv.dtype)
         _, nearest = cKDTree(mid.detach().cpu().numpy()).query(p.detach().cpu().numpy(), k=k)

@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
+import open3d as o3d
 
 from icon.geometry.check import check_mesh
 from icon.geometry.mesh import vertex_normals_np
@@ -72,8 +74,6 @@ class RayCaster:
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, size: int = 512,
                  vertex_normals: np.ndarray | None = None):
-        import open3d as o3d
-
         v, f = check_mesh(vertices, faces)
         self.vertices = np.ascontiguousarray(v, dtype=np.float32)
         self.faces = np.ascontiguousarray(f)
@@ -253,8 +253,6 @@ def sample_texture(maps: RenderMaps, face_uvs: np.ndarray, texture: np.ndarray) 
     Returns:
         (H, W, 3) float32 albedo in [0, 1]; 0 on background.
     """
-    import cv2
-
     tex = np.asarray(texture, dtype=np.float32)
     if tex.max() > 1.0:
         tex = tex / 255.0
