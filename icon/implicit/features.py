@@ -32,11 +32,13 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from scipy import ndimage
 
 from icon.geometry.mesh import vertex_normals_np
 from icon.geometry.query import MeshQuery
 from icon.image import bilinear
 from icon.render.camera import OrthoCamera, decode_normals
+from icon.render.raycast import RayCaster
 
 #: F_s is the signed distance in metres times this (about unit scale near the surface)
 SDF_SCALE = 10.0
@@ -61,8 +63,6 @@ def signed_mask_distance(mask: np.ndarray) -> np.ndarray:
     """(H, W) float32 signed distance (pixels) of every pixel centre to the boundary of the
     (H, W) bool ``mask``: positive inside, negative outside (0 on neither side of an
     empty or full mask)."""
-    from scipy import ndimage
-
     mask = np.asarray(mask, dtype=bool)
     if not mask.any() or mask.all():
         return np.zeros(mask.shape, dtype=np.float32)
@@ -126,8 +126,6 @@ class BodyFeatures:
 
     def _front_depth(self, camera: OrthoCamera) -> np.ndarray:
         """(H, W) body front depth for ``camera`` (the last camera's map is kept)."""
-        from icon.render.raycast import RayCaster
-
         key = (camera.rotation.tobytes(), float(camera.scale), camera.translation.tobytes(),
                int(camera.image_size))
         if self._depth_key != key:

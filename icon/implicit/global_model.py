@@ -35,6 +35,7 @@ import logging
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -44,7 +45,11 @@ from icon import weights
 from icon.geometry.surface import extract_surface
 from icon.image import bilinear
 from icon.implicit.model import WIDTHS, ImplicitMLP
+from icon.implicit.reconstruct import largest_component
+from icon.implicit.train import occupancy_metrics
 from icon.io import write_json
+from icon.render.camera import OrthoCamera, ndc_to_pixel
+from icon.synth.shards import Shard
 from icon.training import (
     adam_exponential,
     curve_png,
@@ -129,8 +134,6 @@ class GlobalImplicit(nn.Module):
 def encoder_input(rgb: np.ndarray, mask: np.ndarray, size: int = INPUT_SIZE) -> np.ndarray:
     """(4, size, size) uint8: the masked RGB (H, W, 3) uint8 and the mask (H, W) bool,
     resized (area averaging)."""
-    import cv2
-
     m = np.asarray(mask, bool)
     x = np.concatenate([np.asarray(rgb) * m[..., None], m[..., None] * 255], -1).astype(np.uint8)
     if x.shape[0] != size:
@@ -142,9 +145,6 @@ def shard_views(shard_paths, view_stride: int = 1, size: int = INPUT_SIZE):
     """Every (subject, view) of the shards: images (N, 4, S, S) uint8, occupancy points in
     each view's NDC (N, P, 3) float32 and labels (N, P) uint8 (the same samples and
     subjects :func:`icon.implicit.train.shard_features` uses, view for view)."""
-    from icon.render.camera import OrthoCamera
-    from icon.synth.shards import Shard
-
     images, points, labels = [], [], []
     for path in shard_paths:
         shard = Shard(path)
@@ -187,8 +187,6 @@ def _to_image(x: np.ndarray, device: str) -> torch.Tensor:
 
 
 def _val_metrics(model, images, points, labels, device) -> dict[str, float]:
-    from icon.implicit.train import occupancy_metrics
-
     preds = []
     with torch.no_grad():
         for k in range(0, len(images), 4):
@@ -279,9 +277,6 @@ def reconstruct_global(model: GlobalImplicit, rgb: np.ndarray, mask: np.ndarray,
     """Mesh the person of one image (H, W, 3) uint8 with mask (H, W) bool, seen by
     ``camera`` (:class:`~icon.render.camera.OrthoCamera`); vertices in the body frame,
     metres (:class:`~icon.geometry.surface.SurfaceResult`)."""
-    from icon.implicit.reconstruct import largest_component
-    from icon.render.camera import ndc_to_pixel
-
     device = next(model.parameters()).device
     image = _to_image(encoder_input(rgb, mask)[None], device)
     with torch.no_grad():

@@ -15,6 +15,8 @@ piece of the surface is kept.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import torch
 
@@ -108,7 +110,5 @@ def in_domain(points: np.ndarray, view: View, body_distance_m: np.ndarray,
 
 def largest_component(result: SurfaceResult) -> SurfaceResult:
     """The surface's connected piece with the most faces (vertices re-indexed)."""
-    import dataclasses
-
     vertices, faces = topology.largest_component(result.vertices, result.faces)
     return dataclasses.replace(result, vertices=vertices, faces=faces)

@@ -28,11 +28,17 @@ import numpy as np
 import torch
 
 from icon import weights
+from icon.body import BodyParams, load_body_model
+from icon.body.perturb import perturb_params
 from icon.geometry.query import MeshQuery
 from icon.implicit.features import BodyFeatures, View, feature_names
 from icon.implicit.model import WIDTHS, ImplicitMLP
 from icon.implicit.reconstruct import DEFAULT_MARGIN_M, extraction_box, in_silhouette
 from icon.io import atomic_path, write_json
+from icon.normals.fitted import read_fitted
+from icon.normals.predict import load_normals, predict_from_body
+from icon.render.camera import OrthoCamera
+from icon.synth.shards import Shard
 from icon.training import (
     CHECKPOINT_NAME,
     adam_exponential,
@@ -109,11 +115,6 @@ def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
     whole band along every ray of the silhouette, where unseen feature combinations (rows
     at a hem, a hand's edge) otherwise leave thin false sheets.
     """
-    from icon.body import BodyParams, load_body_model
-    from icon.body.perturb import perturb_params
-    from icon.render.camera import OrthoCamera
-    from icon.synth.shards import Shard
-
     body = body if body is not None else load_body_model("anny")
     faces = body.faces.numpy()
     rng = np.random.default_rng(seed)
@@ -121,16 +122,12 @@ def shard_features(shard_paths, *, use_body_normal: bool = True, body=None,
         raise ValueError(f"fitted_fraction {fitted_fraction} needs one fitted-bodies file per "
                          f"shard ({len(shard_paths)}), got {fitted_paths and len(fitted_paths)}")
     if (robust_fraction > 0 or fitted_fraction > 0) and normals is None:
-        from icon.normals.predict import load_normals
-
         normals = load_normals()
     feats, labels = [], []
     for k, path in enumerate(shard_paths):
         shard = Shard(path)
         fitted = None
         if fitted_fraction > 0:
-            from icon.normals.fitted import read_fitted
-
             fitted = read_fitted(fitted_paths[k], samples=len(shard))
         by_subject: dict[int, list[int]] = {}
         for i, meta in enumerate(shard.manifest["samples"]):
@@ -214,8 +211,6 @@ def predicted_view(normals, rgb: np.ndarray, mask: np.ndarray, body_vertices: np
     """A :class:`View` whose clothed normal maps the normal networks predict from the image
     (H, W, 3) uint8, the person mask (H, W) bool and the body's own normal maps (rendered
     with ``camera``)."""
-    from icon.normals.predict import predict_from_body
-
     return View(camera, *predict_from_body(normals, rgb, mask, body_vertices, faces, camera))
 
 

@@ -40,8 +40,16 @@ import dataclasses
 import logging
 import time
 
+import cv2
 import numpy as np
 import torch
+
+from icon.body import BodyParams, load_body_model
+from icon.body.perturb import clothes_gap, fill_clothes, perturb_params
+from icon.normals.fitted import read_fitted
+from icon.render.camera import OrthoCamera, decode_normals
+from icon.render.raycast import RayCaster
+from icon.synth.shards import Shard
 
 log = logging.getLogger(__name__)
 
@@ -78,13 +86,6 @@ def load_samples(shard_paths, *, perturb_seed: int = 0, max_samples: int | None 
     the pipeline fits to each sample, as ``maps["fit_normal_*"]`` and ``fitted`` (False
     where the fit failed; those samples' fitted maps are the perturbed ones).
     """
-    from icon.body import BodyParams, load_body_model
-    from icon.body.perturb import clothes_gap, fill_clothes, perturb_params
-    from icon.normals.fitted import read_fitted
-    from icon.render.camera import OrthoCamera
-    from icon.render.raycast import RayCaster
-    from icon.synth.shards import Shard
-
     body = body if body is not None else load_body_model("anny")
     faces = body.faces.numpy()
     rng = np.random.default_rng(perturb_seed)
@@ -147,8 +148,6 @@ def load_samples(shard_paths, *, perturb_seed: int = 0, max_samples: int | None 
 
 def decode_maps(encoded: np.ndarray) -> np.ndarray:
     """(..., H, W, 3) uint8 encoded normal maps -> (..., 3, H, W) float32 unit normals."""
-    from icon.render.camera import decode_normals
-
     n, _ = decode_normals(encoded)
     return np.moveaxis(n, -1, -3)
 
@@ -261,8 +260,6 @@ class Batches:
 
 def _photometric(rgb: np.ndarray, a: Augment, rng: np.random.Generator) -> np.ndarray:
     """(h, w, 3) float32 [0, 1] -> augmented copy (colour, blur, noise, JPEG)."""
-    import cv2
-
     if rng.random() < a.colour:
         grey = rgb.mean(-1, keepdims=True)
         rgb = grey + (rgb - grey) * rng.uniform(0.5, 1.4)  # saturation
@@ -282,8 +279,6 @@ def _photometric(rgb: np.ndarray, a: Augment, rng: np.random.Generator) -> np.nd
 
 
 def _morph(mask: np.ndarray, radius: int, dilate: bool) -> np.ndarray:
-    import cv2
-
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
     op = cv2.dilate if dilate else cv2.erode
     return op(mask.astype(np.uint8), kernel).astype(bool)

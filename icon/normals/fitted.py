@@ -41,6 +41,19 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+
+from icon.body import BodyParams, load_body_model
+from icon.config import validate_config
+from icon.hps.fit import fit_frames
+from icon.hps.landmarks import create_pose, observation_from
+from icon.hps.observe import fit_settings, observe_frame
+from icon.io import atomic_path
+from icon.metrics.align import through_image
+from icon.render.camera import OrthoCamera
+from icon.render.raycast import RayCaster
+from icon.segment import create_segmenter, uncrop_camera
+from icon.synth.shards import Shard
 
 log = logging.getLogger(__name__)
 
@@ -67,8 +80,6 @@ def into_sample_frame(vertices: np.ndarray, fit_camera, sample_camera,
         ``vertices`` (same pixels, same image-space normals); along the viewing axis,
         their centroid is the true body's.
     """
-    from icon.metrics.align import through_image
-
     moved = through_image(fit_camera, sample_camera).apply(np.asarray(vertices, np.float64))
     axis = np.asarray(sample_camera.rotation, np.float64)[2]  # viewing axis, body frame
     shift = float(axis @ (np.asarray(true_vertices, np.float64).mean(0) - moved.mean(0)))
@@ -97,14 +108,6 @@ def fit_views(images, cameras, true_vertices, *, body, hps: Mapping[str, Any] | 
         per image, ``(vertices, "")`` with (V, 3) float64 the fitted body in the image's
         frame (metres), or ``(None, reason)`` where no person, no landmarks or no fit.
     """
-    import torch
-
-    from icon.config import validate_config
-    from icon.hps.fit import fit_frames
-    from icon.hps.landmarks import create_pose, observation_from
-    from icon.hps.observe import fit_settings, observe_frame
-    from icon.segment import create_segmenter, uncrop_camera
-
     cfg = validate_config({k: dict(v) for k, v in (("hps", hps), ("segment", segment))
                            if v is not None})
     seg, settings = dict(cfg["segment"]), fit_settings(cfg["hps"])
@@ -146,13 +149,6 @@ def fitted_maps(shard_path: str | os.PathLike, *, hps: Mapping[str, Any] | None 
         float32, "ok": (N,) bool, "reason": (N,) str}`` in sample order (see the module
         docstring).
     """
-    import torch
-
-    from icon.body import BodyParams, load_body_model
-    from icon.render.camera import OrthoCamera
-    from icon.render.raycast import RayCaster
-    from icon.synth.shards import Shard
-
     body = body if body is not None else load_body_model("anny")
     faces = body.faces.numpy()
     t0 = time.perf_counter()
@@ -191,8 +187,6 @@ def fitted_maps(shard_path: str | os.PathLike, *, hps: Mapping[str, Any] | None 
 
 def write_fitted(maps: Mapping[str, np.ndarray], path: str | os.PathLike) -> Path:
     """Write :func:`fitted_maps`' answer atomically (compressed ``.npz``)."""
-    from icon.io import atomic_path
-
     path = Path(path)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:

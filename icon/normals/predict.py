@@ -21,6 +21,7 @@ import torch
 
 from icon.normals.model import WIDTHS, NormalNet, NormalPair
 from icon.normals.train import CHECKPOINT_FORMAT, PACKAGED
+from icon.render.raycast import RayCaster
 from icon.training import autocast
 
 
@@ -119,8 +120,6 @@ def predict_from_body(net: NormalPair, rgb: np.ndarray, mask: np.ndarray,
     """:func:`predict_normals` with the body's normal maps ray-cast here: ``body_vertices``
     (V, 3) body frame, metres, seen through ``camera`` (an
     :class:`~icon.render.camera.OrthoCamera`) at the image's resolution."""
-    from icon.render.raycast import RayCaster
-
     front, back = RayCaster(body_vertices, faces, size=mask.shape[0]).render_pair(camera)
     return predict_normals(net, rgb, mask, front.normal, back.normal, precision=precision,
                            mirror=mirror)

@@ -31,6 +31,7 @@ import math
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 
@@ -202,8 +203,6 @@ def _grid(val: _Val, preds: dict, path: Path, n: int = 4) -> None:
                       enc(val.target[side][i])]
         rows.append(np.concatenate(cells, 1))
     grid = np.concatenate(rows, 0)
-    import cv2
-
     grid = cv2.resize(grid, (grid.shape[1] // 2, grid.shape[0] // 2),
                       interpolation=cv2.INTER_AREA)
     write_image(path, grid)

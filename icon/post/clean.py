@@ -27,6 +27,7 @@ import time
 from typing import Any
 
 import numpy as np
+import pymeshlab
 
 from icon.geometry.check import check_mesh
 from icon.geometry.topology import face_components, keep_faces, mesh_topology
@@ -101,8 +102,6 @@ class CleanResult:
 
 
 def _meshset(vertices: np.ndarray, faces: np.ndarray):
-    import pymeshlab
-
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=np.ascontiguousarray(vertices, dtype=np.float64),
                                face_matrix=np.ascontiguousarray(faces, dtype=np.int32)))
@@ -151,8 +150,6 @@ def _fill_holes(v: np.ndarray, f: np.ndarray, max_edges: int) -> tuple[np.ndarra
 
 def _remesh(v: np.ndarray, f: np.ndarray, edge_m: float,
             iterations: int) -> tuple[np.ndarray, np.ndarray]:
-    import pymeshlab
-
     ms = _meshset(v, f)
     ms.meshing_isotropic_explicit_remeshing(iterations=int(iterations),
                                             targetlen=pymeshlab.PureValue(float(edge_m)))

@@ -38,6 +38,7 @@ from icon.geometry.check import check_mesh
 from icon.geometry.mesh import smooth_vertex_values, vertex_adjacency
 from icon.image import bilinear
 from icon.render.camera import OrthoCamera
+from icon.render.raycast import RayCaster
 
 #: rules for vertices the camera does not see
 UNSEEN_RULES = ("ray", "diffuse")
@@ -90,8 +91,6 @@ def visible_vertices(vertices: np.ndarray, faces: np.ndarray, camera: OrthoCamer
         vertices: (V, 3) float, body frame, metres; faces: (F, 3) int.
         camera: body frame -> NDC (its image size does not matter here).
     """
-    from icon.render.raycast import RayCaster
-
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     if len(f) == 0:

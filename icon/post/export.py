@@ -148,7 +148,7 @@ def write_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
         colour_space: "linear" (glTF's, converted from sRGB) or "srgb" (unconverted);
             see the module docstring.
     """
-    import trimesh
+    import trimesh  # lazy: trimesh takes 0.6 s to import; OBJ and PLY do without it
 
     if colour_space not in GLB_COLOUR_SPACES:
         raise ValueError(f"colour_space must be one of {GLB_COLOUR_SPACES}, "

@@ -23,6 +23,7 @@ import numpy as np
 from icon.geometry.check import check_mesh
 from icon.io import write_image
 from icon.render.camera import OrthoCamera, yaw_view
+from icon.render.raycast import RayCaster, albedo_from_vertex_colors, shade
 
 #: albedo of a mesh drawn without colours (light grey, RGB in [0, 1])
 MESH_GREY = (0.8, 0.8, 0.8)
@@ -47,8 +48,6 @@ def overlay_image(image_rgb: np.ndarray, vertices: np.ndarray, faces: np.ndarray
     Returns:
         (S, S, 3) uint8 RGB.
     """
-    from icon.render.raycast import RayCaster, albedo_from_vertex_colors, shade
-
     v, f = check_mesh(vertices, faces)
     img = np.asarray(image_rgb)
     if img.ndim != 3 or img.shape[0] != img.shape[1] or img.shape[2] < 3:
@@ -106,8 +105,6 @@ def turntable_image(vertices: np.ndarray, faces: np.ndarray,
     Returns:
         (size, views * size, 3) uint8 RGB on a white background.
     """
-    from icon.render.raycast import RayCaster, albedo_from_vertex_colors, shade
-
     v, f = check_mesh(vertices, faces)
     if colours is not None and len(colours) != len(v):
         raise ValueError(f"colours must have one row per vertex ({len(v)}), got {len(colours)}")

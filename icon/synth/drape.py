@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 from icon.geometry.mesh import mesh_edges, smooth_vertex_values
 
@@ -126,8 +127,6 @@ def hull_gap(points: np.ndarray, origin: np.ndarray, axis: np.ndarray, *,
 
 def _hull_gap_pass(points, origin, axis, slice_m, slope) -> np.ndarray:
     """One pass of :func:`hull_gap`, slices visited in increasing ``(p - origin) . axis``."""
-    from scipy.spatial import ConvexHull, QhullError
-
     axis = np.asarray(axis, dtype=np.float64)
     axis = axis / np.linalg.norm(axis)
     e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])

@@ -27,9 +27,17 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from icon.body import BodyParams, load_body_model
+from icon.geometry.query import MeshQuery
 from icon.geometry.surface import extract_surface
 from icon.render.camera import OrthoCamera, yaw_view
+from icon.render.raycast import RayCaster, interpolate, shade
 from icon.segment import crop_margin_ndc
+from icon.synth.garments import ClothedBody, Hair, drape_outfit, sample_outfit
+from icon.synth.look import layer_materials, mesh_layers, photo_backdrop, photo_shade
+from icon.synth.poses import sample_split_pose
+from icon.synth.shards import ShardWriter
+from icon.synth.subjects import sample_split_subject
 
 log = logging.getLogger(__name__)
 
@@ -127,12 +135,6 @@ class Subject:
 
 def make_subject(body, split: str, index: int, seed: int, settings: SynthSettings) -> Subject:
     """Sample and mesh one clothed subject (see the module docstring)."""
-    from icon.body import BodyParams
-    from icon.synth.garments import ClothedBody, Hair, drape_outfit, sample_outfit
-    from icon.synth.look import mesh_layers
-    from icon.synth.poses import sample_split_pose
-    from icon.synth.subjects import sample_split_subject
-
     t0 = time.perf_counter()
     who = sample_split_subject(split, index, seed=seed, body=body)
     pose = sample_split_pose(body, split, index, seed=seed, shape=np.asarray(who.phenotype))
@@ -218,9 +220,6 @@ def render_views(subject: Subject, body_faces: np.ndarray, settings: SynthSettin
     ``settings.look`` is "photo") the photographic look's materials, lights and backdrops,
     so that both looks see a subject from the same yaws.
     """
-    from icon.render.raycast import RayCaster, interpolate, shade
-    from icon.synth.look import layer_materials, photo_backdrop, photo_shade
-
     photo = settings.look == "photo"
     if photo:
         if look_rng is None or subject.mesh_layers is None:
@@ -317,8 +316,6 @@ def occupancy_samples(subject: Subject, settings: SynthSettings,
     noise, half with ``sigma_small_m`` and half with ``sigma_large_m``, then
     ``occ_uniform`` points uniform in the mesh's box grown by ``sigma_large_m``.
     """
-    from icon.geometry.query import MeshQuery
-
     v, f = subject.mesh_vertices.astype(np.float64), subject.mesh_faces
     tri = v[f]
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
@@ -340,9 +337,6 @@ def occupancy_samples(subject: Subject, settings: SynthSettings,
 def generate_shard(path: str | Path, *, split: str, shard: int, subjects_per_shard: int,
                    seed: int = 0, settings: SynthSettings | None = None, body=None) -> Path:
     """Write shard ``shard`` of ``split``: subjects ``shard * n .. shard * n + n - 1``."""
-    from icon.body import load_body_model
-    from icon.synth.shards import ShardWriter
-
     settings = settings or SynthSettings()
     body = body if body is not None else load_body_model("anny")
     writer = ShardWriter(path, {"generator_version": GENERATOR_VERSION, "split": split,

@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import cv2
 import numpy as np
 
 from icon.render.camera import OrthoCamera, pixel_centers_ndc
@@ -99,8 +100,6 @@ def ambient_occlusion(depth: np.ndarray, mask: np.ndarray, radius_px: int = 9,
     A pixel whose depth (NDC, towards the viewer +) lies below the mean depth of its
     neighbourhood sits in a crease or behind a limb and receives less ambient light.
     """
-    import cv2
-
     d = np.where(mask, depth, np.nan).astype(np.float32)
     filled = np.where(mask, d, np.nanmin(d) if mask.any() else 0.0).astype(np.float32)
     size = 2 * radius_px + 1
@@ -111,8 +110,6 @@ def ambient_occlusion(depth: np.ndarray, mask: np.ndarray, radius_px: int = 9,
 
 def busy_backdrop(rng: np.random.Generator, size: int) -> np.ndarray:
     """(size, size, 3) float32 clutter: overlapping rectangles, lines and a floor edge."""
-    import cv2
-
     img = np.empty((size, size, 3), dtype=np.float32)
     img[:] = rng.uniform(0.05, 0.8, 3)
     for _ in range(int(rng.integers(6, 20))):

@@ -34,6 +34,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from icon.body.model import BodyModel
@@ -246,8 +247,7 @@ def _arm_clearance(body: BodyModel, verts: np.ndarray, heads: Mapping[str, np.nd
     :data:`~icon.synth.self_intersection.ADJACENT_MARGIN_M`). Heavy bodies need their arms
     held away from the body; recipes add their own abduction on top.
     """
-    import open3d as o3d
-    from scipy.spatial import cKDTree
+    import open3d as o3d  # lazy: 0.6 s to import; of the rig, only this test casts rays
 
     volumes = part_volumes(body)
     labels = volumes.labels

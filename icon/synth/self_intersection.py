@@ -24,6 +24,9 @@ from collections.abc import Mapping
 
 import numpy as np
 import torch
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from icon.body.model import BodyModel, BodyOutput, BodyParams
 from icon.body.parts import PART_NAMES, part_index
@@ -62,9 +65,6 @@ class PartVolumes:
     loop to the loop's centroid (extra vertices appended after the body's)."""
 
     def __init__(self, faces: np.ndarray, labels: np.ndarray):
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-
         n = len(labels)
         face_labels = labels[faces]
         face_part = np.where(face_labels[:, 1] == face_labels[:, 2], face_labels[:, 1],
@@ -106,8 +106,6 @@ def part_volumes(body: BodyModel) -> PartVolumes:
 def _test_sets(labels: np.ndarray, rest: np.ndarray, margins: Mapping[str, float]
                ) -> list[tuple[int, np.ndarray]]:
     """(part B, vertex indices to test inside B) for every part B."""
-    from scipy.spatial import cKDTree
-
     joined = {frozenset((part_index(a), part_index(b))) for a, b in _JOINED}
     torso = part_index("torso")
     near_torso = {part_index(p): m for p, m in margins.items()}
@@ -158,7 +156,7 @@ def penetration_depths(body: BodyModel, params: BodyParams,
 def _penetrations(body: BodyModel, out: BodyOutput, verts: np.ndarray,
                   margins: Mapping[str, float], stop_above: float | None = None
                   ) -> dict[tuple[str, str], float]:
-    import open3d as o3d
+    import open3d as o3d  # lazy: 0.6 s to import; see the module docstring
 
     volumes = part_volumes(body)
     rest = out.rest_vertices[0].double().cpu().numpy()

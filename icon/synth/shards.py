@@ -22,6 +22,7 @@ encoder), arrays are ``.npy``: the same inputs give identical bytes.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -29,9 +30,10 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
-from icon.io import atomic_path
+from icon.io import atomic_path, write_json
 
 #: zip entry timestamp (the earliest zip allows): makes shards reproducible
 _FIXED_DATE = (1980, 1, 1, 0, 0, 0)
@@ -42,8 +44,6 @@ SUBJECT_KEYS = ("mesh_vertices", "mesh_faces", "mesh_colors", "occ_points", "occ
 
 
 def _png(image: np.ndarray) -> bytes:
-    import cv2
-
     image = np.asarray(image)
     if image.ndim == 3:
         image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
@@ -54,8 +54,6 @@ def _png(image: np.ndarray) -> bytes:
 
 
 def _unpng(data: bytes) -> np.ndarray:
-    import cv2
-
     image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if image is None:
         raise ValueError("corrupt PNG entry")
@@ -139,10 +137,6 @@ class Shard:
 def write_split_manifest(shard_paths, out_path: str | os.PathLike) -> dict[str, Any]:
     """One JSON per split: its shards (in order), their sample and subject counts, SHA-256,
     and the seed, settings and generator version they share."""
-    import hashlib
-
-    from icon.io import write_json
-
     shards = []
     common: dict[str, Any] | None = None
     for path in sorted(Path(p) for p in shard_paths):
