@@ -49,7 +49,9 @@ import numpy as np
 import torch
 from torch import nn
 
+from icon.avatar.export import body_joint_parents
 from icon.body.model import BodyModel, BodyOutput, BodyParams
+from icon.geometry.query import MeshQuery
 
 #: added to the body's weights before the log of the residual parameterisation
 WEIGHT_EPS = 1e-4
@@ -157,8 +159,6 @@ def body_weights_at(points: np.ndarray, body_vertices: np.ndarray, faces: np.nda
     Returns:
         (N, J) float32 barycentric interpolation at the closest points (rows sum to 1).
     """
-    from icon.geometry.query import MeshQuery
-
     query = query if query is not None else MeshQuery(body_vertices, faces)
     cp = query.closest(np.asarray(points, dtype=np.float32), sign=False)
     w = cp.interpolate(np.asarray(weights, dtype=np.float32)).astype(np.float32)
@@ -246,8 +246,6 @@ def bone_groups(body: BodyModel) -> tuple[np.ndarray, np.ndarray]:
             itself included; the root group if none).
         parent_group: (J,) int64, the group of each posable joint's parent joint.
     """
-    from icon.avatar.export import body_joint_parents
-
     names = body.all_joint_names
     parents = body_joint_parents(body)
     posable = {n: k for k, n in enumerate(body.joint_names)}
@@ -279,7 +277,7 @@ def joint_regions(body: BodyModel) -> torch.Tensor:
 def pose_vector(body_pose: torch.Tensor, canonical_pose: torch.Tensor) -> torch.Tensor:
     """(B, J, 9) per-joint pose code: ``R(theta_j) - R(canonical_j)``, flattened (zero in the
     canonical pose, smooth everywhere, unlike the axis-angle itself)."""
-    import roma
+    import roma  # lazy: roma takes 1.2 s to import (torch._dynamo); anny loads it with a model
 
     r = roma.rotvec_to_rotmat(body_pose)
     r0 = roma.rotvec_to_rotmat(canonical_pose.to(body_pose)).expand_as(r)

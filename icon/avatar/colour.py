@@ -19,7 +19,9 @@ import dataclasses
 
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 
+from icon.avatar.canonical import body_weights_at, canonical_body, canonical_to_posed
 from icon.body.model import BodyModel, BodyParams
 from icon.image import linear_to_srgb, srgb_to_linear
 
@@ -46,8 +48,6 @@ def canonicalise_vertices(avatar, body: BodyModel, vertices: np.ndarray,
     """(V, 3) posed vertices of one frame (body frame, metres) -> (V, 3) float32 canonical
     positions, with the avatar's refined inverse skinning. ``canonical``: the avatar's
     canonical body (:func:`~icon.avatar.canonical.canonical_body`; computed if None)."""
-    from icon.avatar.canonical import body_weights_at, canonical_body, canonical_to_posed
-
     shape = avatar.body_shape.to(body.device, body.dtype)
     p = dataclasses.replace(params.to(dtype=body.dtype, device=body.device), shape=shape)
     if canonical is None:
@@ -74,10 +74,6 @@ def canonical_colours(avatar, body: BodyModel, canonical_vertices: np.ndarray, f
         frames: sequence of ``(vertices (N, 3), colours (N, 3) uint8, visible (N,) bool,
             params BodyParams B = 1)``, one per frame.
     """
-    from scipy.spatial import cKDTree
-
-    from icon.avatar.canonical import canonical_body
-
     canonical = canonical_body(body, avatar.body_shape.to(body.device, body.dtype))
     points, colours, seen = [], [], []
     for i, (v, c, vis, params) in enumerate(frames):

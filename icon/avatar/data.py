@@ -49,9 +49,26 @@ import torch
 
 from icon.body.model import BodyModel, BodyParams
 from icon.geometry.surface import coarse_resolution_for, extract_surface
+from icon.implicit.features import View
+from icon.implicit.reconstruct import reconstruct
+from icon.implicit.train import load_implicit
+from icon.normals.predict import load_normals, predict_from_body
+from icon.post.clean import clean_mesh
 from icon.render.camera import OrthoCamera, yaw_view
 from icon.render.raycast import vertex_visibility
 from icon.segment import CROP_MARGIN_NDC
+from icon.synth.garments import ClothedBody, Hair, sample_outfit
+from icon.synth.generate import (
+    HAIR_STYLES_BUILT,
+    STREAM_HAIR,
+    STREAM_OUTFIT,
+    Subject,
+    SynthSettings,
+    render_views,
+    split_stream_rng,
+)
+from icon.synth.poses import sample_split_pose
+from icon.synth.subjects import sample_split_subject
 
 log = logging.getLogger(__name__)
 
@@ -146,15 +163,6 @@ class SubjectPoser:
     """
 
     def __init__(self, body: BodyModel, split: str = "train", index: int = 5, seed: int = 0):
-        from icon.synth.garments import Hair, sample_outfit
-        from icon.synth.generate import (
-            HAIR_STYLES_BUILT,
-            STREAM_HAIR,
-            STREAM_OUTFIT,
-            split_stream_rng,
-        )
-        from icon.synth.subjects import sample_split_subject
-
         self.body = body
         who = sample_split_subject(split, index, seed=seed, body=body)
         self.subject = who
@@ -183,16 +191,12 @@ class SubjectPoser:
 
     def params_for(self, split: str, index: int, seed: int = 0) -> tuple[BodyParams, str]:
         """Pose ``index`` of ``split`` fitted to this subject, and its family."""
-        from icon.synth.poses import sample_split_pose
-
         pose = sample_split_pose(self.body, split, index, seed=seed, shape=self.shape)
         return pose.to_params(self.body, self.shape), pose.family
 
     def clothed(self, params: BodyParams):
         """The subject in a pose: its :class:`~icon.synth.garments.ClothedBody` (field and
         colours) and the (V, 3) float32 posed naked body, body frame, metres."""
-        from icon.synth.garments import ClothedBody
-
         with torch.no_grad():
             out = self.body(params)
         clothed = ClothedBody(self.body, out.vertices[0].numpy(), self._rest.vertices[0].numpy(),
@@ -291,8 +295,6 @@ def render_frame(poser: SubjectPoser, frame: AvatarFrame,
     Raises:
         RuntimeError: the render's camera is not the frame camera.
     """
-    from icon.synth.generate import Subject, SynthSettings, render_views
-
     split, index = _split_index(frame)
     clothed, body_vertices = poser.clothed(frame.params)
     colours = np.clip(np.rint(clothed.colors(frame.vertices) * 255), 0, 255).astype(np.uint8)
@@ -332,11 +334,6 @@ def reconstruct_from_image(rgb: np.ndarray, mask: np.ndarray, body_vertices: np.
         (V', 3) float32 vertices (body frame, metres) and (F', 3) int64 faces of the cleaned
         surface (empty if the implicit function found none).
     """
-    from icon.implicit.features import View
-    from icon.implicit.reconstruct import reconstruct
-    from icon.normals.predict import predict_from_body
-    from icon.post.clean import clean_mesh
-
     seconds = {} if seconds is None else seconds
     t0 = time.perf_counter()
     front, back = predict_from_body(normals, rgb, mask, body_vertices, body_faces, camera)
@@ -400,9 +397,6 @@ def reconstructed_frames(body: BodyModel, dataset: AvatarDataset,
         normals, implicit: the networks (None: the packaged ones).
         resolution, clean: as :func:`reconstruct_from_image`.
     """
-    from icon.implicit.train import load_implicit
-    from icon.normals.predict import load_normals
-
     raw = dict(dataset.meta["settings"])
     raw["heldout"] = tuple(tuple(pair) for pair in raw["heldout"])
     settings = AvatarDataSettings(**raw)

@@ -45,6 +45,7 @@ import torch
 from torch import nn
 
 from icon.avatar.canonical import FourierFeatures, WeightGrid, local_pose_features, mlp
+from icon.geometry.query import MeshQuery
 
 #: default weight of points the frame's camera did not see
 UNSEEN_WEIGHT = 0.1
@@ -65,8 +66,6 @@ class BodySDF:
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray):
-        from icon.geometry.query import MeshQuery
-
         self.vertices = np.asarray(vertices, dtype=np.float32)
         self.faces = np.asarray(faces, dtype=np.int64)
         self.query = MeshQuery(self.vertices, self.faces)

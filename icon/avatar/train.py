@@ -46,7 +46,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 
+from icon.avatar.animate import Avatar, save_avatar
 from icon.avatar.canonical import (
     CANONICAL_MARGIN_M,
     WEIGHT_GRID_VOXEL_M,
@@ -62,9 +64,13 @@ from icon.avatar.canonical import (
     unskin_normals,
 )
 from icon.avatar.shape import UNSEEN_WEIGHT, CanonicalShape, igr_losses, visibility_weights
+from icon.body import load_body_model
 from icon.body.model import BodyModel, BodyParams
 from icon.determinism import deterministic
 from icon.geometry.check import check_mesh
+from icon.geometry.mesh import vertex_normals_np
+from icon.io import write_text
+from icon.training import curve_png, pick_device, save_checkpoint
 
 log = logging.getLogger(__name__)
 
@@ -139,8 +145,6 @@ def sample_mesh(vertices: np.ndarray, faces: np.ndarray, visibility: np.ndarray,
                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Area-uniform surface samples: (n, 3) points, (n, 3) interpolated vertex normals and
     (n,) interpolated visibility in [0, 1]."""
-    from icon.geometry.mesh import vertex_normals_np
-
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     tri = v[f]
@@ -269,8 +273,6 @@ def consensus_support(points: list[np.ndarray], valid: list[np.ndarray],
     """For each frame's (N_k, 3) canonical points, the fraction of the OTHER frames that
     have a valid point within ``radius_m`` of it: F arrays (N_k,) in [0, 1]. ``valid``:
     F (N_k,) bool masks of the points that count as neighbours."""
-    from scipy.spatial import cKDTree
-
     frames = len(points)
     if frames < 2:
         return [np.ones(len(p)) for p in points]
@@ -368,8 +370,6 @@ def _shape_step(run: _Run, canon: CanonicalSamples, poses) -> dict:
 # ---------------------------------------------------------------- entry point
 def build_avatar(body: BodyModel, shape: torch.Tensor, settings: AvatarSettings):
     """An untrained avatar for a subject of body shape ``shape`` (1, S) (CPU)."""
-    from icon.avatar.animate import Avatar
-
     canon = canonical_body(body, shape)
     verts = canon.vertices[0].detach().cpu().float()
     faces = body.faces.cpu()
@@ -430,11 +430,6 @@ def train_avatar(meshes, params, visibility, out_dir: str | Path,
     Returns:
         The trained :class:`~icon.avatar.animate.Avatar` (None if stopped early).
     """
-    from icon.avatar.animate import save_avatar
-    from icon.body import load_body_model
-    from icon.io import write_text
-    from icon.training import curve_png, pick_device, save_checkpoint
-
     settings = settings or AvatarSettings()
     body = body if body is not None else load_body_model("anny")
     out_dir = Path(out_dir)

@@ -14,6 +14,8 @@ global-encoder baseline), ``missing`` (rows that could not be produced, and why)
 
 from __future__ import annotations
 
+from icon.eval.evaluate import EvalSettings, evaluate, summary
+
 
 def add_arguments(parser) -> None:
     parser.add_argument("--subjects", type=int, default=None, help="subjects per test split "
@@ -24,8 +26,6 @@ def add_arguments(parser) -> None:
 
 
 def run(subjects: int | None = None, seed: int = 0, rows: list[str] | None = None) -> dict:
-    from icon.eval.evaluate import EvalSettings, evaluate, summary
-
     settings = EvalSettings(seed=seed, rows=rows)
     if subjects is not None:
         settings.subjects = int(subjects)

@@ -38,6 +38,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import logging
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -45,7 +46,25 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from icon.eval.table import METRICS, SPLITS, Table, TableRow
+from icon.body import BodyParams, load_body_model
+from icon.body.perturb import perturb_params
+from icon.eval.table import METRICS, SPLITS, Table, TableRow, write_table
+from icon.hps.fit import fit_frames
+from icon.hps.landmarks import create_pose, detect_landmarks, observation_from
+from icon.implicit.features import View
+from icon.implicit.global_model import load_global, reconstruct_global
+from icon.implicit.reconstruct import reconstruct
+from icon.implicit.train import PACKAGED_7D, PACKAGED_NOBODYNORMAL, load_implicit, predicted_view
+from icon.io import write_image
+from icon.metrics.align import SimilarityTransform, icp_align
+from icon.metrics.normals import normal_error
+from icon.metrics.surface import surface_metrics
+from icon.normals.predict import load_normals
+from icon.post.views import turntable_image
+from icon.refine.infer import refine_with_networks
+from icon.refine.loop import RefineSettings
+from icon.synth.generate import subject_views
+from icon.tiles import tile_grid
 
 log = logging.getLogger(__name__)
 
@@ -107,10 +126,6 @@ class TestFrame:
 
 def make_test_frame(body, split: str, index: int, seed: int = 0) -> TestFrame:
     """Frame ``index`` of ``split`` (see the module docstring)."""
-    from icon.body import BodyParams
-    from icon.body.perturb import perturb_params
-    from icon.synth.generate import subject_views
-
     view, = subject_views(body, split, index, seed)
     subject = view.subject
     gt = BodyParams.from_numpy(subject.meta["body_params"])
@@ -136,8 +151,6 @@ class Models:
 
     @functools.cached_property
     def body(self):
-        from icon.body import load_body_model
-
         return self._body if self._body is not None else load_body_model("anny")
 
     @functools.cached_property
@@ -146,44 +159,30 @@ class Models:
 
     @functools.cached_property
     def normals(self):
-        from icon.normals.predict import load_normals
-
         return load_normals()
 
     @functools.cached_property
     def normals_noprior(self):
-        from icon.normals.predict import load_normals
-
         return load_normals(variant="noprior")
 
     @functools.cached_property
     def implicit(self):
-        from icon.implicit.train import load_implicit
-
         return load_implicit(self.settings.implicit)
 
     @functools.cached_property
     def implicit_nobodynormal(self):
-        from icon.implicit.train import PACKAGED_NOBODYNORMAL, load_implicit
-
         return load_implicit(self.settings.implicit_nobodynormal or PACKAGED_NOBODYNORMAL)
 
     @functools.cached_property
     def implicit_7d(self):
-        from icon.implicit.train import PACKAGED_7D, load_implicit
-
         return load_implicit(self.settings.implicit_7d or PACKAGED_7D)
 
     @functools.cached_property
     def global_model(self):
-        from icon.implicit.global_model import load_global
-
         return load_global(self.settings.global_model)
 
     @functools.cached_property
     def pose(self):
-        from icon.hps.landmarks import create_pose
-
         return create_pose()
 
     def close(self) -> None:
@@ -203,8 +202,6 @@ def _surface(result) -> tuple[np.ndarray, np.ndarray]:
 
 def _view(frame: TestFrame, models: Models, net_name: str, vertices_name: str):
     """The clothed normals ``net_name`` predicts from the image and a body (cached)."""
-    from icon.implicit.train import predicted_view
-
     key = ("view", net_name, vertices_name)
     if key not in frame.cache:
         frame.cache[key] = predicted_view(getattr(models, net_name), frame.rgb, frame.mask,
@@ -214,8 +211,6 @@ def _view(frame: TestFrame, models: Models, net_name: str, vertices_name: str):
 
 
 def _reconstruct(models: Models, model, vertices, view, use_body_normal: bool = True):
-    from icon.implicit.reconstruct import reconstruct
-
     return _surface(reconstruct(model, vertices, models.faces, view,
                                 resolution=models.settings.resolution,
                                 use_body_normal=use_body_normal))
@@ -233,9 +228,6 @@ def fit_split(frames: list[TestFrame], models: Models) -> None:
     """Fit the body to every frame of a split in one batch (as ``python -m icon.bench hps``;
     frames independent, ``video=False``): ``frame.cache["fit"]``. Frames fitted already
     (by an earlier row's preparation) are not fitted again."""
-    from icon.hps.fit import fit_frames
-    from icon.hps.landmarks import detect_landmarks, observation_from
-
     observations, fitted = [], []
     for frame in (f for f in frames if "fit" not in f.cache):
         lm = detect_landmarks(frame.rgb, pose=models.pose)
@@ -263,8 +255,6 @@ def body_fit(frame: TestFrame, models: Models):
 
 def _icp(frame: TestFrame, vertices: np.ndarray) -> np.ndarray:
     """Similarity ICP onto the clothed ground truth, started where ``vertices`` are."""
-    from icon.metrics.align import SimilarityTransform, icp_align
-
     v, _ = icp_align(vertices, frame.gt_vertices, frame.gt_faces, with_scale=True,
                      init=SimilarityTransform.identity())
     return v
@@ -300,10 +290,6 @@ def ours_perturbed(frame: TestFrame, models: Models):
 
 
 def ours_br(frame: TestFrame, models: Models):
-    from icon.implicit.features import View
-    from icon.refine.infer import refine_with_networks
-    from icon.refine.loop import RefineSettings
-
     refined = refine_with_networks(models.body, frame.perturbed_params, frame.camera,
                                    frame.rgb, frame.mask, models.normals, RefineSettings())
     return _reconstruct(models, models.implicit, refined.vertices,
@@ -313,9 +299,6 @@ def ours_br(frame: TestFrame, models: Models):
 def _fit_refined(frame: TestFrame, models: Models):
     """(fit, refinement) of the frame: our HPS fit (``fit_split``) refined by the loop with
     the fit's own camera (cached)."""
-    from icon.refine.infer import refine_with_networks
-    from icon.refine.loop import RefineSettings
-
     if "fit_br" not in frame.cache:
         fit = frame.cache["fit"]
         if isinstance(fit, Unavailable):
@@ -334,8 +317,6 @@ def body_fit_br(frame: TestFrame, models: Models):
 
 
 def ours_fit_br(frame: TestFrame, models: Models):
-    from icon.implicit.features import View
-
     fit, refined = _fit_refined(frame, models)
     v, f = _reconstruct(models, models.implicit, refined.vertices,
                         View(fit.camera, refined.cloth_front, refined.cloth_back))
@@ -343,8 +324,6 @@ def ours_fit_br(frame: TestFrame, models: Models):
 
 
 def global_encoder(frame: TestFrame, models: Models):
-    from icon.implicit.global_model import reconstruct_global
-
     return _surface(reconstruct_global(models.global_model, frame.rgb, frame.mask,
                                        frame.camera, resolution=models.settings.resolution))
 
@@ -445,9 +424,6 @@ def evaluate(settings: EvalSettings | None = None, *, body=None, mesh_dir: str |
     ``mesh_dir``: also write each row's mesh of the first frame of every split there
     (``{split}_{index}_{row}.npz``, vertices and faces) for pictures.
     """
-    from icon.metrics.normals import normal_error
-    from icon.metrics.surface import surface_metrics
-
     s = settings or EvalSettings()
     if s.threads:
         torch.set_num_threads(s.threads)
@@ -563,10 +539,6 @@ def comparison_png(frame_meshes: dict[str, tuple[np.ndarray, np.ndarray]], path:
     """Turntables (4 views) of the ground truth and ``rows`` of one frame, stacked and
     labelled (:func:`icon.tiles.tile_grid`); ``frame_meshes`` maps row keys (and "gt") to
     (vertices, faces)."""
-    from icon.io import write_image
-    from icon.post.views import turntable_image
-    from icon.tiles import tile_grid
-
     keys = [key for key in ("gt", *rows) if key in frame_meshes]
     tiles = [turntable_image(*frame_meshes[key], size=size) for key in keys]
     write_image(path, tile_grid(tiles, columns=1, labels=keys))
@@ -577,10 +549,6 @@ def run_evaluation(md_path: str | Path, csv_path: str | Path, picture_path: str 
                    settings: dict | None = None, threads: int | None = None) -> Table:
     """The workflow's ``evaluate``: :func:`evaluate`, then ``benchmark.md`` / ``.csv`` and
     ``picture_path``: the first test-nfp frame's turntables (:func:`comparison_png`)."""
-    import tempfile
-
-    from icon.eval.table import write_table
-
     s = EvalSettings(**(settings or {}))
     if threads:
         s.threads = threads

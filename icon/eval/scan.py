@@ -37,7 +37,9 @@ import os
 from pathlib import Path
 
 import numpy as np
+import trimesh
 
+from icon.io import read_image
 from icon.render.camera import OrthoCamera
 
 #: scan axes (X left, Y up, Z forward) -> body axes (X left, Z up, -Y forward)
@@ -128,10 +130,6 @@ def read_scan(folder: str | os.PathLike, yaws: list[int] | None = None) -> RealS
     Raises:
         FileNotFoundError: a file is missing (names it).
     """
-    import trimesh
-
-    from icon.io import read_image
-
     folder = Path(folder)
     objs = sorted(folder.glob("*.obj"))
     if len(objs) != 1:

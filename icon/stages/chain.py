@@ -153,14 +153,18 @@ class _Models:
     def get(self, what: str) -> Any:
         if what not in self._loaded:
             if what == "body":
+                # lazy: torch and the networks' modules take seconds to import, and a
+                # rerun whose stages are all restored needs none of them
                 from icon.body import load_body_model
 
                 self._loaded[what] = load_body_model("anny")
             elif what == "implicit":
+                # lazy: as the body model's
                 from icon.implicit.train import load_implicit
 
                 self._loaded[what] = load_implicit(self._paths["implicit"])
             else:
+                # lazy: as the body model's
                 from icon.normals.predict import load_normals
 
                 variant = "noprior" if what == "loop" else "prior"

@@ -40,6 +40,8 @@ def clean_frame(raw_mesh: str | os.PathLike, out_dir: str | os.PathLike,
         What was written to ``clean.json``: ``watertight``, ``components_removed`` and
         the cleaning report (input and output counts and topology, steps, seconds).
     """
+    # lazy: pymeshlab and torch (icon.post.export imports icon.render.camera), which a
+    # rerun whose stages are all restored does not load (icon.stages.chain)
     from icon.post.clean import CleanSettings, clean_mesh
     from icon.post.export import write_glb, write_obj, write_ply
 

@@ -52,6 +52,8 @@ def colour_frame(clean_dir: str | os.PathLike, crop_path: str | os.PathLike,
     Returns:
         What was written to ``colour.json``.
     """
+    # lazy: torch (icon.post imports icon.render.camera), which a rerun whose stages are
+    # all restored does not load (icon.stages.chain)
     from icon.post.colour import vertex_colours
     from icon.post.export import write_glb, write_ply
     from icon.post.views import overlay_png, turntable_png

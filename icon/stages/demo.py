@@ -14,11 +14,16 @@ import logging
 import math
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 
+from icon.body import lbs, load_body_model
 from icon.geometry.surface import extract_surface
 from icon.io import atomic_path
+from icon.render.camera import OrthoCamera
+from icon.render.raycast import RayCaster, interpolate, shade
+from icon.synth.garments import ClothedBody, Garment, Hair, Pattern
 
 log = logging.getLogger(__name__)
 
@@ -39,8 +44,6 @@ LIGHT_DIR = (-0.35, 0.55, 0.75)
 
 def demo_outfit():
     """The demo's clothes and hair (fixed, so the demo looks the same everywhere)."""
-    from icon.synth.garments import Garment, Hair, Pattern
-
     def pattern(kind, c1, c2=(0.0, 0.0, 0.0), period=0.04):
         return Pattern(kind, np.asarray(c1), np.asarray(c2), period, np.array([0.0, 0.0, 1.0]),
                        seed=1)
@@ -66,8 +69,6 @@ def dressed_rest_mesh(body, resolution: int = DEMO_RESOLUTION):
         vertices (Vc, 3), faces (Fc, 3), colours (Vc, 3) float in [0, 1], and skinning
         weights (Vc, J_all): each clothed vertex takes the weights of its closest body point.
     """
-    from icon.synth.garments import ClothedBody
-
     with torch.no_grad():
         rest = body(body.default_params(1))
     v, j = rest.vertices[0].numpy(), rest.joints[0].numpy()
@@ -108,10 +109,6 @@ def demo_motion(body, n_frames: int):
 def render_demo_frames(n_frames: int = 24, size: int = 512, seed: int = 0,
                        resolution: int = DEMO_RESOLUTION) -> list[np.ndarray]:
     """Render the demo motion; returns ``n_frames`` (size, size, 3) uint8 RGB images."""
-    from icon.body import lbs, load_body_model
-    from icon.render.camera import OrthoCamera
-    from icon.render.raycast import RayCaster, interpolate, shade
-
     if n_frames < 1 or size < 64:
         raise ValueError(f"need n_frames >= 1 and size >= 64, got {n_frames}, {size}")
     body = load_body_model("anny")
@@ -143,8 +140,6 @@ def make_demo_video(path: str | Path, *, n_frames: int = 24, size: int = 512,
 
     ``resolution`` is the grid of the clothed mesh (128 is enough for small test videos).
     """
-    import cv2
-
     path = Path(path)
     if path.suffix.lower() != ".mp4":
         raise ValueError(f"{path}: the demo video is written as .mp4")

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from icon.errors import UserError
-from icon.io import atomic_directory, read_image, write_image, write_json
+from icon.io import atomic_directory, read_image, read_json, write_image, write_json
 from icon.stages.inputs import IMAGE_EXTENSIONS, VIDEO_EXTENSIONS, list_images, subject_kind
 
 log = logging.getLogger(__name__)
@@ -178,8 +178,6 @@ def read_frames_index(frames_dir: str | os.PathLike) -> dict[str, Any]:
     Raises:
         FrameError: the folder or its ``frames.json`` is missing.
     """
-    from icon.io import read_json
-
     path = Path(frames_dir) / FRAMES_JSON
     if not path.is_file():
         raise FrameError(f"{path} not found: {frames_dir} is not an output of the frames "
@@ -194,7 +192,7 @@ def fit_max_side(image: np.ndarray, max_side: int | None) -> tuple[np.ndarray, f
     (new pixels per old pixel; 1.0 if unchanged). The new size is
     ``round(W * scale) x round(H * scale)``, at least 1 pixel.
     """
-    import cv2
+    import cv2  # lazy: the Snakefile's parse imports this module (FRAME_PATTERN), without cv2
 
     height, width = image.shape[:2]
     longer = max(height, width)
@@ -304,7 +302,7 @@ def _open_video(path: Path, notes: list[str]) -> tuple[float | None, Generator[_
     count the container claims is never relied on: the video is decoded to its end, and
     a shortfall (truncated file, or a header that lies) is appended to ``notes``.
     """
-    import cv2
+    import cv2  # lazy: not at Snakefile parse time (see fit_max_side)
 
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
@@ -323,7 +321,7 @@ def _open_video(path: Path, notes: list[str]) -> tuple[float | None, Generator[_
 
 def _iter_capture(cap: Any, fps: float | None, path: Path, notes: list[str]
                   ) -> Generator[_SourceFrame]:
-    import cv2
+    import cv2  # lazy: not at Snakefile parse time (see fit_max_side)
 
     index = 0
     last_ts = -math.inf
@@ -353,7 +351,7 @@ def _iter_capture(cap: Any, fps: float | None, path: Path, notes: list[str]
 
 def _open_gif_pillow(path: Path) -> tuple[float | None, Generator[_SourceFrame]]:
     """Decode a GIF with Pillow (used only when OpenCV cannot open it)."""
-    from PIL import Image, ImageSequence
+    from PIL import Image, ImageSequence  # lazy: only for GIFs that OpenCV cannot open
 
     try:
         image = Image.open(path)

@@ -32,6 +32,10 @@ Output folder of ``fit_body`` (written atomically)::
                           landmarks (dots) and the fitted keypoints (crosses)
       shape.json          shape_names, joint_names, the subject's shape
       index.json          see :func:`fit_subject`
+
+Heavy imports (torch, which the body, camera and landmark modules import; OpenCV, trimesh)
+happen inside the functions, so that the workflow can import this module (for the packaged
+lifter and the check of ``params_dir``) when the Snakefile is parsed, at no cost.
 """
 
 from __future__ import annotations
@@ -52,7 +56,7 @@ from icon import weights
 from icon.errors import UserError
 from icon.hps.observe import REASON_NO_LANDMARKS, settings_of
 from icon.io import atomic_directory, read_image, read_json, write_image, write_json
-from icon.stages.segment import read_segment_index
+from icon.stages.segment import SegmentError, read_segment_index
 
 if TYPE_CHECKING:
     from icon.body.model import BodyModel, BodyParams
@@ -132,6 +136,7 @@ def detect_subject_landmarks(segment_dir: str | os.PathLike,
         per kept frame ``{frame, ok, reason (None if ok), landmarks}`` with ``landmarks``
         as :meth:`Landmarks.as_dict` (2D in crop pixels) or None.
     """
+    # lazy: torch, not at Snakefile parse time (see the module docstring)
     from icon.body.keypoints import MEDIAPIPE33
     from icon.hps import landmarks as lm
 
@@ -170,7 +175,7 @@ def read_landmarks(path: str | os.PathLike) -> tuple[int, dict[str, Landmarks | 
     Returns:
         ``(size, {frame: Landmarks or None})`` in the file's frame order.
     """
-    from icon.hps.landmarks import Landmarks
+    from icon.hps.landmarks import Landmarks  # lazy: torch, not at Snakefile parse time
 
     path = Path(path)
     if not path.is_file():
@@ -235,6 +240,7 @@ def fit_subject(
         ParamsFileError: a user parameter file is unreadable or malformed (names it).
         ValueError: the inputs disagree (rerun the earlier stages) or a setting is unknown.
     """
+    # lazy: torch, not at Snakefile parse time (see the module docstring)
     from icon.hps import fit as fit_core
     from icon.hps.landmarks import mask_from_alpha, observation_from
 
@@ -248,7 +254,7 @@ def fit_subject(
     if params_dir is not None and not Path(params_dir).is_dir():
         raise FileNotFoundError(f"params_dir {params_dir} is not a folder")
     if body is None:
-        from icon.body import load_body_model
+        from icon.body import load_body_model  # lazy: torch, not at Snakefile parse time
 
         body = load_body_model("anny")
 
@@ -358,6 +364,7 @@ def read_fit_params(path: str | os.PathLike, body: BodyModel, *,
     Raises:
         ParamsFileError: naming the file and the offending key.
     """
+    # lazy: torch, not at Snakefile parse time (see the module docstring)
     from icon.body.model import BodyParams
     from icon.render.camera import OrthoCamera
 
@@ -406,6 +413,7 @@ def fit_overlay(rgb: np.ndarray, vertices: np.ndarray, faces: np.ndarray, camera
     Returns:
         (size, size, 3) uint8 RGB.
     """
+    # lazy: OpenCV and torch, not at Snakefile parse time (see the module docstring)
     import cv2
 
     from icon.body.keypoints import MEDIAPIPE33
@@ -457,8 +465,6 @@ def fit_overlay(rgb: np.ndarray, vertices: np.ndarray, faces: np.ndarray, camera
 
 def _read_crop(segment_dir: Path, frame: str) -> np.ndarray:
     """(size, size, 4) uint8 RGBA crop of a kept frame."""
-    from icon.stages.segment import SegmentError
-
     path = segment_dir / f"{frame}.png"
     try:
         rgba = read_image(path, keep_alpha=True)
@@ -544,8 +550,6 @@ def _no_frame_message(segment_dir: Path, n_kept: int) -> str:
     if n_kept == 0:
         reasons: list[str] = []
         with contextlib.suppress(OSError, ValueError, KeyError):
-            from icon.stages.segment import read_segment_index
-
             reasons = sorted({f["reason"] for f in read_segment_index(segment_dir)["frames"]
                               if f.get("reason")})
         why = f": {'; '.join(reasons)}" if reasons else " (no person found in any frame)"
@@ -571,7 +575,7 @@ def _take_result(frame: str, res: FitResult, record: dict[str, Any],
 def _frame_outputs(body: BodyModel, params: BodyParams, camera: OrthoCamera
                    ) -> tuple[dict[str, np.ndarray], tuple[np.ndarray, np.ndarray]]:
     """The per-frame arrays (see the module docstring) and the mesh (vertices, faces)."""
-    import torch
+    import torch  # lazy: not at Snakefile parse time (see the module docstring)
 
     with torch.no_grad():
         out = body(params)
@@ -604,7 +608,7 @@ def _median_error(fitted_px: np.ndarray, marks: Landmarks | None) -> float | Non
 
 
 def _export_ply(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
-    import trimesh
+    import trimesh  # lazy: 0.6 s to import, not at Snakefile parse time
 
     trimesh.Trimesh(vertices=vertices, faces=faces, process=False).export(str(path))
 

@@ -83,7 +83,7 @@ def settings_from(cls: type, settings: Mapping[str, Any] | Any | None, what: str
 
 def read_crop(crop_path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     """((S, S, 3) uint8 RGB, (S, S) bool person mask) of a segment-stage crop."""
-    from icon.hps.landmarks import mask_from_alpha
+    from icon.hps.landmarks import mask_from_alpha  # lazy: torch (see the module docstring)
 
     rgba = read_image(crop_path, keep_alpha=True)
     if rgba.shape[0] != rgba.shape[1]:
@@ -95,7 +95,7 @@ def read_crop(crop_path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _camera_from(record: Mapping[str, Any]) -> OrthoCamera:
-    from icon.render.camera import OrthoCamera
+    from icon.render.camera import OrthoCamera  # lazy: torch (see the module docstring)
 
     return OrthoCamera(rotation=np.asarray(record["camera_rotation"], dtype=np.float64),
                        scale=float(record["camera_scale"]),
@@ -113,7 +113,7 @@ def read_refined_camera(refine_dir: str | os.PathLike) -> OrthoCamera:
 
 def read_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     """(V, 3) float64 vertices and (F, 3) int64 faces of a PLY/OBJ file."""
-    import trimesh
+    import trimesh  # lazy: 0.6 s to import (see the module docstring)
 
     path = Path(path)
     if not path.is_file():
@@ -125,7 +125,7 @@ def read_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
 
 def body_vertices(body: BodyModel, params) -> np.ndarray:
     """(V, 3) float64 vertices of the body of ``params`` (B = 1), body frame, metres."""
-    import torch
+    import torch  # lazy: see the module docstring
 
     with torch.no_grad():
         return body(params).vertices[0].cpu().numpy().astype(np.float64)

@@ -8,11 +8,14 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from icon.io import read_image, write_image
+from icon.stages.hps import OVERLAY_SUFFIX, SOURCE_USER, read_fit_index
 from icon.stages.per_frame import MESH_OVERLAY, TURNTABLE
 from icon.stages.segment import read_segment_index
+from icon.synth.shards import Shard
 from icon.tiles import as_rgb, contact_sheet, fit_tile, tile_grid
 
 #: RGB of the checkerboard behind transparent pixels, and of skipped-frame tiles
@@ -49,8 +52,6 @@ def segment_contact_sheet(segment_dir: str | os.PathLike, out_path: str | os.Pat
         columns: tiles per row.
         tile: tile side in pixels.
     """
-    import cv2
-
     segment_dir = Path(segment_dir)
     index = read_segment_index(segment_dir)
     records = index["frames"]
@@ -77,8 +78,6 @@ def shard_contact_sheet(shard_path: str | os.PathLike, out_path: str | os.PathLi
     """One row per sample (up to ``max_rows``, spread over the shard): RGB, mask, clothed
     normals front and back, body normals front and back; the RGB tile labelled with the
     pose family and the view's yaw. Written atomically as PNG."""
-    from icon.synth.shards import Shard
-
     shard = Shard(shard_path)
     n = len(shard)
     if n == 0:
@@ -115,8 +114,6 @@ def fit_contact_sheet(fit_dir: str | os.PathLike, out_path: str | os.PathLike, *
         columns: tiles per row.
         tile: tile side in pixels.
     """
-    from icon.stages.hps import OVERLAY_SUFFIX, SOURCE_USER, read_fit_index
-
     fit_dir = Path(fit_dir)
     index = read_fit_index(fit_dir)
     records = index["frames"]
@@ -151,6 +148,7 @@ def mesh_sheet(coloured_dirs: Sequence[str | os.PathLike], out_path: str | os.Pa
         labels: one text per frame (default: the folders' names, i.e. the frame ids).
         tile_height: pixels of each frame's row.
     """
+    # lazy: icon.refine.infer imports torch, which the other contact sheets do without
     from icon.refine.infer import resize_square
 
     dirs = [Path(d) for d in coloured_dirs]

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 from icon import weights
 from icon.geometry.topology import mesh_topology
 from icon.io import read_image, write_json
+from icon.stages.hps import read_fit_params
 from icon.stages.per_frame import (
     NORMAL_BACK,
     NORMAL_FRONT,
@@ -94,11 +95,12 @@ def reconstruct_frame(refine_dir: str | os.PathLike, out_path: str | os.PathLike
     Raises:
         ReconstructError: no surface was found.
     """
+    # lazy: torch and the implicit function, which the Snakefile's parse does not load
+    # (see the module docstring)
     from icon.implicit.features import View
     from icon.implicit.reconstruct import reconstruct
     from icon.implicit.train import load_implicit
     from icon.post.export import write_ply
-    from icon.stages.hps import read_fit_params
 
     t_start = time.perf_counter()
     s = settings_from(ReconstructSettings, settings, "reconstruct")
@@ -106,7 +108,7 @@ def reconstruct_frame(refine_dir: str | os.PathLike, out_path: str | os.PathLike
     front = read_image(refine_dir / NORMAL_FRONT)
     back = read_image(refine_dir / NORMAL_BACK)
     if body is None:
-        from icon.body import load_body_model
+        from icon.body import load_body_model  # lazy: torch (see the module docstring)
 
         body = load_body_model("anny")
     params, camera = read_fit_params(refine_dir / REFINED_BODY, body,

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from icon.errors import UserError
-from icon.io import atomic_directory, read_image, write_image, write_json
+from icon.io import atomic_directory, read_image, read_json, write_image, write_json
 from icon.segment import PIXEL_CONVENTION, create_segmenter, segment_image
 from icon.stages.frames import FRAME_EXT, read_frames_index
 
@@ -37,8 +37,6 @@ class SegmentError(UserError):
 
 def read_segment_index(segment_dir: str | os.PathLike) -> dict[str, Any]:
     """Read ``index.json`` of a segment folder written by :func:`segment_frames`."""
-    from icon.io import read_json
-
     path = Path(segment_dir) / SEGMENT_INDEX
     if not path.is_file():
         raise SegmentError(f"{path} not found: {segment_dir} is not an output of the "
