@@ -53,20 +53,31 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from icon.avatar.animate import pose_avatar, render_sequence, turntable_png
+from icon.avatar.canonical import (
+    body_weights_at,
+    canonical_body,
+    canonical_to_posed,
+    forward_lbs,
+    inverse_lbs,
+)
+from icon.avatar.data import (
+    RECON_RESOLUTION,
+    AvatarDataSettings,
+    make_avatar_dataset,
+    reconstructed_frames,
+)
+from icon.avatar.train import AvatarSettings, train_avatar
+from icon.body import load_body_model
+from icon.body.model import BodyParams
+from icon.io import write_image
+from icon.metrics.surface import surface_metrics
+from icon.post.export import write_ply
+
 
 def body_lbs_reference(body, source, targets) -> list[float]:
     """Chamfer (cm) of the body-weights-only avatar: ``source``'s mesh unskinned with the
     body's closest-point weights and reskinned to each of ``targets`` (AvatarFrames)."""
-    from icon.avatar.canonical import (
-        body_weights_at,
-        canonical_body,
-        canonical_to_posed,
-        forward_lbs,
-        inverse_lbs,
-    )
-    from icon.body.model import BodyParams
-    from icon.metrics.surface import surface_metrics
-
     canon = canonical_body(body, source.params.shape)
     a_src, out_src = canonical_to_posed(body, source.params, canon)
     w = body_weights_at(source.vertices, out_src.vertices[0].numpy(), body.faces.numpy(),
@@ -87,9 +98,6 @@ def body_lbs_reference(body, source, targets) -> list[float]:
 def evaluate(avatar, body, frames, resolution: int) -> tuple[list, list]:
     """The avatar in each of ``frames``' poses against their meshes: ``[(split, chamfer_cm,
     p2s_cm)]`` and the posed ``(vertices, faces)``."""
-    from icon.avatar.animate import pose_avatar
-    from icon.metrics.surface import surface_metrics
-
     rows, posed = [], []
     for frame in frames:
         mesh = pose_avatar(avatar, body, frame.params, resolution)
@@ -124,17 +132,6 @@ def run(train_poses: int = 24, heldout: tuple[tuple[str, int], ...] = (("test-fp
     temporary folder); ``recon=False`` skips the reconstruction-trained avatars;
     ``recon_resolution``: their grid (default: the pipeline's,
     :data:`~icon.avatar.data.RECON_RESOLUTION`)."""
-    from icon.avatar.animate import pose_avatar, render_sequence, turntable_png
-    from icon.avatar.data import (
-        RECON_RESOLUTION,
-        AvatarDataSettings,
-        make_avatar_dataset,
-        reconstructed_frames,
-    )
-    from icon.avatar.train import AvatarSettings, train_avatar
-    from icon.body import load_body_model
-    from icon.metrics.surface import surface_metrics
-
     settings = settings or AvatarSettings()
     body = load_body_model("anny")
     t0 = time.perf_counter()
@@ -176,9 +173,6 @@ def run(train_poses: int = 24, heldout: tuple[tuple[str, int], ...] = (("test-fp
             recs = reconstructed_frames(body, data, resolution=recon_resolution or RECON_RESOLUTION)
             minutes["recon"] = (time.perf_counter() - t3) / 60.0
             if out_dir is not None:
-                from icon.io import write_image
-                from icon.post.export import write_ply
-
                 for r in recs:
                     stem = folder / "recon_frames" / r.name.replace("/", "_")
                     stem.parent.mkdir(parents=True, exist_ok=True)

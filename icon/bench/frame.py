@@ -35,6 +35,23 @@ import time
 import numpy as np
 import torch
 
+from icon.body import load_body_model
+from icon.body.perturb import perturb_params
+from icon.hps.fit import fit_frames
+from icon.hps.landmarks import create_pose, detect_landmarks, observation_from
+from icon.implicit.features import View
+from icon.implicit.reconstruct import reconstruct
+from icon.implicit.train import load_implicit
+from icon.metrics.normals import normal_error
+from icon.metrics.surface import surface_metrics
+from icon.normals.predict import load_normals
+from icon.post.clean import clean_mesh
+from icon.post.colour import vertex_colours
+from icon.refine.infer import refine_with_networks
+from icon.refine.loop import RefineSettings
+from icon.segment import create_segmenter
+from icon.synth.generate import subject_views
+
 
 def add_arguments(parser) -> None:
     parser.add_argument("--subjects", type=int, default=3, help="subjects per test split")
@@ -51,22 +68,6 @@ def add_arguments(parser) -> None:
 def run(subjects: int = 3, seed: int = 0, loop_normals: str | None = None,
         lambda_normal: float | None = None, iterations: int | None = None) -> dict:
 
-    from icon.body import load_body_model
-    from icon.body.perturb import perturb_params
-    from icon.hps.fit import fit_frames
-    from icon.hps.landmarks import create_pose, detect_landmarks, observation_from
-    from icon.implicit.features import View
-    from icon.implicit.reconstruct import reconstruct
-    from icon.implicit.train import load_implicit
-    from icon.metrics.normals import normal_error
-    from icon.metrics.surface import surface_metrics
-    from icon.normals.predict import load_normals
-    from icon.post.clean import clean_mesh
-    from icon.post.colour import vertex_colours
-    from icon.refine.infer import refine_with_networks
-    from icon.refine.loop import RefineSettings
-    from icon.segment import create_segmenter
-    from icon.synth.generate import subject_views
 
     body = load_body_model("anny")
     faces = body.faces.numpy()

@@ -40,18 +40,31 @@ import time
 import numpy as np
 import torch
 
+from icon.body import BodyParams, load_body_model
+from icon.config import validate_config
+from icon.hps.fit import fit_frames
+from icon.hps.landmarks import create_pose, observation_from
+from icon.hps.observe import fit_settings as hps_fit_settings
+from icon.hps.observe import observe_frame
+from icon.metrics.align import similarity_align
+from icon.render.camera import OrthoCamera
+from icon.render.raycast import RayCaster
+from icon.segment import create_segmenter, crop_camera, crop_mask
+from icon.synth.generate import (
+    SynthSettings,
+    data_settings,
+    subject_views,
+    synthetic_data_arguments,
+)
+
 
 def procrustes_align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a`` (N, 3) aligned to ``b`` (N, 3) by the best similarity transform (Umeyama:
     :func:`icon.metrics.align.similarity_align`)."""
-    from icon.metrics.align import similarity_align
-
     return similarity_align(a, b).apply(a)
 
 
 def add_arguments(parser) -> None:
-    from icon.synth.generate import synthetic_data_arguments
-
     parser.add_argument("--subjects", type=int, default=6, help="subjects per test split")
     parser.add_argument("--views", type=int, default=2, help="yaws per subject")
     parser.add_argument("--seed", type=int, default=0)
@@ -71,16 +84,6 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
         splits: tuple[str, ...] | list[str] = ("test-fp", "test-nfp"),
         w_bones: float | None = None) -> dict:
 
-    from icon.body import BodyParams, load_body_model
-    from icon.config import validate_config
-    from icon.hps.fit import fit_frames
-    from icon.hps.landmarks import create_pose, observation_from
-    from icon.hps.observe import fit_settings as hps_fit_settings
-    from icon.hps.observe import observe_frame
-    from icon.render.camera import OrthoCamera
-    from icon.render.raycast import RayCaster
-    from icon.segment import create_segmenter, crop_camera, crop_mask
-    from icon.synth.generate import SynthSettings, data_settings, subject_views
 
     cfg = validate_config({})
     seg = dict(cfg["segment"])

@@ -33,7 +33,19 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from icon.synth.generate import data_settings, synthetic_data_arguments
+from icon.body import load_body_model
+from icon.implicit.features import View
+from icon.implicit.reconstruct import reconstruct
+from icon.implicit.train import load_implicit, predicted_view
+from icon.metrics.surface import surface_metrics
+from icon.normals.fitted import fit_views
+from icon.normals.predict import load_normals
+from icon.synth.generate import (
+    SynthSettings,
+    data_settings,
+    subject_views,
+    synthetic_data_arguments,
+)
 
 SPLITS = ("test-fp", "test-nfp")
 
@@ -61,20 +73,9 @@ def _mean(values) -> float | None:
 def run(subjects: int = 5, seed: int = 0, cloth: str | None = None,
         look: str | None = None, splits: tuple[str, ...] = SPLITS,
         implicit: str | None = None) -> dict:
-    from icon.body import load_body_model
-    from icon.implicit.features import View
-    from icon.implicit.reconstruct import reconstruct
-    from icon.implicit.train import load_implicit
-    from icon.metrics.surface import surface_metrics
-    from icon.normals.fitted import fit_views
-    from icon.synth.generate import SynthSettings, subject_views
-
     body = load_body_model("anny")
     faces = body.faces.numpy()
     settings = SynthSettings(views=1, **data_settings(cloth, look))
-    from icon.implicit.train import predicted_view
-    from icon.normals.predict import load_normals
-
     model = load_implicit(implicit)
     normals = load_normals()
     rows = {"chamfer": [], "p2s": [], "body_chamfer": [], "seconds": [], "queries": [],

@@ -29,7 +29,20 @@ import time
 import numpy as np
 import torch
 
-from icon.synth.generate import data_settings, synthetic_data_arguments
+from icon.body import BodyParams, load_body_model
+from icon.body.perturb import clothes_gap, fill_clothes, perturb_params
+from icon.normals.data import decode_maps
+from icon.normals.losses import angular_error_deg
+from icon.normals.predict import load_normals, predict_normals_torch
+from icon.normals.train import copy_body
+from icon.render.raycast import RayCaster
+from icon.synth.generate import (
+    SynthSettings,
+    data_settings,
+    subject_views,
+    synthetic_data_arguments,
+)
+from icon.training import bf16_supported
 
 
 def add_arguments(parser) -> None:
@@ -48,16 +61,6 @@ def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
         normals_checkpoint: str | None = None,
         splits: tuple[str, ...] | list[str] = ("test-fp", "test-nfp"),
         mirror: bool = False) -> dict:
-    from icon.body import BodyParams, load_body_model
-    from icon.body.perturb import clothes_gap, fill_clothes, perturb_params
-    from icon.normals.data import decode_maps
-    from icon.normals.losses import angular_error_deg
-    from icon.normals.predict import load_normals, predict_normals_torch
-    from icon.normals.train import copy_body
-    from icon.render.raycast import RayCaster
-    from icon.synth.generate import SynthSettings, subject_views
-    from icon.training import bf16_supported
-
     body = load_body_model("anny")
     faces = body.faces.numpy()
     nets = {"prior": load_normals(normals_checkpoint, variant="prior"),

@@ -92,8 +92,18 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
+
+from icon.body import BodyParams, load_body_model
+from icon.config import validate_config
+from icon.normals.losses import angular_error_deg
+from icon.paths import shared_dir
+from icon.render.camera import OrthoCamera, encode_normals
+from icon.segment import create_segmenter, crop_camera, crop_mask
+from icon.stages.refine import refine_settings
+from icon.tiles import contact_sheet
 
 log = logging.getLogger(__name__)
 
@@ -176,8 +186,6 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
         mirror: ``refine.mirror_normals`` (every normal map the mirror average, as the
             workflow's default; False: the networks' single answer).
     """
-    from icon.paths import shared_dir
-
     started = time.perf_counter()
     folder = (Path(shared) if shared is not None else shared_dir()) / SCAN_SUBDIR
     if not folder.is_dir():
@@ -192,8 +200,8 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
 def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: Path,
          started: float, resolution: int | None, scan_fit_iterations: int | None,
          lifter: str | None = None, mirror: bool = True) -> dict:
-    from icon.body import load_body_model
-    from icon.config import validate_config
+    # lazy: open3d, MediaPipe and the networks, which the skip path and --help do without
+    # (see the module docstring)
     from icon.eval.scan import read_scan
     from icon.implicit.train import load_implicit
     from icon.metrics.surface import surface_metrics
@@ -296,12 +304,11 @@ class _ViewFailed(RuntimeError):
 
 def _front_half(body, scan, cfg) -> tuple[dict[int, _Front], dict[int, str]]:
     """Segmentation, landmarks and the body fit of every view, as the stages do them."""
-
+    # lazy: as in _run
     from icon.hps.fit import fit_frames
     from icon.hps.landmarks import create_pose, observation_from
     from icon.hps.observe import fit_settings as hps_fit_settings
     from icon.hps.observe import observe_frame
-    from icon.segment import create_segmenter, crop_camera, crop_mask
 
     seg = dict(cfg["segment"])
     fit_settings = hps_fit_settings(cfg["hps"])
@@ -337,7 +344,7 @@ def _yaw_offset(yaw: int) -> float:
 
 def _scan_body(body, scan, fronts: dict[int, _Front], iterations: int | None = None):
     """anny fitted to the scan (see the module docstring, 6)."""
-    from icon.hps.scan_fit import ScanFitSettings, fit_body_to_scan, triangulate
+    from icon.hps.scan_fit import ScanFitSettings, fit_body_to_scan, triangulate  # lazy: open3d
 
     front_views = [f for f in fronts.values() if _yaw_offset(f.yaw) <= FRONT_HALF_DEG]
     if not front_views:
@@ -365,9 +372,7 @@ def _scan_body(body, scan, fronts: dict[int, _Front], iterations: int | None = N
 def _carry_params(body, params, transform):
     """Body parameters whose body is ``transform`` (a similarity) of ``params``' body, up
     to its scale: the orientation is turned, the translation moves the centroid."""
-    import roma
-
-    from icon.body import BodyParams
+    import roma  # lazy: roma takes 1.2 s to import (torch._dynamo)
 
     with torch.no_grad():
         v = body(params).vertices[0].double().numpy()
@@ -392,6 +397,7 @@ def _initial_alignment(body, fit, exact_camera, scan):
 
 def _camera_alignment(vertices, faces, fit_camera, exact_camera, scan):
     """``exact^-1 o fit`` with the depth offset matching area-weighted centroids."""
+    # lazy: open3d (icon.geometry.query), as in _run
     from icon.metrics.align import SimilarityTransform, through_image
     from icon.metrics.surface import sample_surface
 
@@ -414,8 +420,6 @@ def _chw(image: np.ndarray) -> torch.Tensor:
 
 def _normal_errors(pred_front, pred_back, scan_front, scan_back, pixels) -> tuple[float, float]:
     """Mean angles (degrees) of (S, S, 3) maps against the scan's over ``pixels``."""
-    from icon.normals.losses import angular_error_deg
-
     m = _chw(pixels[..., None])
     return (float(angular_error_deg(_chw(pred_front), _chw(scan_front), m)),
             float(angular_error_deg(_chw(pred_back), _chw(scan_back), m)))
@@ -424,8 +428,6 @@ def _normal_errors(pred_front, pred_back, scan_front, scan_back, pixels) -> tupl
 def _at_size(target: torch.Tensor, size: int) -> np.ndarray:
     """(3, h, w) loop-resolution normals -> (size, size, 3) unit normals (bilinear,
     renormalised; zeros stay zeros)."""
-    import cv2
-
     n = np.moveaxis(target.detach().cpu().numpy(), 0, -1).astype(np.float32)
     up = cv2.resize(n, (size, size), interpolation=cv2.INTER_LINEAR)
     norm = np.linalg.norm(up, axis=-1, keepdims=True)
@@ -434,7 +436,7 @@ def _at_size(target: torch.Tensor, size: int) -> np.ndarray:
 
 def _copy_errors(body_front, body_back, scan_front, scan_back, pixels) -> tuple[float, float]:
     """:func:`_normal_errors` of copying the body's maps (facing normals off the body)."""
-    from icon.normals.train import copy_body
+    from icon.normals.train import copy_body  # lazy: the networks' modules, as in _run
 
     f = copy_body(_chw(body_front), "front")[0].permute(1, 2, 0).numpy()
     b = copy_body(_chw(body_back), "back")[0].permute(1, 2, 0).numpy()
@@ -442,6 +444,7 @@ def _copy_errors(body_front, body_back, scan_front, scan_back, pixels) -> tuple[
 
 
 def _score_view(body, scan, front: _Front, gt_body, net, implicit, cfg, out_dir: Path) -> dict:
+    # lazy: as in _run
     from icon.implicit.features import View
     from icon.implicit.reconstruct import reconstruct
     from icon.metrics.align import icp_align
@@ -451,7 +454,6 @@ def _score_view(body, scan, front: _Front, gt_body, net, implicit, cfg, out_dir:
     from icon.post.clean import CleanSettings, clean_mesh
     from icon.refine.infer import refine_with_networks
     from icon.render.raycast import RayCaster
-    from icon.stages.refine import refine_settings
 
     faces = body.faces.numpy()
     rec_cfg = {k: v for k, v in cfg["reconstruct"].items() if k != "checkpoint"}
@@ -568,8 +570,7 @@ def _mask_picture(ours: np.ndarray, theirs: np.ndarray) -> np.ndarray:
 
 def _side_camera(view_camera, scan_vertices, size: int):
     """A camera turned 90 degrees about the vertical from the view's, framing the scan."""
-    from icon.eval.scan import SCAN_TO_BODY
-    from icon.render.camera import OrthoCamera
+    from icon.eval.scan import SCAN_TO_BODY  # lazy: trimesh, as in _run
 
     # the view's rotation is R_yaw @ SCAN_TO_BODY^T; turn the scan a further 90 degrees
     r_view = np.asarray(view_camera.rotation) @ SCAN_TO_BODY
@@ -579,6 +580,7 @@ def _side_camera(view_camera, scan_vertices, size: int):
 
 
 def _shaded(mesh, camera) -> np.ndarray:
+    # lazy: open3d, as in _run
     from icon.post.views import LIGHT_DIR, MESH_GREY, TURNTABLE_BACKGROUND
     from icon.render.raycast import RayCaster, albedo_from_vertex_colors, shade
 
@@ -591,9 +593,6 @@ def _shaded(mesh, camera) -> np.ndarray:
 def _pictures(out_dir: Path, front: _Front, refined, scan_front, scan_back, body_front,
               body_back, gt_front, gt_back, ours_aligned, ours_own, gt, gt_mesh,
               view_camera) -> None:
-    from icon.render.camera import encode_normals
-    from icon.tiles import contact_sheet
-
     def enc(n, m=None):
         return encode_normals(n, m)
 

@@ -18,13 +18,17 @@ import statistics
 import time
 
 import numpy as np
+import open3d as o3d
 import torch
+
+from icon.body import load_body_model
+from icon.body.anny_body import example_params
+from icon.render.camera import OrthoCamera
+from icon.render.diff import DiffRenderer
+from icon.render.raycast import RayCaster
 
 
 def _posed_body():
-    from icon.body import load_body_model
-    from icon.body.anny_body import example_params
-
     body = load_body_model("anny")
     p = example_params(body)
     with torch.no_grad():
@@ -35,8 +39,6 @@ def _posed_body():
 def _built(caster) -> None:
     """Make open3d build the caster's BVH (it does so lazily, at the first query): cast
     one ray, whose own cost is negligible."""
-    import open3d as o3d
-
     caster.scene.cast_rays(o3d.core.Tensor(np.array([[0, 0, -10, 0, 0, 1]], np.float32)))
 
 
@@ -51,10 +53,6 @@ def _median_ms(fn, repeats: int) -> float:
 
 
 def run(size: int = 512, repeats: int = 15) -> dict:
-    from icon.render.camera import OrthoCamera
-    from icon.render.diff import DiffRenderer
-    from icon.render.raycast import RayCaster
-
     verts, faces = _posed_body()
     cam = OrthoCamera.fit(verts, image_size=size)
     caster = RayCaster(verts, faces, size=size)

@@ -31,6 +31,8 @@ from pathlib import Path
 import torch
 import yaml
 
+from icon.stages.demo import make_demo_video
+from icon.synth.generate import SynthSettings, generate_shard
 from icon.training import state_dict_digest
 
 #: the checkout's workflow (the package sits beside it)
@@ -111,8 +113,6 @@ def _prepare(stage: str, root: Path, timeout: float) -> tuple[Path, Path, dict]:
     cfg: dict = {"input_dir": str(root / "input")}
     (root / "input").mkdir()
     if stage in TINY_TRAININGS:
-        from icon.synth.generate import SynthSettings, generate_shard
-
         cfg["synth"] = {"shards": {"train": 1, "val": 1, "test-fp": 0, "test-nfp": 0},
                         "subjects_per_shard": 1, "views": 2, "size": 64, "resolution": 64}
         cfg[stage] = dict(TINY_TRAININGS[stage])
@@ -122,8 +122,6 @@ def _prepare(stage: str, root: Path, timeout: float) -> tuple[Path, Path, dict]:
                            shard=0, subjects_per_shard=1, seed=2, settings=tiny)
         config_path.write_text(yaml.safe_dump(cfg))
     else:
-        from icon.stages.demo import make_demo_video
-
         cfg.update(TINY_PIPELINE, avatar=TINY_AVATAR)
         make_demo_video(root / "input" / f"{SUBJECT}.mp4", n_frames=3, size=256, resolution=128)
         config_path.write_text(yaml.safe_dump(cfg))

@@ -44,6 +44,7 @@ import hashlib
 import json
 import logging
 import math
+import multiprocessing
 import os
 import re
 import shutil
@@ -57,8 +58,15 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import yaml
+from PIL import Image
+
+from icon.errors import user_message
+from icon.io import write_image
+from icon.stages.frames import extract_frames
+from icon.stages.inputs import discover_subjects
 
 log = logging.getLogger(__name__)
 
@@ -109,6 +117,8 @@ def make_person(size: int = 512) -> tuple[np.ndarray, np.ndarray]:
     """A synthetic clothed person seen from the front: (size, size, 3) uint8 RGB on a
     photographic backdrop and its (size, size) bool mask (val subject 1 of the
     generator, the view of four nearest to the front)."""
+    # lazy: torch and the synthetic data's modules (seconds); the bench's other cases run
+    # the workflow in subprocesses and need neither
     from icon.body import load_body_model
     from icon.synth.generate import SynthSettings, subject_views
 
@@ -122,8 +132,6 @@ def paste(canvas: np.ndarray, rgb: np.ndarray, mask: np.ndarray, scale: float, x
           y0: int) -> np.ndarray:
     """Paste the person (``rgb`` where ``mask``), scaled by ``scale``, with the top-left
     corner of its square at canvas pixel ``(x0, y0)`` (parts outside the canvas cut)."""
-    import cv2
-
     side = max(1, round(rgb.shape[0] * scale))
     image = cv2.resize(rgb, (side, side), interpolation=cv2.INTER_AREA)
     keep = cv2.resize(mask.astype(np.uint8), (side, side), interpolation=cv2.INTER_NEAREST) > 0
@@ -138,8 +146,6 @@ def paste(canvas: np.ndarray, rgb: np.ndarray, mask: np.ndarray, scale: float, x
 def write_video(path: Path, frames: list[np.ndarray], fps: float = 10.0,
                 fourcc: str = "mp4v") -> Path:
     """Write RGB frames with OpenCV's VideoWriter."""
-    import cv2
-
     h, w = frames[0].shape[:2]
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps, (w, h))
     for frame in frames:
@@ -167,8 +173,6 @@ def lie_about_avi(path: Path, frames: int, fps: int) -> Path:
 def _exif_rotated_jpeg(path: Path, upright: np.ndarray) -> Path:
     """A JPEG stored sideways with EXIF orientation 6 (rotate 90° clockwise to view), as
     phones write portrait photos; viewed correctly it is ``upright``."""
-    from PIL import Image
-
     stored = np.ascontiguousarray(np.rot90(upright, 1))  # 90° counter-clockwise
     image = Image.fromarray(stored)
     exif = image.getexif()
@@ -262,11 +266,6 @@ def write_input_corpus(folder: Path, person: np.ndarray, mask: np.ndarray,
 
     ``GOOD`` subjects are written by :func:`write_good_inputs` beforehand.
     """
-    import cv2
-    from PIL import Image
-
-    from icon.io import write_image
-
     folder.mkdir(parents=True, exist_ok=True)
     outside.mkdir(parents=True, exist_ok=True)
     size = person.shape[0]
@@ -365,8 +364,6 @@ def write_input_corpus(folder: Path, person: np.ndarray, mask: np.ndarray,
 
 def write_good_inputs(folder: Path, person: np.ndarray) -> None:
     """The subjects that finish before any bad input arrives (:data:`GOOD`)."""
-    from icon.io import write_image
-
     images = folder / "good_images"
     images.mkdir(parents=True)
     write_image(images / "0001.png", person)
@@ -698,8 +695,6 @@ def _input_cases(scene: _Scene) -> None:
     cases = write_input_corpus(scene.input_files, scene.person, scene.mask,
                                scene.scratch / "elsewhere")
     (scene.input_files / "dangling.mp4").symlink_to(scene.scratch / "nowhere.mp4")
-    from icon.stages.inputs import discover_subjects
-
     subjects = list(discover_subjects(scene.input_link))
     corpus = run_workflow(work, scene.config, *corpus_targets(subjects, FIT_CASES))
     named = re.search(r"ignoring \S*dangling.mp4: not a video", corpus.output) is not None
@@ -772,8 +767,6 @@ def _config_cases(scene: _Scene) -> None:
 def _machine_cases(scene: _Scene) -> None:
     """Unreadable files, a read-only results folder, a full disk, two runs at once, two
     results folders sharing a cache."""
-    from icon.io import write_image
-
     tally, scratch, work, config = scene.tally, scene.scratch, scene.work, scene.config
     # an unreadable input: as root (who reads everything) the stage runs as nobody
     secret = _made(scratch / "secret") / "secret.png"
@@ -856,8 +849,6 @@ FULL_DISK_SIZE = "700k"
 def _frames_as_nobody(source: Path, out: Path) -> str | None:
     """Run the frames stage on ``source`` in a child process that has dropped root for
     user nobody; return the error message it reported (None if it succeeded)."""
-    import multiprocessing
-
     out.parent.chmod(0o777)
     context = multiprocessing.get_context("fork")
     parent, child = context.Pipe()
@@ -869,9 +860,6 @@ def _frames_as_nobody(source: Path, out: Path) -> str | None:
 
 
 def _frames_child(source: Path, out: Path, pipe: Any) -> None:
-    from icon.errors import user_message
-    from icon.stages.frames import extract_frames
-
     os.setgroups([])
     os.setgid(65534)
     os.setuid(65534)
@@ -980,7 +968,7 @@ STAGE_KILL_DELAY_S = 0.3
 def resume_cases(scene: _Scene, reference: dict[str, str] | None) -> dict[str, Any]:
     """Kill each long stage in the middle and run again (``resumed_identical``: every
     one finished and equals an uninterrupted run)."""
-    from icon.bench.resume import kill_and_resume
+    from icon.bench.resume import kill_and_resume  # lazy: it imports torch (see make_person)
 
     scratch = scene.scratch
     config = write_config(scratch / "identical.yaml", scratch / "identical_input",
@@ -1022,8 +1010,6 @@ def _made(path: Path) -> Path:
 
 
 def _clash(folder: Path) -> Path:
-    from icon.io import write_image
-
     folder.mkdir(parents=True, exist_ok=True)
     write_image(folder / "a b.png", np.zeros((8, 8, 3), np.uint8))
     write_image(folder / "a_b.png", np.zeros((8, 8, 3), np.uint8))

@@ -19,16 +19,15 @@ import time
 from pathlib import Path
 
 import numpy as np
+import trimesh
+
+from icon.body import load_body_model
+from icon.segment import create_segmenter
+from icon.synth.generate import SynthSettings, generate_shard
+from icon.synth.shards import Shard
 
 
 def run(subjects: int = 6, views: int = 12, seed: int = 0) -> dict:
-    import trimesh
-
-    from icon.body import load_body_model
-    from icon.segment import create_segmenter
-    from icon.synth.generate import SynthSettings, generate_shard
-    from icon.synth.shards import Shard
-
     body = load_body_model("anny")
     settings = SynthSettings(views=views)
     halves = {"test-fp": (subjects + 1) // 2, "test-nfp": subjects // 2}

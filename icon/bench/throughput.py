@@ -39,6 +39,7 @@ import numpy as np
 import yaml
 
 from icon.bench.robust import make_person, paste, run_workflow, workflow_command, write_video
+from icon.io import write_image
 
 log = logging.getLogger(__name__)
 
@@ -127,8 +128,6 @@ def _run_folder(root: Path, name: str, write_inputs) -> dict[str, Any]:
 def run(images: int = 12, videos: int = 2, frames: int = 24, workdir: Path | None = None
         ) -> dict[str, Any]:
     """The throughput benchmark (see the module docstring)."""
-    from icon.io import write_image
-
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     started = time.perf_counter()
