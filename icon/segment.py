@@ -312,7 +312,7 @@ def _hide(rgb: np.ndarray, bbox: tuple[int, int, int, int], margin: float) -> np
     return hidden
 
 
-def segment_image(pose: Any, rgb: np.ndarray, *, size: int = 512, margin: float = 0.1,
+def segment_image(pose: Any, rgb: np.ndarray, *, size: int = 512, margin: float = CROP_MARGIN,
                   threshold: float = 0.5, min_area: float = 0.005
                   ) -> tuple[dict[str, Any], np.ndarray | None]:
     """Segment one frame as the segment stage does

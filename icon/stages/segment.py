@@ -22,7 +22,7 @@ from typing import Any
 
 from icon.errors import UserError
 from icon.io import atomic_directory, read_image, read_json, write_image, write_json
-from icon.segment import PIXEL_CONVENTION, create_segmenter, segment_image
+from icon.segment import CROP_MARGIN, PIXEL_CONVENTION, create_segmenter, segment_image
 from icon.stages.frames import FRAME_EXT, read_frames_index
 
 log = logging.getLogger(__name__)
@@ -49,7 +49,7 @@ def segment_frames(
     out_dir: str | os.PathLike,
     *,
     size: int = 512,
-    margin: float = 0.1,
+    margin: float = CROP_MARGIN,
     threshold: float = 0.5,
     min_area: float = 0.005,
 ) -> dict[str, Any]:

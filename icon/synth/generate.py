@@ -32,7 +32,7 @@ from icon.geometry.query import MeshQuery
 from icon.geometry.surface import extract_surface
 from icon.render.camera import OrthoCamera, yaw_view
 from icon.render.raycast import RayCaster, interpolate, shade
-from icon.segment import crop_margin_ndc
+from icon.segment import CROP_MARGIN, crop_margin_ndc
 from icon.synth.garments import ClothedBody, Hair, drape_outfit, sample_outfit
 from icon.synth.look import layer_materials, mesh_layers, photo_backdrop, photo_shade
 from icon.synth.poses import sample_split_pose
@@ -68,7 +68,7 @@ class SynthSettings:
     size: int = 512  # image side, pixels
     views: int = 12  # yaw angles per subject (the paper: 36)
     resolution: int = 256  # surface extraction grid
-    crop_margin: float = 0.1  # as segment.margin: bbox side * (1 + 2 margin) = image side
+    crop_margin: float = CROP_MARGIN  # bbox side * (1 + 2 margin) = image side
     occ_near: int = 12288  # near-surface occupancy samples (half small, half large sigma)
     occ_uniform: int = 4096  # uniform samples in the subject's box
     sigma_small_m: float = 0.01
