@@ -1,8 +1,5 @@
 """Animatable avatars from per-frame clothed meshes (SCANimate-style, visibility-aware).
 
-- :mod:`icon.avatar.data`: the avatar benchmark's data set (:mod:`icon.bench.avatar`): a
-  synthetic subject meshed in training and held-out poses, with the visibility of each
-  frame's camera.
 - :mod:`icon.avatar.canonical`: linear blend skinning canonical <-> posed, the body's
   closest-point weights, the learned forward / inverse skinning fields and their cycle loss.
 - :mod:`icon.avatar.shape`: the pose-conditioned canonical SDF and its IGR losses.

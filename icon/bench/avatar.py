@@ -1,7 +1,7 @@
 """``python -m icon.bench avatar``: an animatable avatar of one synthetic subject, on unseen poses,
 trained on ground-truth meshes and on the per-frame pipeline's reconstructions.
 
-The subject of :class:`~icon.avatar.data.AvatarDataSettings` (default: 24 training poses,
+The subject of :class:`~icon.bench.avatar_data.AvatarDataSettings` (default: 24 training poses,
 8 held-out poses, 4 from test-fp and 4 from test-nfp, meshed at 160, one frame camera per
 pose at a random yaw, 512^2) is turned into an avatar by
 :func:`~icon.avatar.train.train_avatar` at default :class:`AvatarSettings`, then posed in
@@ -11,7 +11,7 @@ avatars are trained, each in its own folder (``train``, ``recon_vis``, ``recon_n
 
 - gt: on the 24 ground-truth meshes, with their frame cameras' visibility;
 - recon_vis: on the pipeline's reconstructions of the same 24 frames
-  (:func:`~icon.avatar.data.reconstructed_frames`: each frame rendered from its camera at
+  (:func:`~icon.bench.avatar_data.reconstructed_frames`: each frame rendered from its camera at
   512^2 by the synthetic dataset's renderer, clothed normals predicted by the packaged
   normal networks from the image and the frame's ground-truth body, surface by the
   packaged implicit function at the pipeline's 256 grid, cleaned with default
@@ -61,13 +61,13 @@ from icon.avatar.canonical import (
     forward_lbs,
     inverse_lbs,
 )
-from icon.avatar.data import (
+from icon.avatar.train import AvatarSettings, train_avatar
+from icon.bench.avatar_data import (
     RECON_RESOLUTION,
     AvatarDataSettings,
     make_avatar_dataset,
     reconstructed_frames,
 )
-from icon.avatar.train import AvatarSettings, train_avatar
 from icon.body import load_body_model
 from icon.body.model import BodyParams
 from icon.io import write_image
@@ -131,7 +131,7 @@ def run(train_poses: int = 24, heldout: tuple[tuple[str, int], ...] = (("test-fp
     training folders, the reconstructions (``recon_frames/``) and pictures (default: a
     temporary folder); ``recon=False`` skips the reconstruction-trained avatars;
     ``recon_resolution``: their grid (default: the pipeline's,
-    :data:`~icon.avatar.data.RECON_RESOLUTION`)."""
+    :data:`~icon.bench.avatar_data.RECON_RESOLUTION`)."""
     settings = settings or AvatarSettings()
     body = load_body_model("anny")
     t0 = time.perf_counter()

@@ -1,4 +1,4 @@
-"""Avatar data, training (resumable, seeded) and animation, on tiny problems."""
+"""Avatar training (resumable, seeded) and animation, on tiny problems."""
 
 from __future__ import annotations
 
@@ -129,21 +129,6 @@ def test_train_avatar_checks_its_inputs(body, frames, tmp_path):
     batched = BodyParams(*(torch.cat([getattr(p, f.name) for p in params])
                            for f in dataclasses.fields(BodyParams)))
     assert train_avatar(meshes, batched, vis, tmp_path, TINY, body=body, stop_after=1) is None
-
-
-def test_avatar_dataset_tiny(body):
-    from icon.avatar.data import AvatarDataSettings, make_avatar_dataset
-
-    data = make_avatar_dataset(body, AvatarDataSettings(train_poses=1, heldout=(("test-nfp", 1),),
-                                                        resolution=40, image_size=128))
-    assert len(data.train) == 1 and len(data.heldout) == 1
-    frame = data.heldout[0]
-    assert frame.name == "test-nfp/0" and frame.family == "kick"
-    assert frame.vertices.shape[1] == 3 and len(frame.faces) > 500
-    assert frame.visibility.shape == (len(frame.vertices),)
-    assert 0.15 < frame.visibility.mean() < 0.7
-    assert np.allclose(frame.params.shape[0].numpy(), data.shape)
-    assert data.meta["garments"] == ["shorts", "long_sleeve", "shoes"]
 
 
 def test_consensus_support_counts_the_other_frames():

@@ -1,4 +1,5 @@
-"""A synthetic avatar dataset: one clothed subject meshed in many poses, with what a camera saw.
+"""The avatar benchmark's data set (:mod:`icon.bench.avatar`): one synthetic clothed subject
+meshed in many poses, with what a camera saw.
 
 The subject (phenotype, skin, hair, outfit) is subject ``subject_index`` of the synthetic
 split ``subject_split`` (:mod:`icon.synth.generate`, the same streams as

@@ -1,4 +1,5 @@
-"""Reconstructions of avatar frames from their one image (icon.avatar.data), on one tiny frame."""
+"""The avatar benchmark's data set (icon.bench.avatar_data): a tiny one, and the
+reconstructions of avatar frames from their one image, on one tiny frame."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from icon.avatar.data import (
+from icon.bench.avatar_data import (
     AvatarDataSettings,
     SubjectPoser,
     make_avatar_dataset,
@@ -24,6 +25,19 @@ RECON_RESOLUTION = 64
 #: (ratio 0.78); the same image reconstructed with the camera turned round (looking from
 #: behind, the silhouette mirrored) 2.18 cm (ratio 1.45), which the bound rejects.
 BOUND_VS_BODY = 0.9
+
+
+def test_avatar_dataset_tiny(body):
+    data = make_avatar_dataset(body, AvatarDataSettings(train_poses=1, heldout=(("test-nfp", 1),),
+                                                        resolution=40, image_size=128))
+    assert len(data.train) == 1 and len(data.heldout) == 1
+    frame = data.heldout[0]
+    assert frame.name == "test-nfp/0" and frame.family == "kick"
+    assert frame.vertices.shape[1] == 3 and len(frame.faces) > 500
+    assert frame.visibility.shape == (len(frame.vertices),)
+    assert 0.15 < frame.visibility.mean() < 0.7
+    assert np.allclose(frame.params.shape[0].numpy(), data.shape)
+    assert data.meta["garments"] == ["shorts", "long_sleeve", "shoes"]
 
 
 @pytest.fixture(scope="module")
