@@ -67,8 +67,6 @@ def add_arguments(parser) -> None:
 
 def run(subjects: int = 3, seed: int = 0, loop_normals: str | None = None,
         lambda_normal: float | None = None, iterations: int | None = None) -> dict:
-
-
     body = load_body_model("anny")
     faces = body.faces.numpy()
     net, implicit = load_normals(), load_implicit()

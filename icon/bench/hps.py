@@ -83,8 +83,6 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
         cloth: str | None = None, look: str | None = None, lifter: str | None = None,
         splits: tuple[str, ...] | list[str] = ("test-fp", "test-nfp"),
         w_bones: float | None = None) -> dict:
-
-
     cfg = validate_config({})
     seg = dict(cfg["segment"])
     fit_settings = hps_fit_settings(cfg["hps"])

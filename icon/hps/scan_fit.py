@@ -162,7 +162,6 @@ def fit_body_to_scan(body: BodyModel, scan_vertices: np.ndarray, scan_faces: np.
     Returns:
         The :class:`ScanFitResult`.
     """
-
     s = settings or ScanFitSettings()
     sv, sf = check_mesh(scan_vertices, scan_faces, name="scan", allow_empty=False)
     if init.batch_size != 1:
