@@ -30,6 +30,10 @@ Data (:func:`landmark_samples`): subjects of a split made by the generator
 (:func:`icon.synth.generate.subject_views`), each view segmented and cropped as a user's
 frame would be (:func:`icon.hps.observe.observe_frame`), and the same view mirrored (its
 truth mirrored, left and right swapped) for a second sample.
+
+The modules that make and score the data (the synthetic people, the similarity alignment:
+with open3d, about 2 s to import) are imported inside those functions: the fit imports this
+module for the network alone.
 """
 
 from __future__ import annotations
@@ -56,15 +60,7 @@ from icon.body.keypoints import MEDIAPIPE33, MEDIAPIPE_TO_COCO
 from icon.hps.landmarks import MIRROR_INDEX, create_pose
 from icon.hps.observe import observe_frame
 from icon.io import atomic_path
-from icon.metrics.align import similarity_align
 from icon.segment import create_segmenter
-from icon.synth.generate import (
-    SynthSettings,
-    data_settings,
-    subject_views,
-    synthetic_data_arguments,
-)
-from icon.synth.poses import families_for_split, split_family
 from icon.training import save_checkpoint
 
 if TYPE_CHECKING:
@@ -265,6 +261,9 @@ def landmark_samples(split: str, indices: Iterable[int], seed: int = 0,
 
     from icon.hps.fit import MP_WORLD_TO_CAMERA  # lazy: icon.hps.fit imports this module
 
+    # lazy: the synthetic data (see the module docstring)
+    from icon.synth.generate import SynthSettings, data_settings, subject_views
+
     body = load_body_model("anny")
     settings = SynthSettings(size=512, views=views, resolution=128,
                              **data_settings(cloth, look))
@@ -333,6 +332,8 @@ def evaluate(net: LandmarkLifter | None, data: Mapping[str, np.ndarray]) -> dict
     hip-centred) against the truth: ``mpjpe_mm`` (hip-centred), ``pa_mpjpe_mm`` (after a
     similarity alignment per sample), ``depth_mm`` (mean |z| error, hip-centred), over the
     17 landmarks that are COCO-17 keypoints."""
+    from icon.metrics.align import similarity_align  # lazy: open3d (see the module docstring)
+
     idx = [_I[n] for n in MEDIAPIPE_TO_COCO]
     if net is None:
         w = np.asarray(data["world"], np.float64)
@@ -401,6 +402,8 @@ def split_by_family(data: Mapping[str, np.ndarray], split: str, families: Iterab
                     ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """``data`` (of :func:`landmark_samples` on ``split``) parted into the samples whose
     subject's pose family is not / is one of ``families``."""
+    from icon.synth.poses import families_for_split, split_family  # lazy: the synthetic data
+
     families = set(families)
     unknown = families - set(families_for_split(split))
     if unknown:
@@ -427,6 +430,8 @@ def _main_data(args) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
+    from icon.synth.generate import synthetic_data_arguments  # lazy: the synthetic data
+
     parser = argparse.ArgumentParser(prog="python -m icon.hps.lifter", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)

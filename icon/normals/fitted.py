@@ -29,6 +29,10 @@ File (``results/synth/{split}/fitted_{shard}.npz``, :func:`write_fitted`): ``nor
 (zeros where a frame could not be fitted), ``vertices`` (N, V, 3) float32 the fitted body
 in the sample's frame (metres; zeros where not fitted), ``ok`` (N,) bool, ``reason`` (N,)
 str (empty when ok), ``version`` (:data:`FORMAT`).
+
+Making the files needs torch, the body fit and the renderer, imported inside the functions
+that make them: the files' reader (:func:`read_fitted`) comes with every import of the
+networks (through :mod:`icon.normals.data`) and needs none of them.
 """
 
 from __future__ import annotations
@@ -41,17 +45,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
-from icon.body import BodyParams, load_body_model
 from icon.config import validate_config
-from icon.hps.fit import fit_frames
-from icon.hps.landmarks import create_pose, observation_from
 from icon.hps.observe import fit_settings, observe_frame
 from icon.io import atomic_path
-from icon.metrics.align import through_image
-from icon.render.camera import OrthoCamera
-from icon.render.raycast import RayCaster
 from icon.segment import create_segmenter, uncrop_camera
 from icon.synth.shards import Shard
 
@@ -80,6 +77,8 @@ def into_sample_frame(vertices: np.ndarray, fit_camera, sample_camera,
         ``vertices`` (same pixels, same image-space normals); along the viewing axis,
         their centroid is the true body's.
     """
+    from icon.metrics.align import through_image  # lazy: open3d (see the module docstring)
+
     moved = through_image(fit_camera, sample_camera).apply(np.asarray(vertices, np.float64))
     axis = np.asarray(sample_camera.rotation, np.float64)[2]  # viewing axis, body frame
     shift = float(axis @ (np.asarray(true_vertices, np.float64).mean(0) - moved.mean(0)))
@@ -108,6 +107,12 @@ def fit_views(images, cameras, true_vertices, *, body, hps: Mapping[str, Any] | 
         per image, ``(vertices, "")`` with (V, 3) float64 the fitted body in the image's
         frame (metres), or ``(None, reason)`` where no person, no landmarks or no fit.
     """
+    # lazy: torch and the body fit (see the module docstring)
+    import torch
+
+    from icon.hps.fit import fit_frames
+    from icon.hps.landmarks import create_pose, observation_from
+
     cfg = validate_config({k: dict(v) for k, v in (("hps", hps), ("segment", segment))
                            if v is not None})
     seg, settings = dict(cfg["segment"]), fit_settings(cfg["hps"])
@@ -149,6 +154,13 @@ def fitted_maps(shard_path: str | os.PathLike, *, hps: Mapping[str, Any] | None 
         float32, "ok": (N,) bool, "reason": (N,) str}`` in sample order (see the module
         docstring).
     """
+    # lazy: torch, the body model and the renderer (see the module docstring)
+    import torch
+
+    from icon.body import BodyParams, load_body_model
+    from icon.render.camera import OrthoCamera
+    from icon.render.raycast import RayCaster
+
     body = body if body is not None else load_body_model("anny")
     faces = body.faces.numpy()
     t0 = time.perf_counter()

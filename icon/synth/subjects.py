@@ -33,7 +33,6 @@ import dataclasses
 from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 from icon.image import linear_to_srgb, srgb_to_linear
 from icon.synth.splits import SPLITS, split_kind_rng
@@ -113,6 +112,8 @@ def height_for_stature(gender: float, age: float, stature: float) -> float:
 
 def measure_stature(body: BodyModel, phenotypes: np.ndarray) -> np.ndarray:
     """(B,) statures (metres): vertical extent of the zero-pose mesh of (B, 6) phenotypes."""
+    import torch  # lazy: torch (1.5 s) for this one function; the sampler is numpy
+
     p = body.default_params(len(phenotypes))
     p.shape = torch.as_tensor(np.asarray(phenotypes), dtype=body.dtype, device=body.device)
     with torch.no_grad():
