@@ -20,7 +20,6 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import jsonschema
 import yaml
 
 from icon.errors import UserError
@@ -96,6 +95,8 @@ def validate_config(cfg: Mapping[str, Any],
     Raises:
         ConfigError: one line per problem, each naming the dotted key path.
     """
+    import jsonschema  # lazy: 0.1 s to import; of this module, only validating needs it
+
     schema = load_schema(schema_path)
     filled = copy.deepcopy(dict(cfg))
     _fill_defaults(filled, schema)
