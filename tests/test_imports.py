@@ -1,10 +1,10 @@
 """Imports sit at the top of a module; one inside a function says why.
 
 An ``import`` inside a function or method of ``icon/`` needs a comment giving its reason
-(``# lazy: mediapipe takes 0.8 s to import; ...``): on the import's own line(s), or on the
-line directly above it or above the run of consecutive imports it belongs to. A comment
-that is only a linter directive (``# noqa``, ``# type: ignore``) is no reason. Checked with
-``ast`` and ``tokenize``; nothing is imported.
+(``# lazy: mediapipe takes 0.8 s to import; ...``): on the import's own line(s), or on a
+line of its own directly above it or above an earlier import of the same run of imports.
+A comment that is only a linter directive (``# noqa``, ``# type: ignore``) is no reason.
+Checked with ``ast`` and ``tokenize``; nothing is imported.
 """
 
 from __future__ import annotations
@@ -61,22 +61,19 @@ def unexplained_imports(source: str, filename: str = "<source>") -> list[str]:
     comment giving its reason (see the module docstring)."""
     text, alone = _comments(source)
 
-    def explained(imp: ast.stmt, first: ast.stmt) -> bool:
-        own = any(line in text for line in range(imp.lineno, imp.end_lineno + 1))
-        return own or (first.lineno - 1) in alone
-
     found = []
 
     def walk(node: ast.AST, in_function: bool) -> None:
         for block in _statement_lists(node):
-            first = None
+            covered = False  # by a comment line above this import or an earlier one of the run
             for stmt in block:
                 if isinstance(stmt, (ast.Import, ast.ImportFrom)):
-                    first = first or stmt
-                    if in_function and not explained(stmt, first):
+                    covered = covered or (stmt.lineno - 1) in alone
+                    own = any(line in text for line in range(stmt.lineno, stmt.end_lineno + 1))
+                    if in_function and not (own or covered):
                         found.append(f"{stmt.lineno}: {ast.unparse(stmt)}")
                 else:
-                    first = None
+                    covered = False
                 walk(stmt, in_function or isinstance(stmt, (ast.FunctionDef,
                                                              ast.AsyncFunctionDef)))
 
@@ -107,6 +104,14 @@ def above():
     return json, csv, path
 
 
+def within_a_run():
+    import json  # lazy: a reason of its own
+    # lazy: another reason
+    import csv
+    import io
+    return json, csv, io
+
+
 def directive_only():
     import json  # noqa: F401
 
@@ -128,7 +133,7 @@ class Holder:
 
 def test_the_check_finds_an_import_without_a_reason() -> None:
     assert unexplained_imports(SAMPLE) == [
-        "6: import json", "25: import json", "31: import json", "38: import json"]
+        "6: import json", "33: import json", "39: import json", "46: import json"]
 
 
 def _relative(path: Path) -> str:
