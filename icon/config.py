@@ -95,7 +95,7 @@ def validate_config(cfg: Mapping[str, Any],
     Raises:
         ConfigError: one line per problem, each naming the dotted key path.
     """
-    import jsonschema
+    import jsonschema  # lazy: 0.1 s to import; of this module, only validating needs it
 
     schema = load_schema(schema_path)
     filled = copy.deepcopy(dict(cfg))

@@ -30,12 +30,19 @@ Data (:func:`landmark_samples`): subjects of a split made by the generator
 (:func:`icon.synth.generate.subject_views`), each view segmented and cropped as a user's
 frame would be (:func:`icon.hps.observe.observe_frame`), and the same view mirrored (its
 truth mirrored, left and right swapped) for a second sample.
+
+The modules that make and score the data (the synthetic people, the similarity alignment:
+with open3d, about 2 s to import) are imported inside those functions: the fit imports this
+module for the network alone.
 """
 
 from __future__ import annotations
 
+import argparse
+import copy
 import dataclasses
 import functools
+import json
 import logging
 import math
 import os
@@ -48,8 +55,12 @@ import torch
 from torch import nn
 
 from icon import weights
-from icon.body.keypoints import MEDIAPIPE33
-from icon.hps.landmarks import MIRROR_INDEX
+from icon.body import BodyParams, load_body_model
+from icon.body.keypoints import MEDIAPIPE33, MEDIAPIPE_TO_COCO
+from icon.hps.landmarks import MIRROR_INDEX, create_pose
+from icon.hps.observe import observe_frame
+from icon.io import atomic_path
+from icon.segment import create_segmenter
 from icon.training import save_checkpoint
 
 if TYPE_CHECKING:
@@ -165,7 +176,7 @@ def image_agreement(keypoints_px: np.ndarray, visibility: np.ndarray,
     the fit (:data:`icon.hps.fit.BONES`) in 2D and the same bone's (x, y) in 3D. Both
     frames have x to the right and y down, so 1 is perfect agreement; a negative value
     is a body upside down or turned about relative to what the image shows."""
-    from icon.hps.fit import BONES
+    from icon.hps.fit import BONES  # lazy: icon.hps.fit imports this module
 
     a = np.array([_I[p] for p, _ in BONES])
     b = np.array([_I[q] for _, q in BONES])
@@ -248,11 +259,9 @@ def landmark_samples(split: str, indices: Iterable[int], seed: int = 0,
         ``mirrored`` (N,).
     """
 
-    from icon.body import BodyParams, load_body_model
-    from icon.hps.fit import MP_WORLD_TO_CAMERA
-    from icon.hps.landmarks import create_pose
-    from icon.hps.observe import observe_frame
-    from icon.segment import create_segmenter
+    from icon.hps.fit import MP_WORLD_TO_CAMERA  # lazy: icon.hps.fit imports this module
+
+    # lazy: the synthetic data (see the module docstring)
     from icon.synth.generate import SynthSettings, data_settings, subject_views
 
     body = load_body_model("anny")
@@ -323,8 +332,7 @@ def evaluate(net: LandmarkLifter | None, data: Mapping[str, np.ndarray]) -> dict
     hip-centred) against the truth: ``mpjpe_mm`` (hip-centred), ``pa_mpjpe_mm`` (after a
     similarity alignment per sample), ``depth_mm`` (mean |z| error, hip-centred), over the
     17 landmarks that are COCO-17 keypoints."""
-    from icon.body.keypoints import MEDIAPIPE_TO_COCO
-    from icon.metrics.align import similarity_align
+    from icon.metrics.align import similarity_align  # lazy: open3d (see the module docstring)
 
     idx = [_I[n] for n in MEDIAPIPE_TO_COCO]
     if net is None:
@@ -350,8 +358,6 @@ def train_lifter(train: Mapping[str, np.ndarray], val: Mapping[str, np.ndarray],
         ``(net, history)``: the net in eval mode and ``{"settings", "val": [{step, ...}],
         "best_step", "mediapipe": errors of the world landmarks on val}``.
     """
-    import copy
-
     s = settings or TrainSettings()
     torch.manual_seed(s.seed)
     gen = torch.Generator().manual_seed(s.seed)
@@ -396,7 +402,7 @@ def split_by_family(data: Mapping[str, np.ndarray], split: str, families: Iterab
                     ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """``data`` (of :func:`landmark_samples` on ``split``) parted into the samples whose
     subject's pose family is not / is one of ``families``."""
-    from icon.synth.poses import families_for_split, split_family
+    from icon.synth.poses import families_for_split, split_family  # lazy: the synthetic data
 
     families = set(families)
     unknown = families - set(families_for_split(split))
@@ -413,8 +419,6 @@ def _load_samples(paths: Iterable[str]) -> dict[str, np.ndarray]:
 
 
 def _main_data(args) -> None:
-    from icon.io import atomic_path
-
     def save(data: dict[str, np.ndarray]) -> None:
         with atomic_path(args.out) as tmp:
             np.savez_compressed(tmp, **data)
@@ -426,9 +430,7 @@ def _main_data(args) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    import argparse
-
-    from icon.synth.generate import synthetic_data_arguments
+    from icon.synth.generate import synthetic_data_arguments  # lazy: the synthetic data
 
     parser = argparse.ArgumentParser(prog="python -m icon.hps.lifter", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -457,8 +459,6 @@ def main(argv: list[str] | None = None) -> None:
     if args.command == "data":
         _main_data(args)
     else:
-        import json
-
         settings = TrainSettings(**{f.name: getattr(args, f.name)
                                     for f in dataclasses.fields(TrainSettings)})
         train, val = _load_samples(args.train), _load_samples(args.val)

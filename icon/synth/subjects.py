@@ -112,7 +112,7 @@ def height_for_stature(gender: float, age: float, stature: float) -> float:
 
 def measure_stature(body: BodyModel, phenotypes: np.ndarray) -> np.ndarray:
     """(B,) statures (metres): vertical extent of the zero-pose mesh of (B, 6) phenotypes."""
-    import torch
+    import torch  # lazy: torch (1.5 s) for this one function; the sampler is numpy
 
     p = body.default_params(len(phenotypes))
     p.shape = torch.as_tensor(np.asarray(phenotypes), dtype=body.dtype, device=body.device)
