@@ -166,7 +166,7 @@ def write_image(path: str | os.PathLike, image: np.ndarray) -> None:
 
 def encode_png(image: np.ndarray) -> bytes:
     """(H, W, 3) uint8 RGB image -> PNG bytes (to embed in another file, e.g. a GLB)."""
-    import cv2
+    import cv2  # lazy: not at Snakefile parse time (see write_image)
 
     image = np.asarray(image)
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
@@ -179,7 +179,7 @@ def encode_png(image: np.ndarray) -> bytes:
 
 def decode_image(data: bytes) -> np.ndarray:
     """Encoded image bytes (PNG, JPEG) -> (H, W, 3) uint8 RGB (inverse of :func:`encode_png`)."""
-    import cv2
+    import cv2  # lazy: not at Snakefile parse time (see write_image)
 
     decoded = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
     if decoded is None:
