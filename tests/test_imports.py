@@ -20,9 +20,6 @@ ROOT = Path(__file__).resolve().parent.parent / "icon"
 #: them when this test came in (the test below fails once a file here is done: drop it)
 NOT_YET: frozenset[str] = frozenset({
     "cli.py",  # lazy on purpose (a fast --help); its imports still lack the comment
-    "avatar/animate.py", "avatar/export.py", "avatar/motion.py", "stages/avatar.py",
-    "refine/infer.py", "refine/loop.py", "bench/refine_tune.py",
-    "stages/refine.py",
 })
 _DIRECTIVE = re.compile(r"^(noqa\b.*|type:.*|pragma:.*|fmt:.*|isort:.*)$")
 

@@ -17,8 +17,11 @@ import dataclasses
 import math
 from pathlib import Path
 
+import cv2
+import imageio.v2 as imageio
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 from torch import nn
 
 from icon.avatar.canonical import (
@@ -30,6 +33,10 @@ from icon.avatar.canonical import (
 from icon.avatar.shape import CanonicalShape
 from icon.body.model import BodyModel, BodyParams
 from icon.geometry.surface import coarse_resolution_for, extract_surface
+from icon.geometry.texture import uv_to_obj
+from icon.io import atomic_path, write_image
+from icon.render.camera import OrthoCamera, yaw_view
+from icon.render.raycast import RayCaster, albedo_from_vertex_colors, sample_texture, shade
 from icon.segment import CROP_MARGIN_NDC
 
 #: default marching-cubes grid of a posed avatar
@@ -88,7 +95,7 @@ class Avatar(nn.Module):
 
 def save_avatar(avatar: Avatar, path: str | Path) -> None:
     """Write an avatar (its constructor arguments and state), atomically."""
-    from icon.training import save_checkpoint
+    from icon.training import save_checkpoint  # lazy: icon.training loads matplotlib (plots)
 
     config = {"settings": avatar.settings, "meta": avatar.meta,
               "num_joints": int(avatar.canonical_pose.shape[0])}
@@ -190,8 +197,6 @@ def _camera_for(vertex_sets, yaw: float, size: int):
     """One camera for several meshes and any yaw: centred on their joint box, with a scale
     that does not depend on the yaw (the box's height or its horizontal diagonal, whichever
     is larger, fills the frame, with the synthetic views' margin)."""
-    from icon.render.camera import OrthoCamera, yaw_view
-
     pts = np.concatenate([np.asarray(v, dtype=np.float64) for v in vertex_sets])
     lo, hi = pts.min(0), pts.max(0)
     return OrthoCamera.fit(pts, rotation=yaw_view(yaw), image_size=size, margin=CROP_MARGIN_NDC,
@@ -205,9 +210,6 @@ def render_mesh(vertices: np.ndarray, faces: np.ndarray, camera,
     """(H, W, 3) uint8 shaded image of a mesh (white background): grey, or with (V, 3)
     uint8 sRGB vertex ``colours``, or with a ``texture``: ((F, 3, 2) uv of each face's
     corners, glTF convention (:mod:`icon.geometry.texture`), (T, T, 3) uint8 sRGB image)."""
-    from icon.geometry.texture import uv_to_obj
-    from icon.render.raycast import RayCaster, albedo_from_vertex_colors, sample_texture, shade
-
     maps = RayCaster(vertices, faces, size=camera.image_size).render("front", camera)
     if texture is None:
         albedo = albedo_from_vertex_colors(maps, faces, colours, ALBEDO)
@@ -221,8 +223,6 @@ def render_sequence(meshes, path: str | Path, size: int = 256, fps: float = 8.0,
     """Render meshes as a video: ``.gif`` (imageio) or ``.mp4`` (OpenCV, mp4v), chosen by
     the extension. ``meshes``: ``(vertices, faces)`` or ``(vertices, faces, colours)``
     tuples (colours (V, 3) uint8 sRGB; grey without). One camera frames every mesh."""
-    from icon.io import atomic_path
-
     meshes = [(np.asarray(m[0]), np.asarray(m[1]), m[2] if len(m) > 2 else None)
               for m in meshes]
     if not meshes:
@@ -233,12 +233,8 @@ def render_sequence(meshes, path: str | Path, size: int = 256, fps: float = 8.0,
     suffix = path.suffix.lower()
     with atomic_path(path) as tmp:
         if suffix == ".gif":
-            import imageio.v2 as imageio
-
             imageio.mimsave(tmp, frames, format="GIF", duration=1.0 / fps, loop=0)
         elif suffix == ".mp4":
-            import cv2
-
             writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps,
                                      (size, size))
             if not writer.isOpened():
@@ -257,8 +253,6 @@ def turntable_png(vertices: np.ndarray, faces: np.ndarray, path: str | Path, vie
     """A row of ``views`` renders of one mesh, the camera orbiting it (yaw 0 = the front);
     grey, or with (V, 3) uint8 vertex ``colours``, or a ``texture`` (see
     :func:`render_mesh`)."""
-    from icon.io import write_image
-
     yaws = [2.0 * math.pi * k / views for k in range(views)]
     tiles = [render_mesh(vertices, faces, _camera_for([vertices], yaw, size), colours, texture)
              for yaw in yaws]
@@ -270,8 +264,6 @@ def transfer_colours(canonical_vertices: np.ndarray, source_vertices: np.ndarray
                      source_colours: np.ndarray) -> np.ndarray:
     """(V, 3) colours of canonical points: those of the nearest source vertex (a posed
     mesh's :attr:`PosedMesh.canonical_vertices` against the coloured canonical mesh)."""
-    from scipy.spatial import cKDTree
-
     _, nearest = cKDTree(np.asarray(source_vertices)).query(np.asarray(canonical_vertices), k=1)
     return np.asarray(source_colours)[nearest]
 

@@ -523,7 +523,7 @@ def body_joint_parents(body) -> list[int]:
 
 
 def _zero_pose(body, shape):
-    import torch
+    import torch  # lazy: writing, reading and checking a GLB need no torch, only the body helpers
 
     params = body.default_params(1)
     params.shape = torch.as_tensor(shape, dtype=body.dtype, device=body.device).reshape(1, -1)
@@ -600,7 +600,7 @@ def rigged_avatar_glb(avatar, body, vertices: np.ndarray, faces: np.ndarray,
             its (T, T, 3) uint8 sRGB texture: the file then holds the atlas's vertices
             (the mesh's, split at the seams; ``colours`` follow them) with their UVs.
     """
-    import torch
+    import torch  # lazy: writing, reading and checking a GLB need no torch, only the body helpers
 
     x = torch.as_tensor(np.asarray(vertices), dtype=torch.float32, device=avatar.device)
     weights = []
@@ -788,7 +788,7 @@ def read_rigged_glb(path: str | os.PathLike) -> dict[str, Any]:
         - ``animation``: the file's :class:`JointAnimation` (joint names as keys), or None;
         - ``header``: the glTF JSON.
     """
-    import trimesh
+    import trimesh  # lazy: 0.3 s, for reading back only
 
     path = Path(path)
     header, binary = _parse_glb(path.read_bytes())
@@ -965,7 +965,7 @@ def validate_glb(path: str | os.PathLike) -> None:
     Raises:
         ValueError: listing every problem found.
     """
-    from trimesh.exchange.gltf import validate as schema_validate
+    from trimesh.exchange.gltf import validate as schema_validate  # lazy: as trimesh above
 
     path = Path(path)
     header, binary = _parse_glb(path.read_bytes())

@@ -22,6 +22,7 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from icon.body.model import BodyModel, BodyParams
+from icon.synth.poses import sample_pose
 
 #: the default motion's pose family (held out of every training split)
 DEFAULT_FAMILY = "dance"
@@ -39,8 +40,6 @@ def motion_keys(body: BodyModel, shape: np.ndarray | torch.Tensor, family: str =
                 keys: int = 4, seed: int = 0) -> list:
     """``keys`` poses of ``family`` (:class:`~icon.synth.poses.PoseSample`) for body shape
     ``shape`` (S,)."""
-    from icon.synth.poses import sample_pose
-
     if keys < 2:
         raise ValueError(f"a motion needs at least 2 key poses, got {keys}")
     rng = np.random.default_rng(np.random.SeedSequence(

@@ -76,6 +76,7 @@ def run(subjects: int = 8, values: tuple[float, ...] = VALUES, seed: int = 0,
         loop_checkpoint: str | None = None,
         iterations: tuple[int, ...] | None = None, clothed: bool = False,
         uncovered: tuple[float, ...] | None = None, first: int = 0) -> dict:
+    # lazy: `python -m icon.bench` imports every bench for its --help; only a run needs these
     from icon.body import load_body_model
     from icon.body.anny_body import example_params
     from icon.body.perturb import perturb_params

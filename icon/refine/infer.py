@@ -14,9 +14,11 @@ import dataclasses
 import functools
 import time
 
+import cv2
 import numpy as np
 import torch
 
+from icon.normals.predict import load_normals, predict_from_body, predict_normals_torch
 from icon.refine.loop import RefineResult, RefineSettings, refine_body
 
 #: a resized mask pixel counts as person at or above this coverage
@@ -25,8 +27,6 @@ MASK_CUT = 0.5
 
 def resize_square(image: np.ndarray, size: int) -> np.ndarray:
     """Square image -> (size, size, ...): area when shrinking, bilinear when growing."""
-    import cv2
-
     if image.shape[0] == size and image.shape[1] == size:
         return image
     interp = cv2.INTER_AREA if image.shape[0] > size else cv2.INTER_LINEAR
@@ -46,8 +46,6 @@ def network_inputs(rgb: np.ndarray, mask: np.ndarray, size: int
 @functools.lru_cache(maxsize=2)
 def _packaged(variant: str):
     """The packaged normal networks of ``variant``, loaded once per process."""
-    from icon.normals.predict import load_normals
-
     return load_normals(variant=variant)
 
 
@@ -83,8 +81,6 @@ def refine_with_networks(body, params, camera, rgb: np.ndarray, mask: np.ndarray
     "noprior"). A pair without the body input (``use_body`` False) predicts once: its
     targets do not depend on the body, so they pull the body towards what the image shows
     instead of towards the body's own normals. ``net`` still predicts the final normals."""
-    from icon.normals.predict import predict_from_body, predict_normals_torch
-
     t0 = time.perf_counter()
     loop_rgb, loop_mask = network_inputs(rgb, mask, int(settings.size))
     if loop_net is None:

@@ -55,15 +55,19 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import cv2
+import imageio.v3 as iio
 import numpy as np
 import torch
 
 from icon.body.model import BodyModel, BodyParams
 from icon.determinism import deterministic
 from icon.image import resize_mask
+from icon.io import atomic_path, write_image
 from icon.plots import line_plot
 from icon.render.camera import OrthoCamera, encode_normals
 from icon.render.diff import DiffMaps, DiffRenderer
+from icon.render.raycast import RayCaster
 
 #: the fields of :class:`BodyParams` the loop can optimise
 PARAM_FIELDS = ("shape", "global_orient", "body_pose", "transl")
@@ -481,8 +485,6 @@ CURVE_FLOOR = 1e-4
 
 def _put_text(img: np.ndarray, text: str, org: tuple[int, int], scale: float,
               color=(255, 255, 255), outline=(0, 0, 0)) -> None:
-    import cv2
-
     for col, thick in ((outline, 3), (color, 1)):
         if col is not None:
             cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, col, thick, cv2.LINE_AA)
@@ -518,8 +520,6 @@ def _normal_rgb(maps) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _blend_panel(image: np.ndarray, mask: np.ndarray, maps, label: str) -> np.ndarray:
-    import cv2
-
     rgb, valid = _normal_rgb(maps)
     size = rgb.shape[0]
     base = cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA).astype(np.float32)
@@ -547,8 +547,6 @@ def overlay_png(image_rgb: np.ndarray, mask: np.ndarray, body_before_maps, body_
             normal maps.
         path: the PNG to write.
     """
-    from icon.io import write_image
-
     image = np.asarray(image_rgb)
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise ValueError(f"image_rgb must be (H, W, 3) uint8, got {image.shape} {image.dtype}")
@@ -578,10 +576,6 @@ def render_snapshots(snapshots: Sequence[np.ndarray], faces, camera: OrthoCamera
     Returns:
         (size, size, 3) uint8 RGB frames.
     """
-    import cv2
-
-    from icon.render.raycast import RayCaster
-
     cam = dataclasses.replace(camera, image_size=int(size))
     f = np.asarray(faces.cpu() if isinstance(faces, torch.Tensor) else faces)
     if image_rgb is None:
@@ -612,10 +606,6 @@ def loop_gif(frames: Sequence[np.ndarray], path: str | os.PathLike, *, fps: floa
         fps: frames per second.
         loop: how often the animation repeats (0: for ever).
     """
-    import imageio.v3 as iio
-
-    from icon.io import atomic_path
-
     frames = [np.asarray(f) for f in frames]
     if not frames:
         raise ValueError("loop_gif: no frames")

@@ -45,9 +45,22 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+import trimesh
 
+from icon.avatar.animate import animate, canonical_mesh, load_avatar, turntable_png
+from icon.avatar.colour import canonical_colours, canonical_texture
+from icon.avatar.export import read_rigged_glb, rigged_avatar_glb, validate_glb
+from icon.avatar.motion import builtin_motion
+from icon.avatar.train import AvatarSettings, train_avatar
+from icon.body import load_body_model
 from icon.errors import UserError
+from icon.geometry.texture import uv_atlas
 from icon.io import atomic_directory, write_json
+from icon.post.export import write_obj, write_ply
+from icon.render.raycast import vertex_visibility
+from icon.stages.hps import read_fit_params
+from icon.stages.per_frame import read_crop
 
 log = logging.getLogger(__name__)
 
@@ -113,8 +126,6 @@ def _settings(settings: Mapping[str, Any] | AvatarStageSettings | None) -> Avata
 
 
 def _train_settings(overrides: Mapping[str, Any]):
-    from icon.avatar.train import AvatarSettings
-
     known = {f.name for f in dataclasses.fields(AvatarSettings)}
     unknown = sorted(set(overrides) - known)
     if unknown:
@@ -133,8 +144,6 @@ def even_subset(n: int, keep: int | None) -> list[int]:
 
 def read_coloured_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(V, 3) float64 vertices, (F, 3) int64 faces and (V, 3) uint8 colours of a PLY."""
-    import trimesh
-
     path = Path(path)
     if not path.is_file():
         raise AvatarInputError(f"{path}: no such mesh; run the colour stage")
@@ -173,20 +182,6 @@ def build_avatar(mesh_paths: Sequence[str | os.PathLike],
         AvatarInputError: fewer frames than ``min_frames``, mismatched lists, a mesh
             without colours.
     """
-    import torch
-
-    from icon.avatar.animate import animate, canonical_mesh, load_avatar, turntable_png
-    from icon.avatar.colour import canonical_colours, canonical_texture
-    from icon.avatar.export import read_rigged_glb, rigged_avatar_glb, validate_glb
-    from icon.avatar.motion import builtin_motion
-    from icon.avatar.train import train_avatar
-    from icon.body import load_body_model
-    from icon.geometry.texture import uv_atlas
-    from icon.post.export import write_obj, write_ply
-    from icon.render.raycast import vertex_visibility
-    from icon.stages.hps import read_fit_params
-    from icon.stages.per_frame import read_crop
-
     t0 = time.perf_counter()
     s = _settings(settings)
     train_settings = _train_settings(s.train)

@@ -58,6 +58,7 @@ def refine_settings(settings: Mapping[str, Any] | None) -> tuple[RefineSettings,
     is evaluated once, nothing moves) and the normals are predicted once; ``loop`` is then
     False.
     """
+    # lazy: workflow/rules/common.smk imports this module when the Snakefile is parsed
     from icon.refine.loop import RefineSettings
 
     s = dict(settings or {})
@@ -113,6 +114,7 @@ def refine_frame(crop_path: str | os.PathLike, fit_params_path: str | os.PathLik
     Returns:
         What was written to ``refine.json``.
     """
+    # lazy: workflow/rules/common.smk imports this module when the Snakefile is parsed
     from icon.normals.predict import load_normals
     from icon.post.export import write_ply
     from icon.refine.infer import refine_with_networks
@@ -125,6 +127,7 @@ def refine_frame(crop_path: str | os.PathLike, fit_params_path: str | os.PathLik
     rgb, mask = read_crop(crop_path)
     size = rgb.shape[0]
     if body is None:
+        # lazy: workflow/rules/common.smk imports this module when the Snakefile is parsed
         from icon.body import load_body_model
 
         body = load_body_model("anny")
