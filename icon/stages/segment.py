@@ -21,8 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from icon.errors import UserError
-from icon.io import atomic_directory, read_image, write_image, write_json
-from icon.segment import PIXEL_CONVENTION, create_segmenter, segment_image
+from icon.io import atomic_directory, read_image, read_json, write_image, write_json
+from icon.segment import CROP_MARGIN, PIXEL_CONVENTION, create_segmenter, segment_image
 from icon.stages.frames import FRAME_EXT, read_frames_index
 
 log = logging.getLogger(__name__)
@@ -37,8 +37,6 @@ class SegmentError(UserError):
 
 def read_segment_index(segment_dir: str | os.PathLike) -> dict[str, Any]:
     """Read ``index.json`` of a segment folder written by :func:`segment_frames`."""
-    from icon.io import read_json
-
     path = Path(segment_dir) / SEGMENT_INDEX
     if not path.is_file():
         raise SegmentError(f"{path} not found: {segment_dir} is not an output of the "
@@ -51,7 +49,7 @@ def segment_frames(
     out_dir: str | os.PathLike,
     *,
     size: int = 512,
-    margin: float = 0.1,
+    margin: float = CROP_MARGIN,
     threshold: float = 0.5,
     min_area: float = 0.005,
 ) -> dict[str, Any]:
