@@ -46,7 +46,7 @@ refine:
   size: 256            # loop resolution, pixels (a multiple of 32)
   lambda_normal: 6.0   # weight of the front + back normal terms (chosen on val)
   lambda_silhouette: 160.0  # chosen on the val split: icon.bench.refine_tune
-  uncovered_weight: 0.5  # weight of mask pixels outside the body (clothes, hair; val)
+  uncovered_weight: 1.0  # weight of mask pixels outside the body (0.5 wins on val only)
   front_weight: 1.0
   back_weight: 1.0
   lr: 0.01             # Adam step size

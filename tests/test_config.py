@@ -37,7 +37,7 @@ EXPECTED_DEFAULTS = {
                       "init_from": None},
     "normals": {"checkpoint": None, "noprior_checkpoint": None},
     "refine": {"iterations": 20, "size": 256, "lambda_normal": 6.0, "lambda_silhouette": 160.0,
-               "uncovered_weight": 0.5, "front_weight": 1.0, "back_weight": 1.0, "lr": 0.01,
+               "uncovered_weight": 1.0, "front_weight": 1.0, "back_weight": 1.0, "lr": 0.01,
                "repredict_every": 2,
                "patience": 10, "tolerance": 0.001,
                "optimize": ["shape", "global_orient", "body_pose", "transl"],

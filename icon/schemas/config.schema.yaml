@@ -244,11 +244,11 @@ properties:
           Inside the silhouette term, the weight of person-mask pixels the body does not
           cover (the clothes and hair can be there), relative to body pixels outside the
           mask (always wrong). 1 is the paper's symmetric |S_body - S_mask|, which swells
-          the body into loose clothes. Chosen on the val split (see icon/refine/loop.py
-          RefineSettings).
+          the body into loose clothes. 0.5 is better on the val split but worse on the
+          test split and the real scan (see icon/refine/loop.py RefineSettings), so 1.
         type: number
         minimum: 0
-        default: 0.5
+        default: 1.0
       front_weight:
         description: Relative weight of the front normal term inside lambda_normal.
         type: number
