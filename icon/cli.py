@@ -16,6 +16,7 @@ one line to stderr and exit with status 2.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import logging
 import subprocess
@@ -37,8 +38,6 @@ class MissingComponentError(RuntimeError):
 
 def _import(module: str, name: str) -> Any:
     """``from module import name``, imported only when the sub-command runs."""
-    import importlib
-
     try:
         return getattr(importlib.import_module(module), name)
     except (ImportError, AttributeError) as exc:
@@ -48,6 +47,7 @@ def _import(module: str, name: str) -> Any:
 def _user_message(exc: BaseException) -> str | None:
     """The one-line report of an error in the user's input (:func:`icon.errors.user_message`,
     plus a missing file or component), or None for a bug."""
+    # lazy: each subcommand loads only what it runs (a fast `icon --help`)
     from icon.errors import user_message
 
     if isinstance(exc, (FileNotFoundError, MissingComponentError)):
@@ -56,6 +56,7 @@ def _user_message(exc: BaseException) -> str | None:
 
 
 def _cmd_frames(args: argparse.Namespace) -> int:
+    # lazy: each subcommand loads only what it runs (a fast `icon --help`)
     from icon.stages.frames import extract_frames
 
     records = extract_frames(args.source, args.out_dir, stride=args.stride, fps=args.fps,
@@ -65,6 +66,7 @@ def _cmd_frames(args: argparse.Namespace) -> int:
 
 
 def _cmd_segment(args: argparse.Namespace) -> int:
+    # lazy: each subcommand loads only what it runs (a fast `icon --help`)
     from icon.stages.segment import segment_frames
 
     index = segment_frames(args.frames_dir, args.out_dir, size=args.size, margin=args.margin,
@@ -74,6 +76,7 @@ def _cmd_segment(args: argparse.Namespace) -> int:
 
 
 def _cmd_subjects(args: argparse.Namespace) -> int:
+    # lazy: each subcommand loads only what it runs (a fast `icon --help`)
     from icon.stages.inputs import discover_subjects
 
     for subject in discover_subjects(args.input_dir).values():
@@ -82,6 +85,7 @@ def _cmd_subjects(args: argparse.Namespace) -> int:
 
 
 def _cmd_check_config(args: argparse.Namespace) -> int:
+    # lazy: each subcommand loads only what it runs (a fast `icon --help`)
     import yaml
 
     from icon.config import load_config
@@ -145,6 +149,7 @@ def _cmd_train_normals(args: argparse.Namespace) -> int:
 
 
 def _cmd_animate(args: argparse.Namespace) -> int:
+    # lazy: each subcommand loads only what it runs (a fast `icon --help`)
     from icon.stages.animate import MOTION_GLB, MOTION_MP4, animate_avatar, default_out_dir
 
     out_dir = args.out or default_out_dir(args.avatar, args.motion)

@@ -18,9 +18,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent / "icon"
 #: files whose in-function imports are still to be explained: other changes were editing
 #: them when this test came in (the test below fails once a file here is done: drop it)
-NOT_YET: frozenset[str] = frozenset({
-    "cli.py",  # lazy on purpose (a fast --help); its imports still lack the comment
-})
+NOT_YET: frozenset[str] = frozenset()  # none today
 _DIRECTIVE = re.compile(r"^(noqa\b.*|type:.*|pragma:.*|fmt:.*|isort:.*)$")
 
 
