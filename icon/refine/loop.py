@@ -68,6 +68,7 @@ from icon.plots import line_plot
 from icon.render.camera import OrthoCamera, encode_normals
 from icon.render.diff import DiffMaps, DiffRenderer
 from icon.render.raycast import RayCaster
+from icon.tiles import tile_grid
 
 #: the fields of :class:`BodyParams` the loop can optimise
 PARAM_FIELDS = ("shape", "global_orient", "body_pose", "transl")
@@ -563,7 +564,7 @@ def overlay_png(image_rgb: np.ndarray, mask: np.ndarray, body_before_maps, body_
               _blend_panel(image, mask, body_after_maps, "after")]
     if panels[0].shape != panels[1].shape:
         raise ValueError("before and after maps must have the same size")
-    write_image(path, np.concatenate(panels, axis=1))
+    write_image(path, tile_grid(panels, columns=2))
     return Path(path)
 
 
