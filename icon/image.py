@@ -78,3 +78,11 @@ def resize_mask(mask: np.ndarray, size: int) -> np.ndarray:
     ``INTER_AREA``): the fraction of each output pixel that the mask covers."""
     m = np.asarray(mask, dtype=np.float32)
     return cv2.resize(m, (size, size), interpolation=cv2.INTER_AREA)
+
+
+def resize_square(image: np.ndarray, size: int) -> np.ndarray:
+    """Square image -> (size, size, ...): area when shrinking, bilinear when growing."""
+    if image.shape[0] == size and image.shape[1] == size:
+        return image
+    interp = cv2.INTER_AREA if image.shape[0] > size else cv2.INTER_LINEAR
+    return cv2.resize(image, (size, size), interpolation=interp)

@@ -14,23 +14,15 @@ import dataclasses
 import functools
 import time
 
-import cv2
 import numpy as np
 import torch
 
+from icon.image import resize_square
 from icon.normals.predict import load_normals, predict_from_body, predict_normals_torch
 from icon.refine.loop import RefineResult, RefineSettings, refine_body
 
 #: a resized mask pixel counts as person at or above this coverage
 MASK_CUT = 0.5
-
-
-def resize_square(image: np.ndarray, size: int) -> np.ndarray:
-    """Square image -> (size, size, ...): area when shrinking, bilinear when growing."""
-    if image.shape[0] == size and image.shape[1] == size:
-        return image
-    interp = cv2.INTER_AREA if image.shape[0] > size else cv2.INTER_LINEAR
-    return cv2.resize(image, (size, size), interpolation=interp)
 
 
 def network_inputs(rgb: np.ndarray, mask: np.ndarray, size: int

@@ -11,6 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from icon.image import resize_square
 from icon.io import read_image, write_image
 from icon.stages.hps import OVERLAY_SUFFIX, SOURCE_USER, read_fit_index
 from icon.stages.per_frame import MESH_OVERLAY, TURNTABLE
@@ -148,9 +149,6 @@ def mesh_sheet(coloured_dirs: Sequence[str | os.PathLike], out_path: str | os.Pa
         labels: one text per frame (default: the folders' names, i.e. the frame ids).
         tile_height: pixels of each frame's row.
     """
-    # lazy: icon.refine.infer imports torch, which the other contact sheets do without
-    from icon.refine.infer import resize_square
-
     dirs = [Path(d) for d in coloured_dirs]
     if not dirs:
         raise ValueError("mesh_sheet: no frames")
