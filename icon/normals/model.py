@@ -37,6 +37,13 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from icon import weights
+
+#: version of the checkpoint layout written by training and read by prediction
+CHECKPOINT_FORMAT = 1
+#: the packaged checkpoints by variant (see icon/normals/weights/README.md)
+PACKAGED = {"prior": weights.NORMALS, "noprior": weights.NORMALS_NOPRIOR}
+
 #: channels per level: 256^2, 128^2, 64^2, 32^2, 16^2 (for a 512^2 input)
 WIDTHS = (16, 32, 64, 96, 128)
 #: the space-to-depth factor of the stem and the head

@@ -19,8 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from icon.normals.model import WIDTHS, NormalNet, NormalPair
-from icon.normals.train import CHECKPOINT_FORMAT, PACKAGED
+from icon.normals.model import CHECKPOINT_FORMAT, PACKAGED, WIDTHS, NormalNet, NormalPair
 from icon.render.raycast import RayCaster
 from icon.training import autocast
 

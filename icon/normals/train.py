@@ -35,7 +35,6 @@ import cv2
 import numpy as np
 import torch
 
-from icon import weights
 from icon.io import atomic_path, write_image, write_json
 from icon.normals.data import Augment, Batches, Samples, decode_maps, load_samples
 from icon.normals.losses import (
@@ -45,7 +44,7 @@ from icon.normals.losses import (
     gradient_error,
     masked_l1,
 )
-from icon.normals.model import WIDTHS, NormalNet, NormalPair
+from icon.normals.model import CHECKPOINT_FORMAT, WIDTHS, NormalNet, NormalPair
 from icon.training import (
     CHECKPOINT_NAME,
     autocast,
@@ -60,10 +59,8 @@ from icon.training import (
 
 log = logging.getLogger(__name__)
 
-CHECKPOINT_FORMAT = 1
 #: the packaged checkpoints (see icon/normals/weights/README.md)
 WEIGHTS_DIR = Path(__file__).with_name("weights")
-PACKAGED = {"prior": weights.NORMALS, "noprior": weights.NORMALS_NOPRIOR}
 
 
 @dataclasses.dataclass

@@ -189,7 +189,7 @@ def _mesh(path: Path):
 
 def test_packaged_checkpoint_paths_match_the_libraries() -> None:
     from icon.implicit.train import PACKAGED_CHECKPOINT
-    from icon.normals.train import PACKAGED
+    from icon.normals.model import PACKAGED
 
     assert PACKAGED_NORMALS == PACKAGED["prior"].resolve()
     assert PACKAGED_IMPLICIT == PACKAGED_CHECKPOINT.resolve()
