@@ -24,6 +24,7 @@ from icon.geometry.check import check_mesh
 from icon.io import write_image
 from icon.render.camera import OrthoCamera, yaw_view
 from icon.render.raycast import RayCaster, albedo_from_vertex_colors, shade
+from icon.tiles import tile_grid
 
 #: albedo of a mesh drawn without colours (light grey, RGB in [0, 1])
 MESH_GREY = (0.8, 0.8, 0.8)
@@ -115,7 +116,7 @@ def turntable_image(vertices: np.ndarray, faces: np.ndarray,
         albedo = albedo_from_vertex_colors(maps, f, colours, MESH_GREY)
         tiles.append(shade(maps, albedo, light_dir=LIGHT_DIR,
                            background=TURNTABLE_BACKGROUND))
-    return np.concatenate(tiles, axis=1)
+    return tile_grid(tiles, columns=len(tiles))
 
 
 def turntable_png(vertices: np.ndarray, faces: np.ndarray, colours: np.ndarray | None,
