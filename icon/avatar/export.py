@@ -522,7 +522,8 @@ def body_joint_parents(body) -> list[int]:
     return parents
 
 
-def _zero_pose(body, shape):
+def zero_pose(body, shape):
+    """The body's forward output (B = 1) for shape ``shape`` (S,) in its zero pose."""
     import torch  # lazy: writing, reading and checking a GLB need no torch, only the body helpers
 
     params = body.default_params(1)
@@ -547,7 +548,7 @@ def rigged_body_glb(body, params_shape, path: str | os.PathLike,
         colours: optional (V, 3) sRGB vertex colours (see :func:`write_rigged_glb`).
         influences: joints kept per vertex (see :func:`write_rigged_glb`; anny has up to 9).
     """
-    out = _zero_pose(body, params_shape)
+    out = zero_pose(body, params_shape)
 
     def as_numpy(t):
         return t.detach().cpu().double().numpy()
@@ -608,7 +609,7 @@ def rigged_avatar_glb(avatar, body, vertices: np.ndarray, faces: np.ndarray,
         for start in range(0, len(x), 65536):
             weights.append(avatar.skinning.forward_weights(x[None, start:start + 65536])[0][0])
     w = torch.cat(weights).double().cpu().numpy()
-    zero = _zero_pose(body, avatar.body_shape[0])
+    zero = zero_pose(body, avatar.body_shape[0])
     rest = body_node_rotations(body, avatar.canonical_pose.detach().cpu().numpy())
     uvs = None
     if atlas is not None:
@@ -648,7 +649,7 @@ def gltf_pose_from_body_params(body, params, index: int = 0
     root = body.all_joint_names[parents.index(-1)]
     rotations[root] = gltf_rotation_from_body_rotvec(
         params.global_orient[index].detach().cpu().double().numpy())
-    rest_root = _zero_pose(body, params.shape[index]).joints[0, parents.index(-1)]
+    rest_root = zero_pose(body, params.shape[index]).joints[0, parents.index(-1)]
     offset = rest_root.detach().cpu().double().numpy() + \
         params.transl[index].detach().cpu().double().numpy()
     return rotations, {root: GLTF_FROM_BODY @ offset}

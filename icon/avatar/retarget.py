@@ -41,7 +41,7 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from icon.avatar.export import body_joint_parents
+from icon.avatar.export import body_joint_parents, zero_pose
 from icon.body.model import BodyModel, BodyParams
 from icon.render.camera import FRONT_VIEW, OrthoCamera
 from icon.segment import Crop, crop_to_frame
@@ -158,11 +158,10 @@ def _forward(body: BodyModel, params: BodyParams):
 def _zero_pose_heights(body: BodyModel, shape: torch.Tensor) -> tuple[float, float]:
     """(floor z, hip height) of body shape ``shape`` (S,) in its zero pose, metres: the
     lowest vertex's z, and the root joint's height above it."""
-    params = body.default_params(1)
-    params.shape = torch.as_tensor(shape, dtype=body.dtype, device=body.device).reshape(1, -1)
-    verts, joints = _forward(body, params)
-    floor = float(verts[0, :, 2].min())
-    return floor, float(joints[0, body_joint_parents(body).index(-1), 2]) - floor
+    out = zero_pose(body, shape)
+    verts, joints = out.vertices[0].cpu().double(), out.joints[0].cpu().double()
+    floor = float(verts[:, 2].min())
+    return floor, float(joints[body_joint_parents(body).index(-1), 2]) - floor
 
 
 def filmed_travel(filmed: FilmedMotion, body: BodyModel) -> np.ndarray:
