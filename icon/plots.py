@@ -3,7 +3,7 @@ atomically as RGB PNG (:func:`icon.io.write_image`).
 
 One helper, :func:`line_plot`, draws every curve picture of the project: the refinement
 loop's loss per iteration (:func:`icon.refine.loop.loss_curve_png`) and every training's
-curves (:func:`icon.training.curve_png`: implicit, global, normals, avatar). Figures are
+curves (:func:`curve_png`: implicit, global, normals, avatar). Figures are
 made without :mod:`matplotlib.pyplot` (no global figure state, no backend switch at
 import): a :class:`~matplotlib.figure.Figure` drawn by the Agg canvas, so that importing
 this module has no side effect and plots can be drawn from any thread or job.
@@ -94,3 +94,16 @@ def line_plot(series: Mapping[str, tuple[Sequence[float], Sequence[float]]],
     rgb = np.asarray(canvas.buffer_rgba())[..., :3]
     write_image(path, np.ascontiguousarray(rgb))
     return Path(path)
+
+
+def curve_png(history: list[dict], series: dict[str, str], path: str | Path, *,
+              title: str, log_scale: bool = True) -> Path:
+    """Plot ``history[i][key]`` against ``history[i]["step"]`` for each ``label: key`` of
+    ``series`` (rows lacking a key, or holding None, are skipped) and write it atomically
+    as PNG with a legend (:func:`icon.plots.line_plot`; a log value axis unless
+    ``log_scale`` is False)."""
+    curves = {}
+    for label, key in series.items():
+        rows = [r for r in history if r.get(key) is not None]
+        curves[label] = ([r["step"] for r in rows], [r[key] for r in rows])
+    return line_plot(curves, path, title=title, xlabel="step", log_y=log_scale)

@@ -1,6 +1,6 @@
-"""What every training loop of the project shares: device choice, atomic checkpoints,
-resumption (random states, data fingerprints), loss-curve pictures, mixed precision on
-CPUs that support it.
+"""What every training loop of the project shares: atomic checkpoints, resumption (random
+states, data fingerprints). The device and mixed precision are :mod:`icon.device`'s (the
+networks' prediction uses them too), the loss-curve pictures :func:`icon.plots.curve_png`.
 
 Resumption, the same for every training of the workflow (``train_implicit``,
 ``train_normals``, ``avatar``): the resumable state is ``checkpoint.pt`` in the
@@ -19,7 +19,6 @@ continues it.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import logging
 import random
@@ -29,39 +28,11 @@ import numpy as np
 import torch
 
 from icon.io import atomic_path
-from icon.plots import line_plot
 
 log = logging.getLogger(__name__)
 
 #: the name of the resumable state in a train folder
 CHECKPOINT_NAME = "checkpoint.pt"
-
-
-def pick_device(device: str | None = None) -> str:
-    """``device`` if given, else CUDA when present, else the CPU."""
-    return device or ("cuda" if torch.cuda.is_available() else "cpu")
-
-
-def bf16_supported(device: str) -> bool:
-    """Whether bfloat16 autocast is fast here: CUDA with bf16, or a CPU with native bf16
-    matrix units (oneDNN reports it; elsewhere bf16 on the CPU is emulated and slower)."""
-    if device.startswith("cuda"):
-        return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
-    try:
-        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
-    except (AttributeError, RuntimeError):
-        return False
-
-
-def autocast(device: str, precision: str):
-    """A context for the forward pass: ``precision`` "fp32", "bf16" or "auto" (bf16 where
-    :func:`bf16_supported`)."""
-    if precision not in ("fp32", "bf16", "auto"):
-        raise ValueError(f"precision must be fp32, bf16 or auto, not {precision!r}")
-    use = precision == "bf16" or (precision == "auto" and bf16_supported(device))
-    if not use:
-        return contextlib.nullcontext()
-    return torch.autocast("cuda" if device.startswith("cuda") else "cpu", dtype=torch.bfloat16)
 
 
 def save_checkpoint(path: str | Path, payload: dict) -> None:
@@ -200,16 +171,3 @@ def resume_checkpoint(path: str | Path, model, opt, sched, device: str,
     opt.load_state_dict(ckpt["optimizer"])
     sched.load_state_dict(ckpt["scheduler"])
     return ckpt["step"], ckpt["history"]
-
-
-def curve_png(history: list[dict], series: dict[str, str], path: str | Path, *,
-              title: str, log_scale: bool = True) -> Path:
-    """Plot ``history[i][key]`` against ``history[i]["step"]`` for each ``label: key`` of
-    ``series`` (rows lacking a key, or holding None, are skipped) and write it atomically
-    as PNG with a legend (:func:`icon.plots.line_plot`; a log value axis unless
-    ``log_scale`` is False)."""
-    curves = {}
-    for label, key in series.items():
-        rows = [r for r in history if r.get(key) is not None]
-        curves[label] = ([r["step"] for r in rows], [r[key] for r in rows])
-    return line_plot(curves, path, title=title, xlabel="step", log_y=log_scale)

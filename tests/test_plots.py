@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from icon.io import read_image
-from icon.plots import line_plot
-from icon.training import curve_png
+from icon.plots import curve_png, line_plot
 
 RED, BLUE = (255, 0, 0), (0, 0, 255)
 

@@ -38,6 +38,7 @@ from icon.io import atomic_path, write_image
 from icon.render.camera import OrthoCamera, yaw_view
 from icon.render.raycast import RayCaster, albedo_from_vertex_colors, sample_texture, shade
 from icon.segment import CROP_MARGIN_NDC
+from icon.training import save_checkpoint
 
 #: default marching-cubes grid of a posed avatar
 DEFAULT_RESOLUTION = 160
@@ -95,8 +96,6 @@ class Avatar(nn.Module):
 
 def save_avatar(avatar: Avatar, path: str | Path) -> None:
     """Write an avatar (its constructor arguments and state), atomically."""
-    from icon.training import save_checkpoint  # lazy: icon.training loads matplotlib (plots)
-
     config = {"settings": avatar.settings, "meta": avatar.meta,
               "num_joints": int(avatar.canonical_pose.shape[0])}
     save_checkpoint(path, {"config": config, "state": {k: v.cpu() for k, v in

@@ -67,10 +67,12 @@ from icon.avatar.shape import UNSEEN_WEIGHT, CanonicalShape, igr_losses, visibil
 from icon.body import load_body_model
 from icon.body.model import BodyModel, BodyParams
 from icon.determinism import deterministic
+from icon.device import pick_device
 from icon.geometry.check import check_mesh
 from icon.geometry.mesh import vertex_normals_np
 from icon.io import write_text
-from icon.training import curve_png, pick_device, save_checkpoint
+from icon.plots import curve_png
+from icon.training import save_checkpoint
 
 log = logging.getLogger(__name__)
 

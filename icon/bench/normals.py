@@ -31,6 +31,7 @@ import torch
 
 from icon.body import BodyParams, load_body_model
 from icon.body.perturb import clothes_gap, fill_clothes, perturb_params
+from icon.device import bf16_supported
 from icon.normals.data import decode_maps
 from icon.normals.losses import angular_error_deg
 from icon.normals.predict import load_normals, predict_normals_torch
@@ -42,7 +43,6 @@ from icon.synth.generate import (
     subject_views,
     synthetic_data_arguments,
 )
-from icon.training import bf16_supported
 
 
 def add_arguments(parser) -> None:

@@ -42,21 +42,17 @@ import torch.nn.functional as F
 from torch import nn
 
 from icon import weights
+from icon.device import pick_device
 from icon.geometry.surface import extract_surface
 from icon.image import bilinear
 from icon.implicit.model import WIDTHS, ImplicitMLP
 from icon.implicit.reconstruct import largest_component
 from icon.implicit.train import occupancy_metrics
 from icon.io import write_json
+from icon.plots import curve_png
 from icon.render.camera import OrthoCamera, ndc_to_pixel
 from icon.synth.shards import Shard
-from icon.training import (
-    adam_exponential,
-    curve_png,
-    pick_device,
-    resume_checkpoint,
-    save_checkpoint,
-)
+from icon.training import adam_exponential, resume_checkpoint, save_checkpoint
 
 log = logging.getLogger(__name__)
 

@@ -30,6 +30,7 @@ import torch
 from icon import weights
 from icon.body import BodyParams, load_body_model
 from icon.body.perturb import perturb_params
+from icon.device import pick_device
 from icon.geometry.query import MeshQuery
 from icon.implicit.features import BodyFeatures, View, feature_names
 from icon.implicit.model import WIDTHS, ImplicitMLP
@@ -37,16 +38,15 @@ from icon.implicit.reconstruct import DEFAULT_MARGIN_M, extraction_box, in_silho
 from icon.io import atomic_path, write_json
 from icon.normals.fitted import read_fitted
 from icon.normals.predict import load_normals, predict_from_body
+from icon.plots import curve_png
 from icon.render.camera import OrthoCamera
 from icon.synth.shards import Shard
 from icon.training import (
     CHECKPOINT_NAME,
     adam_exponential,
-    curve_png,
     fingerprint_arrays,
     generator_from_state,
     load_resumable,
-    pick_device,
     rng_state,
     save_checkpoint,
     set_rng_state,

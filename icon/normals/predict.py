@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from icon.device import autocast
 from icon.normals.model import CHECKPOINT_FORMAT, PACKAGED, WIDTHS, NormalNet, NormalPair
 from icon.render.raycast import RayCaster
-from icon.training import autocast
 
 
 def load_normals(path: str | Path | None = None, *, variant: str = "prior",

@@ -35,6 +35,7 @@ import cv2
 import numpy as np
 import torch
 
+from icon.device import autocast, pick_device
 from icon.io import atomic_path, write_image, write_json
 from icon.normals.data import Augment, Batches, Samples, decode_maps, load_samples
 from icon.normals.losses import (
@@ -45,13 +46,11 @@ from icon.normals.losses import (
     masked_l1,
 )
 from icon.normals.model import CHECKPOINT_FORMAT, WIDTHS, NormalNet, NormalPair
+from icon.plots import curve_png
 from icon.training import (
     CHECKPOINT_NAME,
-    autocast,
-    curve_png,
     fingerprint_arrays,
     load_resumable,
-    pick_device,
     rng_state,
     save_checkpoint,
     set_rng_state,
