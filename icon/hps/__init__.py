@@ -5,7 +5,7 @@
   from them and the person mask.
 - :mod:`icon.hps.lifter`: the landmark lifter, a small network trained on the project's
   synthetic people that corrects MediaPipe's 3D landmarks (their depth above all) for the
-  fit, with the commands that make its data and train it.
+  fit; :mod:`icon.hps.lifter_train` makes its data and trains it.
 - :mod:`icon.hps.fit`: the fitting core, which fits anny's shape, pose and a
   weak-perspective camera to those observations (one shared shape over a video).
 

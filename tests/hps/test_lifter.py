@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from icon.hps import lifter as lf
+from icon.hps import lifter_train as lt
 from icon.hps.fit import FitSettings, Observation, fit_frames
 
 
@@ -17,7 +18,7 @@ def _fake_landmarks(n: int, seed: int = 0) -> dict[str, np.ndarray]:
     'MediaPipe' world whose depth is the truth's halved plus noise (a systematic error)."""
     rng = np.random.default_rng(seed)
     truth = rng.normal(scale=0.3, size=(n, lf.NUM, 3))
-    truth -= lf._hip_mid(truth)[:, None]
+    truth -= lf.hip_mid(truth)[:, None]
     size = 256
     px = np.stack([truth[..., 0], truth[..., 1]], -1) * 200 + size / 2
     world = truth.copy()
@@ -36,30 +37,30 @@ def test_features_are_scale_and_translation_free_in_2d():
 
 def test_mirror_truth_swaps_sides_and_is_an_involution():
     p = np.random.default_rng(1).normal(size=(2, lf.NUM, 3))
-    m = lf.mirror_truth(p)
-    left, right = lf._I["left_wrist"], lf._I["right_wrist"]
+    m = lt.mirror_truth(p)
+    left, right = lf.INDEX["left_wrist"], lf.INDEX["right_wrist"]
     np.testing.assert_allclose(m[:, left], p[:, right] * [-1, 1, 1])
-    np.testing.assert_allclose(lf.mirror_truth(m), p)
+    np.testing.assert_allclose(lt.mirror_truth(m), p)
 
 
 def test_untrained_lifter_returns_the_centred_world_landmarks():
     d = _fake_landmarks(4)
     out = lf.lift(lf.LandmarkLifter(width=32, blocks=1).eval(), d["keypoints_px"],
                   d["visibility"], d["world"], 256)
-    np.testing.assert_allclose(out, d["world"] - lf._hip_mid(d["world"])[:, None], atol=1e-6)
+    np.testing.assert_allclose(out, d["world"] - lf.hip_mid(d["world"])[:, None], atol=1e-6)
 
 
 @pytest.mark.slow
 def test_training_learns_a_systematic_depth_error(tmp_path):
     train, val = _fake_landmarks(2048, seed=0), _fake_landmarks(256, seed=1)
-    settings = lf.TrainSettings(steps=600, batch_size=128, width=128, blocks=1, dropout=0.0,
+    settings = lt.TrainSettings(steps=600, batch_size=128, width=128, blocks=1, dropout=0.0,
                                 eval_every=300, lr=2e-3)
-    net, history = lf.train_lifter(train, val, settings)
-    before, after = history["mediapipe"], lf.evaluate(net, val)
+    net, history = lt.train_lifter(train, val, settings)
+    before, after = history["mediapipe"], lt.evaluate(net, val)
     assert after["depth_mm"] < 0.5 * before["depth_mm"], (before, after)
     assert after["mpjpe_mm"] < before["mpjpe_mm"]
     path = tmp_path / "lifter.pt"
-    lf.save_lifter(net, path, history)
+    lt.save_lifter(net, path, history)
     again = lf.load_lifter(path)
     x = torch.from_numpy(lf.features(val["keypoints_px"], val["visibility"], val["world"], 256))
     with torch.no_grad():
@@ -129,9 +130,9 @@ def test_split_by_family_parts_samples_by_their_subjects_pose_family():
     from icon.synth.poses import split_family
 
     data = {"subject": np.arange(40), "size": np.full(40, 256)}
-    rest, held = lf.split_by_family(data, "train", ["lunge"])
+    rest, held = lt.split_by_family(data, "train", ["lunge"])
     assert len(rest["subject"]) + len(held["subject"]) == 40 and len(held["subject"]) > 0
     assert all(split_family("train", int(i)) == "lunge" for i in held["subject"])
     assert all(split_family("train", int(i)) != "lunge" for i in rest["subject"])
     with pytest.raises(ValueError, match="do not occur in split 'train'"):
-        lf.split_by_family(data, "train", ["kick"])  # a test-nfp family
+        lt.split_by_family(data, "train", ["kick"])  # a test-nfp family
