@@ -30,7 +30,7 @@ EXPECTED_DEFAULTS = {
                        "init_from": None},
     "train_normals": {"steps": 1500, "batch_size": 8, "crop": 256, "lr": 0.001,
                       "lr_final": 5e-05, "detail_weight": 2.0, "perturb_prob": 0.75,
-                      "fitted_prob": 0.0, "fill_prob": 0.0, "seed": 0,
+                      "fitted_prob": 0.0, "fill_prob": 0.0, "pattern_prob": 0.0, "seed": 0,
                       "val_every": 100, "checkpoint_every": None, "val_samples": 24,
                       "noprior": True, "prior": True,
                       "l1_control_steps": 0, "precision": "auto", "max_train_samples": None,

@@ -18,6 +18,10 @@ ground-truth clothed normals inside the ground-truth mask, averaged over images:
 - ``mirror_*`` (with ``--mirror``): the same predictions averaged with those of the
   mirrored inputs (:func:`icon.normals.predict.predict_normals_torch`, ``mirror``), and
   ``infer_ms_mirror`` their time;
+- ``pattern_leak_front_deg`` / ``_back_deg`` (``noprior_pattern_leak_*`` for the image-only
+  pair): the mean angle inside the mask between the prediction from the image (true body)
+  and from the same image with an albedo pattern painted over the person
+  (:func:`pattern_leak_deg`): 0 for networks that read prints as prints, not as folds;
 - ``infer_ms``: G_front + G_back on one 512^2 image (median of ``repeats``), float32;
   ``infer_ms_bf16`` with bfloat16 autocast where the CPU supports it (else null).
 """
@@ -32,7 +36,7 @@ import torch
 from icon.body import BodyParams, load_body_model
 from icon.body.perturb import clothes_gap, fill_clothes, perturb_params
 from icon.device import bf16_supported
-from icon.normals.data import decode_maps
+from icon.normals.data import PATTERN_KINDS, decode_maps, paint_pattern
 from icon.normals.losses import angular_error_deg
 from icon.normals.predict import load_normals, predict_normals_torch
 from icon.normals.train import copy_body
@@ -54,6 +58,28 @@ def add_arguments(parser) -> None:
                         help="splits to measure (val: for choosing settings)")
     parser.add_argument("--mirror", action="store_true",
                         help="also score the mirror-averaged predictions (mirror_* figures)")
+
+
+def pattern_leak_deg(net, rgb: torch.Tensor, mask: torch.Tensor, body_front: torch.Tensor | None,
+                     body_back: torch.Tensor | None, seed: int) -> tuple[float, float]:
+    """How much an albedo pattern painted over the person moves the predicted normals.
+
+    Args:
+        net: a :class:`~icon.normals.model.NormalPair`.
+        rgb: (1, 3, H, W) in [0, 1]; mask: (1, 1, H, W); body maps (1, 3, H, W) or None.
+        seed: the pattern (:func:`icon.normals.data.paint_pattern`, kind
+            ``PATTERN_KINDS[seed % 4]``, drawn from ``default_rng(seed)``).
+
+    Returns:
+        mean angles (degrees) inside the mask between the two predictions, front and back.
+    """
+    image = np.moveaxis(rgb[0].numpy(), 0, -1)
+    painted = paint_pattern(image, mask[0, 0].numpy() > 0.5, np.random.default_rng(seed),
+                            kind=PATTERN_KINDS[seed % len(PATTERN_KINDS)])
+    painted_t = torch.from_numpy(np.moveaxis(painted, -1, 0).copy())[None]
+    plain = predict_normals_torch(net, rgb, mask, body_front, body_back)
+    other = predict_normals_torch(net, painted_t, mask, body_front, body_back)
+    return tuple(float(angular_error_deg(a, b, mask)) for a, b in zip(plain, other, strict=True))
 
 
 def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
@@ -113,6 +139,13 @@ def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
                             for side, pred in (("front", front), ("back", back)):
                                 add(f"{'mirror_' * mirrored}{prefix}_{side}_deg{suffix}", split,
                                     float(angular_error_deg(pred, target[side], mask)))
+                seed = len(errs["err_front_deg"])
+                for name, net in nets.items():
+                    leak = pattern_leak_deg(net, rgb, mask, bodies[""]["front"],
+                                            bodies[""]["back"], seed)
+                    for side, value in zip(("front", "back"), leak, strict=True):
+                        add(f"{'noprior_' * (name == 'noprior')}pattern_leak_{side}_deg",
+                            split, value)
                 if example is None:
                     example = (rgb, mask, bodies[""]["front"], bodies[""]["back"])
 

@@ -68,7 +68,10 @@ before the loop), ``real_clothing_gain_cm`` (= real_body_chamfer_cm - real_chamf
 error of the refinement loop's last targets, upsampled from the loop's resolution: with
 ``refine.loop_normals`` noprior, the image-only networks), ``real_chamfer_cm_gtbody``,
 ``real_p2s_cm_gtbody``, ``real_normal_err_gtbody``, ``real_normal_front_deg_gtbody``,
-``real_normal_back_deg_gtbody``, ``scan_fit_chamfer_cm``, ``seconds``, and ``targets``.
+``real_normal_back_deg_gtbody``, ``real_pattern_leak_front_deg`` /
+``real_pattern_leak_back_deg`` (how far G's maps from the ground-truth body move when an
+albedo pattern is painted over the person, :func:`icon.bench.normals.pattern_leak_deg`:
+prints read as folds), ``scan_fit_chamfer_cm``, ``seconds``, and ``targets``.
 
 Heavy imports (MediaPipe, open3d, the networks) happen inside the functions, so that the
 skip path and ``--help`` cost nothing.
@@ -251,6 +254,7 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
             "real_chamfer_cm_gtbody", "real_p2s_cm_gtbody", "real_normal_front_deg_gtbody",
             "real_normal_back_deg_gtbody", "body_copy_front_deg_gtbody",
             "body_copy_back_deg_gtbody", "loop_target_front_deg", "loop_target_back_deg",
+            "real_pattern_leak_front_deg", "real_pattern_leak_back_deg",
             "mask_iou", "icp_scale", "icp_scale_oneway")
     for key in keys:
         result[key] = _mean(per_view, key)
@@ -445,6 +449,7 @@ def _copy_errors(body_front, body_back, scan_front, scan_back, pixels) -> tuple[
 
 def _score_view(body, scan, front: _Front, gt_body, net, implicit, cfg, out_dir: Path) -> dict:
     # lazy: as in _run
+    from icon.bench.normals import pattern_leak_deg
     from icon.implicit.features import View
     from icon.implicit.reconstruct import reconstruct
     from icon.metrics.align import icp_align
@@ -543,6 +548,12 @@ def _score_view(body, scan, front: _Front, gt_body, net, implicit, cfg, out_dir:
     row["body_copy_front_deg_gtbody"], row["body_copy_back_deg_gtbody"] = (
         _round(e, 2) for e in _copy_errors(gtb_front.normal, gtb_back.normal,
                                            scan_front.normal, scan_back.normal, gt_pixels))
+    # ---- a print painted over the person: how far G's maps move (0 if read as albedo)
+    leak = pattern_leak_deg(net, _chw(rgb.astype(np.float32) / 255.0),
+                            _chw(front.scan_mask[..., None]), _chw(gtb_front.normal),
+                            _chw(gtb_back.normal), seed=front.yaw // 45)
+    row["real_pattern_leak_front_deg"], row["real_pattern_leak_back_deg"] = (
+        _round(e, 2) for e in leak)
     seconds["metrics"] = time.perf_counter() - t0 - seconds["reconstruct_gtbody"]
 
     # ---- pictures

@@ -27,7 +27,14 @@ person, and augments them towards real photos:
   half of the time, as a segmenter would);
 - out-of-frame crops: everything beyond a random edge of the window is blanked, as when the
   person leaves the frame; the loss ignores the blanked part;
-- horizontal flips (image and maps mirrored, normals' x negated).
+- horizontal flips (image and maps mirrored, normals' x negated);
+- albedo patterns (``Augment.pattern``, :func:`paint_pattern`): stripes, checks, prints or
+  blocks painted over the person as a change of the cloth's colour, bent by a smooth
+  random warp, the targets unchanged. The renders' own patterns are printed on the
+  garments, so a pattern's edges there come with the cloth's geometry (its hems, its
+  foreshortening); without this the networks read a striped shirt's stripes as
+  horizontal folds (a real photo with stripes painted on changes G_front's map by 5 deg
+  on average, all of it in ridges along the stripes).
 
 Arrays: images (N, H, W, 3) uint8; masks (N, H, W) bool; normal maps (N, H, W, 3) uint8
 encoded as :func:`icon.render.camera.encode_normals`. Batches are float32 torch tensors,
@@ -165,6 +172,8 @@ class Augment:
     occlusion: float = 0.2
     out_of_frame: float = 0.15
     flip: float = 0.5
+    #: probability of an albedo pattern painted over the person (:func:`paint_pattern`)
+    pattern: float = 0.0
 
 
 @dataclasses.dataclass
@@ -234,6 +243,8 @@ class Batches:
         body_b = decode_maps(s.maps[prefix + "normal_back"][i][win])
         tgt_f = decode_maps(s.maps["normal_front"][i][win])
         tgt_b = decode_maps(s.maps["normal_back"][i][win])
+        if a.pattern > 0 and rng.random() < a.pattern:  # no draw at 0: older recipes' streams
+            rgb = paint_pattern(rgb, mask, rng)
         rgb = _photometric(rgb, a, rng)
         mask_in = mask.copy()
         if rng.random() < a.mask_morph:
@@ -276,6 +287,73 @@ def _photometric(rgb: np.ndarray, a: Augment, rng: np.random.Generator) -> np.nd
         ok, buf = cv2.imencode(".jpg", u8, [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(30, 91))])
         rgb = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED).astype(np.float32) / 255.0
     return rgb
+
+
+#: the kinds of :func:`paint_pattern`
+PATTERN_KINDS = ("stripes", "checks", "prints", "blocks")
+
+
+def paint_pattern(rgb: np.ndarray, mask: np.ndarray, rng: np.random.Generator,
+                  kind: str | None = None) -> np.ndarray:
+    """An albedo pattern painted over part of the person: the colour of the cloth changes,
+    its shading (the geometry) does not.
+
+    The pattern is a binary field ``t`` (``kind``, drawn when None: stripes at any angle;
+    checks; prints, blobs of smooth noise; blocks, a few rectangles as logos or patches),
+    of period 4-48 pixels (about 1.5-18 cm on a person framed at 512^2), bent by a smooth
+    random displacement of up to half a period and softened by up to 1.5 pixels. Where
+    ``t`` is on, each channel is scaled by a random factor in [0.15, 2.5] (multiplying
+    keeps the shading: pixel = albedo x shading). It covers the whole mask or the part on
+    one side of a random line (one garment of two).
+
+    Args:
+        rgb: (h, w, 3) float32 in [0, 1]; mask: (h, w) bool, the person.
+
+    Returns:
+        (h, w, 3) float32 in [0, 1], a new array (unchanged outside the painted part).
+    """
+    h, w = mask.shape
+    kind = kind or str(rng.choice(PATTERN_KINDS))
+    period = float(rng.uniform(4.0, 48.0))
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    warp = period * float(rng.uniform(0.0, 0.5))
+    cells = int(rng.integers(2, 6))
+    for grid in (yy, xx):
+        field = rng.uniform(-1.0, 1.0, size=(cells, cells)).astype(np.float32)
+        grid += warp * cv2.resize(field, (w, h), interpolation=cv2.INTER_CUBIC)
+    angle = float(rng.uniform(0.0, np.pi))
+    along = np.cos(angle) * yy + np.sin(angle) * xx
+    across = -np.sin(angle) * yy + np.cos(angle) * xx
+    if kind == "stripes":
+        t = (np.sin(2 * np.pi * along / period) > rng.uniform(-0.6, 0.6))
+    elif kind == "checks":
+        t = (np.sin(2 * np.pi * along / period) > 0) ^ (np.sin(2 * np.pi * across / period) > 0)
+    elif kind == "prints":
+        small = rng.normal(size=(max(2, int(h / period)), max(2, int(w / period))))
+        noise = cv2.resize(small.astype(np.float32), (w, h), interpolation=cv2.INTER_CUBIC)
+        t = noise > rng.uniform(0.3, 1.0)
+    elif kind == "blocks":
+        t = np.zeros((h, w), bool)
+        for _ in range(int(rng.integers(1, 5))):
+            bh, bw = (rng.uniform(0.5, 3.0, size=2) * period).astype(int) + 2
+            top, left = int(rng.integers(-bh // 2, h)), int(rng.integers(-bw // 2, w))
+            t[max(top, 0):top + bh, max(left, 0):left + bw] = True
+    else:
+        raise ValueError(f"unknown pattern kind {kind!r}; known: {PATTERN_KINDS}")
+    region = mask.copy()
+    if rng.random() < 0.5:  # one garment of two: the part on one side of a random line
+        a = float(rng.uniform(0.0, 2 * np.pi))
+        rows, cols = np.nonzero(mask)
+        if len(rows):
+            cy, cx = float(rng.choice(rows)), float(rng.choice(cols))
+            region &= (np.cos(a) * (yy - cy) + np.sin(a) * (xx - cx)) > 0
+    weight = t.astype(np.float32) * region
+    soft = float(rng.uniform(0.0, 1.5))
+    if soft > 0.3:
+        weight = cv2.GaussianBlur(weight, (0, 0), soft) * region
+    factor = rng.uniform(0.15, 2.5, size=3).astype(np.float32)
+    out = rgb * (1.0 + weight[..., None] * (factor - 1.0))
+    return np.clip(out, 0.0, 1.0).astype(np.float32)
 
 
 def _morph(mask: np.ndarray, radius: int, dilate: bool) -> np.ndarray:

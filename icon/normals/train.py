@@ -73,6 +73,7 @@ class TrainSettings:
     perturb_prob: float = 0.75
     fill_prob: float = 0.0  # perturbed bodies also fattened into their clothes (data.py)
     fitted_prob: float = 0.0  # of the perturbed inputs, this share the pipeline's fitted body
+    pattern_prob: float = 0.0  # albedo patterns painted over the person (data.paint_pattern)
     seed: int = 0
     val_every: int = 100
     checkpoint_every: int | None = None  # also checkpoint every k steps (None: at validations)
@@ -260,7 +261,8 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
             if name in nets:
                 init_weights(nets[name], Path(s.init_from) / file)
     batches = Batches(train, batch_size=s.batch_size, crop=s.crop, perturb_prob=s.perturb_prob,
-                      fitted_prob=s.fitted_prob, augment=Augment(), seed=s.seed * 1000)
+                      fitted_prob=s.fitted_prob, augment=Augment(pattern=s.pattern_prob),
+                      seed=s.seed * 1000)
     if ckpt is not None:
         for k in nets:
             nets[k].load_state_dict(ckpt["models"][k])

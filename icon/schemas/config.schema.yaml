@@ -730,6 +730,7 @@ properties:
       perturb_prob: {type: number, minimum: 0, maximum: 1, default: 0.75, description: Probability of a perturbed body's normal maps as input.}
       fitted_prob: {type: number, minimum: 0, maximum: 1, default: 0.0, description: "Of the perturbed-body inputs, the share replaced by the body the pipeline fits to the sample (rule fitted_bodies, icon.normals.fitted; validation then uses the fitted bodies)."}
       fill_prob: {type: number, minimum: 0, maximum: 1, default: 0.0, description: "Probability that a perturbed body is also fattened into its clothes by a random fraction of the room there (icon.body.perturb.fill_clothes): the body a silhouette fit gives."}
+      pattern_prob: {type: number, minimum: 0, maximum: 1, default: 0.0, description: "Probability of an albedo pattern (stripes, checks, prints, blocks) painted over the person in a training crop, the targets unchanged (icon.normals.data.paint_pattern): so that a print's edges are not read as folds."}
       seed: {type: integer, minimum: 0, default: 0, description: Seed of initialisation, perturbations and batches.}
       val_every: {type: integer, minimum: 1, default: 100, description: Validate (and checkpoint) every N steps.}
       checkpoint_every: {type: [integer, "null"], minimum: 1, default: null, description: "Also checkpoint every N steps (results/train/normals_train/checkpoint.pt, the resumable state); null: at the validations only."}

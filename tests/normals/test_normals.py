@@ -9,7 +9,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from icon.normals.data import Augment, Batches, Samples
+from icon.normals.data import PATTERN_KINDS, Augment, Batches, Samples, paint_pattern
 from icon.normals.losses import (
     angular_error_deg,
     detail_loss,
@@ -169,6 +169,45 @@ def test_batches_without_augmentation_reproduce_the_data():
     assert torch.equal(a.mask, a.mask_in)
     ref = torch.from_numpy(samples.rgb.astype(np.float32) / 255).permute(0, 3, 1, 2)
     assert any(torch.allclose(a.rgb[0], r) for r in ref)
+
+
+@pytest.mark.parametrize("kind", PATTERN_KINDS)
+def test_painted_patterns_change_the_albedo_not_the_shading(kind):
+    """The same pattern over two shadings of one cloth: the ratio to the unpainted image is
+    the same (the pattern multiplies the albedo), it is 1 off the person, and not 1
+    everywhere on it."""
+    size = 96
+    mask = np.zeros((size, size), bool)
+    mask[8:88, 20:76] = True
+    albedo = np.array([0.5, 0.4, 0.3], np.float32)
+    ramp = np.linspace(0.3, 0.9, size, dtype=np.float32)
+    ratios = []
+    for shading in (ramp[None, :], ramp[:, None]):
+        rgb = np.broadcast_to(shading[..., None] * albedo, (size, size, 3)).copy()
+        out = paint_pattern(rgb, mask, np.random.default_rng(7), kind=kind)
+        assert out.shape == rgb.shape and out.dtype == np.float32
+        np.testing.assert_array_equal(out[~mask], rgb[~mask])
+        ratios.append(out / rgb)
+    unclipped = (ratios[0] * 0.9 * albedo < 1.0).all(-1) & (ratios[1] * 0.9 * albedo < 1.0).all(-1)
+    np.testing.assert_allclose(ratios[0][unclipped], ratios[1][unclipped], rtol=1e-5)
+    assert (np.abs(ratios[0][mask] - 1) > 0.05).any()
+
+
+def test_pattern_augmentation_changes_the_image_only():
+    samples = _samples()
+    off = dict(colour=0, blur=0, noise=0, jpeg=0, mask_morph=0, occlusion=0, out_of_frame=0,
+               flip=0)
+    # one crop: the pattern's draws come after the crop's, so later crops would differ
+    plain = next(Batches(samples, batch_size=1, crop=64, augment=Augment(**off), seed=3))
+    painted = next(Batches(samples, batch_size=1, crop=64, seed=3,
+                           augment=Augment(**off, pattern=1.0)))
+    for name in ("mask", "mask_in", "body_front", "target_front", "target_back"):
+        assert torch.equal(getattr(plain, name), getattr(painted, name))
+    changed = (plain.rgb != painted.rgb).any(1)
+    assert changed.any() and not changed[plain.mask_in[:, 0] == 0].any()
+    with pytest.raises(ValueError, match="unknown pattern kind"):
+        paint_pattern(np.zeros((8, 8, 3), np.float32), np.ones((8, 8), bool),
+                      np.random.default_rng(0), kind="tartan")
 
 
 def test_filled_bodies_come_from_their_own_stream(body, tmp_path):
