@@ -43,6 +43,13 @@ class ClosestPoints:
             raise ValueError("signed distance needs the inside test (closest(..., sign=True))")
         return np.where(self.inside, -self.distance, self.distance)
 
+    def subset(self, index: np.ndarray) -> ClosestPoints:
+        """The answers of the queries ``index`` selects (an int or bool index into N)."""
+        return ClosestPoints(points=self.points[index], face=self.face[index],
+                             bary=self.bary[index], vertex=self.vertex[index],
+                             distance=self.distance[index],
+                             inside=None if self.inside is None else self.inside[index])
+
     def interpolate(self, attribute: np.ndarray) -> np.ndarray:
         """Barycentric interpolation of a per-vertex attribute (V, ...) at the closest points."""
         attribute = np.asarray(attribute)

@@ -14,7 +14,8 @@ coarse grid is every ``resolution / coarse_resolution``-th of them.
 2. Repeat until the target resolution: double the grid. The new points are first filled
    by trilinear interpolation of the previous level; then every point of the cells around
    the surface (cells whose corners straddle the level, dilated by one cell so that a
-   surface that dips between two grid points is still looked at) is evaluated. Elsewhere
+   surface that dips between two grid points is still looked at; at the doublings after
+   the first, by ``fine_dilation`` cells) is evaluated. Elsewhere
    the interpolated values are kept: they lie on the right side of the level because
    every corner of their coarse cell does, and that side is all marching cubes uses there.
 3. Surface following, at every level: a cell that straddles the level but has a corner
@@ -35,6 +36,12 @@ sees on the inside: a blob or a separate thin sheet smaller than about one coars
 ``(bounds_max - bounds_min) / coarse_resolution``, lying away from the rest of the
 surface. Raise ``coarse_resolution`` (more queries at step 1, ``(c + 1)^3``) to see
 smaller isolated features, or pass ``dense=True`` for the reference result.
+
+The dilation after the first doubling only helps find components (step 3 traces every
+component it touches to the end), so ``fine_dilation=0`` gives the same components
+wherever a component shows at the first doubling, with about half the queries; what it
+can miss besides is a whole component that first straddles at a finer level (a blob or
+sheet thinner than about two cells of the first doubling's grid, away from the rest).
 
 Cost
 ----
@@ -310,9 +317,10 @@ def _dense_grid(resolution: int, evaluator: _Evaluator) -> np.ndarray:
 
 
 def _octree_grid(resolution: int, coarse_resolution: int, evaluator: _Evaluator,
-                 per_level: list[int]) -> np.ndarray:
+                 per_level: list[int], fine_dilation: int = _DILATION_CELLS) -> np.ndarray:
     """(resolution+1,)^3 float32 normalised values, exact around the surface and
-    interpolated elsewhere (see the module docstring)."""
+    interpolated elsewhere (see the module docstring); the band is dilated by
+    :data:`_DILATION_CELLS` cells at the first doubling, ``fine_dilation`` after."""
     levels = _levels(resolution, coarse_resolution)
     stride = 2**levels
     n = coarse_resolution + 1
@@ -320,8 +328,8 @@ def _octree_grid(resolution: int, coarse_resolution: int, evaluator: _Evaluator,
                  stride)
     grid.evaluate(np.ones((n, n, n), dtype=bool), evaluator)
     per_level.append(evaluator.queries)
-    for _ in range(levels):
-        near = _dilate(_straddling(grid.u), _DILATION_CELLS)
+    for level in range(levels):
+        near = _dilate(_straddling(grid.u), _DILATION_CELLS if level == 0 else fine_dilation)
         stride //= 2
         grid = _Grid(_upsample_values(grid.u), _upsample_exact(grid.exact), stride)
         before = evaluator.queries
@@ -394,7 +402,8 @@ def coarse_resolution_for(resolution: int) -> int:
 def extract_surface(field: Field, bounds_min, bounds_max, resolution: int = 256,
                     level: float = 0.5, coarse_resolution: int = DEFAULT_COARSE_RESOLUTION,
                     batch_size: int = DEFAULT_BATCH_SIZE, inside: str = "above",
-                    dense: bool = False) -> SurfaceResult:
+                    dense: bool = False, fine_dilation: int = _DILATION_CELLS,
+                    ) -> SurfaceResult:
     """Mesh the level set ``field == level`` inside a box, coarse-to-fine.
 
     Args:
@@ -417,6 +426,9 @@ def extract_surface(field: Field, bounds_min, bounds_max, resolution: int = 256,
         inside: "above" if the inside of the shape is where ``field > level``, "below"
             if it is where ``field < level``. Decides the orientation of the faces.
         dense: evaluate every grid point (the reference, ``(resolution + 1)^3`` queries).
+        fine_dilation: cells the band around the surface is grown by at the doublings
+            after the first (the first grows it by one): 0 halves the queries and keeps
+            every component seen at the first doubling (see the module docstring).
 
     Returns:
         :class:`SurfaceResult`; empty vertices and faces where no grid point lies on the
@@ -435,6 +447,8 @@ def extract_surface(field: Field, bounds_min, bounds_max, resolution: int = 256,
         raise ValueError(f"batch_size must be positive, got {batch_size}")
     if resolution < 1:
         raise ValueError(f"resolution must be positive, got {resolution}")
+    if fine_dilation < 0:
+        raise ValueError(f"fine_dilation must be >= 0, got {fine_dilation}")
     step = (hi - lo) / resolution
     sign = 1.0 if inside == "above" else -1.0
     evaluator = _Evaluator(field, lo, step, float(level), sign, int(batch_size))
@@ -444,7 +458,8 @@ def extract_surface(field: Field, bounds_min, bounds_max, resolution: int = 256,
         u = _dense_grid(resolution, evaluator)
         per_level.append(evaluator.queries)
     else:
-        u = _octree_grid(resolution, coarse_resolution, evaluator, per_level)
+        u = _octree_grid(resolution, coarse_resolution, evaluator, per_level,
+                         int(fine_dilation))
     vertices, faces = _marching_cubes(u, lo, step)
     return SurfaceResult(vertices=vertices, faces=faces, queries=evaluator.queries,
                          grid_shape=(resolution + 1,) * 3,

@@ -23,7 +23,7 @@ import torch
 from icon.geometry import topology
 from icon.geometry.surface import SurfaceResult, extract_surface
 from icon.image import bilinear
-from icon.implicit.features import SDF_SCALE, BodyFeatures, View
+from icon.implicit.features import BodyFeatures, View
 
 #: how far clothes may reach from the body (metres): the extraction box margin
 DEFAULT_MARGIN_M = 0.15
@@ -50,22 +50,33 @@ def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: 
     def field(points: np.ndarray) -> np.ndarray:
         # outside the domain (in_domain) the person is absent: the features and the
         # network are evaluated only inside the silhouette, and the network only near
-        # the body (about a third of the queries are neither)
+        # the body (about a third of the queries are neither); the closest points decide
+        # "near", so the rest of the features are made for the near points only
         out = np.zeros(len(points), dtype=np.float32)
         inside = np.flatnonzero(in_silhouette(points, view))
         if len(inside):
-            f = features(points[inside], view, use_body_normal=use_body_normal,
-                         silhouette=silhouette)
-            near = np.flatnonzero(f[:, 0] / SDF_SCALE < margin_m)
-            out[inside[near]] = _occupancy(model, f[near], device)
+            pts = points[inside].astype(np.float32)
+            cp = features.query.closest(pts, sign=True)
+            near = np.flatnonzero(cp.signed_distance < margin_m)
+            if len(near):
+                f = features.from_closest(pts[near], cp.subset(near), view,
+                                          use_body_normal=use_body_normal,
+                                          silhouette=silhouette)
+                out[inside[near]] = _occupancy(model, f, device)
         return out
 
     lo, hi = extraction_box(body_vertices, margin_m)
     result = extract_surface(field, lo, hi, resolution=resolution,
                              coarse_resolution=resolution // 8, level=level, inside="above",
-                             batch_size=batch_size)
+                             batch_size=batch_size, fine_dilation=FINE_DILATION)
     return largest_component(result)
 
+
+#: the extraction band's dilation after the first doubling
+#: (:func:`icon.geometry.surface.extract_surface`): 0, the surface following finds every
+#: piece of the surface that the first doubling sees, and only the largest piece is kept;
+#: half the queries of a one-cell band (measured on the frame bench: the same meshes)
+FINE_DILATION = 0
 
 #: rows of one network evaluation: blocks that stay in the CPU's caches (about 15% faster
 #: than 2^18 rows at once on one core)

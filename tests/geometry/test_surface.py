@@ -90,6 +90,20 @@ def test_octree_equals_dense(kind):
     assert octree.vertices.dtype == np.float32 and octree.faces.dtype == np.int64
 
 
+@pytest.mark.parametrize("kind", ["sdf", "occupancy"])
+def test_no_fine_dilation_equals_dense_with_fewer_queries(kind):
+    """fine_dilation=0: the surface following alone widens the band after the first
+    doubling; the same mesh, fewer queries."""
+    field, level, inside = ((blobs_sdf, 0.0, "below") if kind == "sdf"
+                            else (blobs_occupancy, 0.5, "above"))
+    kw = dict(resolution=128, level=level, inside=inside)
+    lean = extract_surface(field, LO, HI, coarse_resolution=16, fine_dilation=0, **kw)
+    full = extract_surface(field, LO, HI, coarse_resolution=16, **kw)
+    assert_same_mesh(lean, extract_surface(field, LO, HI, dense=True, **kw))
+    assert lean.queries_per_level[:2] == full.queries_per_level[:2]  # first doubling as before
+    assert lean.queries < 0.7 * full.queries
+
+
 def test_sphere_radius_and_volume():
     center, radius, resolution = np.array([0.05, -0.1, 0.02]), 0.6, 64
     voxel = 2.0 / resolution
@@ -165,9 +179,12 @@ def test_thin_fin_attached_to_body_is_traced():
 
     kw = dict(resolution=resolution, level=0.0, inside="below")
     octree = extract_surface(field, LO, HI, coarse_resolution=coarse, **kw)
-    assert_same_mesh(octree, extract_surface(field, LO, HI, dense=True, **kw))
+    dense = extract_surface(field, LO, HI, dense=True, **kw)
+    assert_same_mesh(octree, dense)
     assert octree.vertices[:, 0].max() > 0.85  # the fin's tip, well outside the sphere
     assert_closed_outward(octree)
+    lean = extract_surface(field, LO, HI, coarse_resolution=coarse, fine_dilation=0, **kw)
+    assert_same_mesh(lean, dense)
 
 
 def test_isolated_thin_plate_is_missed_at_coarse_resolution():
@@ -231,6 +248,7 @@ def test_no_surface_gives_empty_mesh():
     dict(resolution=16, coarse_resolution=32),
     dict(inside="left"),
     dict(batch_size=0),
+    dict(fine_dilation=-1),
 ])
 def test_bad_arguments(kwargs):
     with pytest.raises(ValueError):
