@@ -85,24 +85,13 @@ def _edge(a: torch.Tensor, b: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
         (b[..., 1] - a[..., 1]) * (p[..., 0] - a[..., 0])
 
 
-@torch.no_grad()
-def rasterize(vertices_ndc: torch.Tensor, faces: torch.Tensor,
-              size: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Visible triangle per pixel, seen from the front and from the back.
-
-    Args:
-        vertices_ndc: (V, 3) NDC camera frame.
-        faces: (F, 3) int64.
-        size: image size in pixels.
-
-    Returns:
-        face_front, face_back: (size * size,) int64 triangle index per pixel (row-major),
-        -1 where no triangle covers the pixel centre.
-    """
+def _pixel_hits(vertices_ndc: torch.Tensor, faces: torch.Tensor, size: int
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Every (triangle, pixel centre inside it) pair: (K,) int64 triangle, (K,) int64 pixel
+    (row-major) and (K, 3) barycentric weights of the centre (no gradients)."""
     device = vertices_ndc.device
     uv = _to_pixels(vertices_ndc[:, :2], size)
     tri = uv[faces]  # (F, 3, 2)
-    z = vertices_ndc[faces, 2]  # (F, 3)
     lo = torch.ceil(tri.amin(1) - 0.5).clamp(0, size - 1).long()
     hi = torch.floor(tri.amax(1) - 0.5).clamp(-1, size - 1).long()
     extent = (hi - lo + 1).clamp(min=0)  # (F, 2) columns, rows
@@ -121,10 +110,28 @@ def rasterize(vertices_ndc: torch.Tensor, faces: torch.Tensor,
     b1 = _edge(t[:, 2], t[:, 0], centre) * inv_area
     b2 = 1.0 - b0 - b1
     inside = (b0 >= 0) & (b1 >= 0) & (b2 >= 0)
-    face_of, px, py = face_of[inside], px[inside], py[inside]
-    zf = z[face_of]
-    depth = b0[inside] * zf[:, 0] + b1[inside] * zf[:, 1] + b2[inside] * zf[:, 2]
-    pixel = py * size + px
+    bary = torch.stack([b0[inside], b1[inside], b2[inside]], dim=-1)
+    return face_of[inside], py[inside] * size + px[inside], bary
+
+
+@torch.no_grad()
+def rasterize(vertices_ndc: torch.Tensor, faces: torch.Tensor,
+              size: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Visible triangle per pixel, seen from the front and from the back.
+
+    Args:
+        vertices_ndc: (V, 3) NDC camera frame.
+        faces: (F, 3) int64.
+        size: image size in pixels.
+
+    Returns:
+        face_front, face_back: (size * size,) int64 triangle index per pixel (row-major),
+        -1 where no triangle covers the pixel centre.
+    """
+    device = vertices_ndc.device
+    face_of, pixel, bary = _pixel_hits(vertices_ndc, faces, size)
+    zf = vertices_ndc[faces, 2][face_of]  # (K, 3)
+    depth = bary[:, 0] * zf[:, 0] + bary[:, 1] * zf[:, 1] + bary[:, 2] * zf[:, 2]
     out = []
     for reduce, init in (("amax", -torch.inf), ("amin", torch.inf)):
         zbuf = torch.full((size * size,), init, dtype=depth.dtype, device=device)
@@ -134,6 +141,16 @@ def rasterize(vertices_ndc: torch.Tensor, faces: torch.Tensor,
         ids.scatter_reduce_(0, pixel[win], face_of[win], reduce="amax")
         out.append(ids)
     return out[0], out[1]
+
+
+@torch.no_grad()
+def coverage(vertices_ndc: torch.Tensor, faces: torch.Tensor, size: int) -> torch.Tensor:
+    """(size * size,) bool, row-major: some triangle covers the pixel centre (the same
+    pixels as ``rasterize(...)[0] >= 0``, without the depth test)."""
+    _, pixel, _ = _pixel_hits(vertices_ndc, faces, size)
+    mask = torch.zeros(size * size, dtype=torch.bool, device=vertices_ndc.device)
+    mask[pixel] = True
+    return mask
 
 
 def _dilate(mask: torch.Tensor, radius: int) -> torch.Tensor:
@@ -243,8 +260,8 @@ class DiffRenderer:
         """(H, W) soft silhouette alone (no normal maps): for fitting to a mask."""
         if vertices_ndc.ndim != 2 or vertices_ndc.shape[1] != 3:
             raise ValueError(f"vertices_ndc must be (V, 3), got {tuple(vertices_ndc.shape)}")
-        face_front, _ = rasterize(vertices_ndc.detach(), self.faces, self.size)
-        sil = self._silhouette(vertices_ndc, face_front >= 0)
+        sil = self._silhouette(vertices_ndc, coverage(vertices_ndc.detach(), self.faces,
+                                                      self.size))
         return sil.reshape(self.size, self.size)
 
     def render(self, vertices_ndc: torch.Tensor) -> DiffMaps:

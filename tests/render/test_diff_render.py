@@ -10,7 +10,7 @@ import torch
 import trimesh
 
 from icon.render.camera import OrthoCamera
-from icon.render.diff import DiffRenderer, rasterize
+from icon.render.diff import DiffRenderer, coverage, rasterize
 from icon.render.raycast import RayCaster
 
 
@@ -44,6 +44,14 @@ def test_rasterize_sphere_coverage():
     assert torch.equal(front >= 0, back >= 0)
     facing = torch.linalg.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])[:, 2]
     assert (facing[front[front >= 0]] > 0).all() and (facing[back[back >= 0]] < 0).all()
+
+
+def test_coverage_is_the_rasterised_mask(posed_body):
+    v, f = posed_body
+    cam = OrthoCamera.fit(v, image_size=256)
+    ndc, faces = cam.to_ndc(torch.from_numpy(v)).float(), torch.from_numpy(f).long()
+    front, _ = rasterize(ndc, faces, 256)
+    assert torch.equal(coverage(ndc, faces, 256), front >= 0)
 
 
 def _small_mesh():
