@@ -78,9 +78,12 @@ def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: 
 #: half the queries of a one-cell band (measured on the frame bench: the same meshes)
 FINE_DILATION = 0
 
-#: rows of one network evaluation: blocks that stay in the CPU's caches (about 15% faster
-#: than 2^18 rows at once on one core)
-MLP_ROWS = 2**14
+#: rows of one network evaluation: blocks whose activations (2^12 x 512 float32, 8 MB) stay
+#: in the CPU's caches. 2^14 was about 15% faster than 2^18 on one core; 2^12 is 1.7 times
+#: faster than 2^14 on one core (2^10: 2.0) and 1.6 times with two threads on a lightly
+#: loaded 2-core machine (the same outputs, bit for bit); on cores shared with many other
+#: jobs two threads lose that (their synchronisation waits), which 2^12 keeps small
+MLP_ROWS = 2**12
 
 
 def _occupancy(model, features: np.ndarray, device) -> np.ndarray:

@@ -104,3 +104,18 @@ def test_domain_points_are_where_reconstruction_asks(body):
     # uniform over the band: inside the body, near it and out at the margin alike
     d = cp.signed_distance
     assert (d < 0).mean() > 0.2 and (d > 0.03).mean() > 0.1
+
+
+def test_blocked_network_evaluation_is_the_whole_batch():
+    """The network is run MLP_ROWS rows at a time; the answers are those of one call."""
+    from icon.implicit.model import ImplicitMLP
+    from icon.implicit.reconstruct import MLP_ROWS, _occupancy
+
+    torch.manual_seed(0)
+    model = ImplicitMLP(in_dim=9).eval()
+    features = torch.randn(2 * MLP_ROWS + 17, 9)
+    with torch.no_grad():
+        whole = model(features).numpy()
+    blocked = _occupancy(model, features.numpy(), torch.device("cpu"))
+    assert blocked.dtype == whole.dtype and blocked.shape == whole.shape
+    assert abs(blocked - whole).max() < 1e-6
