@@ -165,6 +165,44 @@ def body_weights_at(points: np.ndarray, body_vertices: np.ndarray, faces: np.nda
     return w / np.maximum(w.sum(1, keepdims=True), 1e-12)
 
 
+def repose_with_body_weights(body: BodyModel, vertices: np.ndarray, source: BodyParams,
+                             targets: BodyParams) -> np.ndarray:
+    """Re-pose a clothed mesh by the body's linear blend skinning alone (no learned shape
+    or weights): the reference an avatar has to beat.
+
+    Each vertex takes the body's weights at the closest point of the posed ``source``
+    body (:func:`body_weights_at`), is unskinned to canonical space with the source's
+    transforms (:func:`inverse_lbs`) and skinned with each target's (:func:`forward_lbs`),
+    the same weights both ways (so a target equal to the source gives the mesh back).
+
+    Args:
+        vertices: (V, 3) float, the mesh posed as ``source``, body frame, metres.
+        source: the mesh's body, B = 1.
+        targets: T poses (B = T); their ``shape`` is replaced by the source's (the mesh
+            has the source's body shape).
+
+    Returns:
+        (T, V, 3) float32 re-posed vertices, body frame, metres.
+    """
+    if source.batch_size != 1:
+        raise ValueError(f"one source body (B = 1), got B = {source.batch_size}")
+    vertices = np.asarray(vertices, dtype=np.float32)
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise ValueError(f"vertices must be (V, 3), got {vertices.shape}")
+    canon = canonical_body(body, source.shape)
+    a_src, out_src = canonical_to_posed(body, source, canon)
+    w = body_weights_at(vertices, out_src.vertices[0].cpu().numpy(), body.faces.cpu().numpy(),
+                        body.skinning_weights.cpu().numpy())
+    w = torch.from_numpy(w)[None]
+    x_c = inverse_lbs(torch.from_numpy(vertices)[None], w, a_src.float().cpu())
+    params = dataclasses.replace(targets, shape=source.shape.expand(targets.batch_size, -1))
+    a_tgt, _ = canonical_to_posed(body, params, canon)
+    a_tgt = a_tgt.float().cpu()
+    with torch.no_grad():
+        return np.stack([forward_lbs(x_c, w, a_tgt[k:k + 1])[0].numpy()
+                         for k in range(targets.batch_size)])
+
+
 class VoxelField(nn.Module):
     """A vector field sampled on a regular canonical grid, trilinearly interpolated
     (differentiable, twice, in the points).

@@ -54,13 +54,7 @@ import numpy as np
 import torch
 
 from icon.avatar.animate import pose_avatar, render_sequence, turntable_png
-from icon.avatar.canonical import (
-    body_weights_at,
-    canonical_body,
-    canonical_to_posed,
-    forward_lbs,
-    inverse_lbs,
-)
+from icon.avatar.canonical import repose_with_body_weights
 from icon.avatar.train import AvatarSettings, train_avatar
 from icon.bench.avatar_data import (
     RECON_RESOLUTION,
@@ -76,23 +70,14 @@ from icon.post.export import write_ply
 
 
 def body_lbs_reference(body, source, targets) -> list[float]:
-    """Chamfer (cm) of the body-weights-only avatar: ``source``'s mesh unskinned with the
-    body's closest-point weights and reskinned to each of ``targets`` (AvatarFrames)."""
-    canon = canonical_body(body, source.params.shape)
-    a_src, out_src = canonical_to_posed(body, source.params, canon)
-    w = body_weights_at(source.vertices, out_src.vertices[0].numpy(), body.faces.numpy(),
-                        body.skinning_weights.numpy())
-    w = torch.from_numpy(w)[None]
-    x_c = inverse_lbs(torch.from_numpy(source.vertices)[None], w, a_src.float())
+    """Chamfer (cm) of the body-weights-only avatar: ``source``'s mesh re-posed to each of
+    ``targets`` (AvatarFrames) by the body's skinning
+    (:func:`~icon.avatar.canonical.repose_with_body_weights`)."""
     params = BodyParams(*(torch.cat([getattr(f.params, fld.name) for f in targets])
                           for fld in dataclasses.fields(BodyParams)))
-    params.shape = source.params.shape.expand(len(targets), -1)
-    a_tgt, _ = canonical_to_posed(body, params, canon)
-    out = []
-    for k, frame in enumerate(targets):
-        x_p = forward_lbs(x_c, w, a_tgt[k:k + 1].float())[0].numpy()
-        out.append(surface_metrics((frame.vertices, frame.faces), (x_p, source.faces)).chamfer_cm)
-    return out
+    posed = repose_with_body_weights(body, source.vertices, source.params, params)
+    return [surface_metrics((frame.vertices, frame.faces), (x_p, source.faces)).chamfer_cm
+            for x_p, frame in zip(posed, targets, strict=True)]
 
 
 def evaluate(avatar, body, frames, resolution: int) -> tuple[list, list]:

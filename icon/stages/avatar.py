@@ -159,6 +159,52 @@ def read_coloured_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray,
             np.asarray(mesh.faces, dtype=np.int64), np.asarray(colours)[:, :3].astype(np.uint8))
 
 
+@dataclasses.dataclass
+class AvatarFrames:
+    """What the avatar is trained on, per frame (F frames, same order).
+
+    Attributes:
+        meshes: ``(vertices (V, 3) float64, faces (F, 3) int64)`` coloured meshes, body
+            frame, metres.
+        colours: (V, 3) uint8 sRGB vertex colours of each mesh.
+        params: refined bodies (B = 1 each), every one with the subject's ``shape``.
+        visibility: (V,) bool: the vertex was seen by its frame's camera.
+        cameras: each frame's crop camera (the refined body's).
+        shape: (1, S) the subject's one shape, the mean of the frames' refined shapes.
+    """
+
+    meshes: list[tuple[np.ndarray, np.ndarray]]
+    colours: list[np.ndarray]
+    params: list
+    visibility: list[np.ndarray]
+    cameras: list
+    shape: torch.Tensor
+
+
+def read_avatar_frames(mesh_paths: Sequence[str | os.PathLike],
+                       body_paths: Sequence[str | os.PathLike], body) -> AvatarFrames:
+    """Read the frames an avatar is trained on (step 1 of the module docstring): each
+    frame's coloured mesh (``coloured/{frame}/mesh.ply``) and refined body
+    (``refine/{frame}/refined_body.json``, same order), the mesh's visibility from the
+    frame's camera, and every body given the mean shape.
+
+    Raises:
+        AvatarInputError: a mesh without colours, or no such file.
+    """
+    meshes, colours, params, visible, cameras = [], [], [], [], []
+    for mesh_path, body_path in zip(mesh_paths, body_paths, strict=True):
+        v, f, c = read_coloured_mesh(mesh_path)
+        p, camera = read_fit_params(body_path, body)
+        cameras.append(camera)
+        meshes.append((v, f))
+        colours.append(c)
+        params.append(p)
+        visible.append(vertex_visibility(v, f, camera))
+    shape = torch.stack([p.shape[0] for p in params]).mean(0, keepdim=True)
+    params = [dataclasses.replace(p, shape=shape.clone()) for p in params]
+    return AvatarFrames(meshes, colours, params, visible, cameras, shape)
+
+
 def build_avatar(mesh_paths: Sequence[str | os.PathLike],
                  body_paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
                  train_dir: str | os.PathLike,
@@ -199,17 +245,10 @@ def build_avatar(mesh_paths: Sequence[str | os.PathLike],
                                "(or set avatar.texture_size to 0)")
     chosen = even_subset(len(mesh_paths), s.max_frames)
     body = load_body_model("anny")
-    meshes, colours, params, visible, cameras = [], [], [], [], []
-    for i in chosen:
-        v, f, c = read_coloured_mesh(mesh_paths[i])
-        p, camera = read_fit_params(body_paths[i], body)
-        cameras.append(camera)
-        meshes.append((v, f))
-        colours.append(c)
-        params.append(p)
-        visible.append(vertex_visibility(v, f, camera))
-    shape = torch.stack([p.shape[0] for p in params]).mean(0, keepdim=True)
-    params = [dataclasses.replace(p, shape=shape.clone()) for p in params]
+    frames = read_avatar_frames([mesh_paths[i] for i in chosen],
+                                [body_paths[i] for i in chosen], body)
+    meshes, colours, params = frames.meshes, frames.colours, frames.params
+    visible, cameras, shape = frames.visibility, frames.cameras, frames.shape
     t_read = time.perf_counter() - t0
 
     avatar = train_avatar(meshes, params, visible, train_dir, train_settings, body=body,
