@@ -1,5 +1,5 @@
 """``python -m icon.bench NAME`` (render, synth, hps, implicit, normals, frame, refine_tune,
-avatar, eval, real, robust, resume, throughput): the last line is JSON. A bench with
+avatar, avatar_real, eval, real, robust, resume, throughput): the last line is JSON. A bench with
 options of its own (an ``add_arguments(parser)`` function) takes them after its name
 (``python -m icon.bench real --help``)."""
 
@@ -14,7 +14,8 @@ import sys
 BENCHES = {"render": "icon.bench.render", "synth": "icon.bench.synth", "hps": "icon.bench.hps",
            "implicit": "icon.bench.implicit", "normals": "icon.bench.normals",
            "frame": "icon.bench.frame", "refine_tune": "icon.bench.refine_tune",
-           "avatar": "icon.bench.avatar", "eval": "icon.bench.eval",
+           "avatar": "icon.bench.avatar", "avatar_real": "icon.bench.avatar_real",
+           "eval": "icon.bench.eval",
            "real": "icon.bench.real", "robust": "icon.bench.robust",
            "resume": "icon.bench.resume", "throughput": "icon.bench.throughput"}
 
