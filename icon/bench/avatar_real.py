@@ -314,7 +314,7 @@ def find_videos(folder: Path, names: list[str] | None = None) -> list[Path]:
 
 def run(frames: int = DEFAULT_FRAMES, out_dir: str | Path = DEFAULT_OUT,
         shared: str | Path | None = None, videos: list[str] | None = None, workers: int = 2,
-        rerun_chain: bool = False) -> dict:
+        rerun_chain: bool = False, *, settings=None) -> dict:
     """Run the bench (see the module docstring); returns the JSON dict.
 
     Args:
@@ -324,6 +324,8 @@ def run(frames: int = DEFAULT_FRAMES, out_dir: str | Path = DEFAULT_OUT,
         videos: file names or stems of the videos to use (default: all of them).
         workers: processes of the meshes job.
         rerun_chain: run the chain again even where ``out_dir`` has it for these settings.
+        settings: the avatar's :class:`~icon.avatar.train.AvatarSettings` (default: the
+            defaults, as the workflow's); for quick checks only.
     """
     folder = (Path(shared) if shared is not None else shared_dir()) / VIDEOS_SUBDIR
     found = find_videos(folder, videos) if folder.is_dir() else []
@@ -341,7 +343,7 @@ def run(frames: int = DEFAULT_FRAMES, out_dir: str | Path = DEFAULT_OUT,
     for video in found:
         log.info("%s: chain, avatar, held-out frames", video.name)
         per_video[video.stem] = _video(body, video, out_dir / video.stem, frames, workers,
-                                       rerun_chain)
+                                       rerun_chain, settings)
     rows = list(per_video.values())
     result: dict = {"bench": "avatar_real", "skipped": False, "videos": list(per_video),
                     "frames_requested": frames, "out_dir": str(out_dir)}
@@ -363,7 +365,8 @@ def run(frames: int = DEFAULT_FRAMES, out_dir: str | Path = DEFAULT_OUT,
     return result
 
 
-def _video(body, video: Path, root: Path, frames: int, workers: int, rerun: bool) -> dict:
+def _video(body, video: Path, root: Path, frames: int, workers: int, rerun: bool,
+           settings) -> dict:
     # lazy: the avatar's modules (open3d, the training), which the skip path does without
     from icon.avatar.animate import pose_avatar
     from icon.avatar.canonical import repose_with_body_weights
@@ -388,7 +391,7 @@ def _video(body, video: Path, root: Path, frames: int, workers: int, rerun: bool
     shutil.rmtree(train_dir, ignore_errors=True)  # trained afresh: the minutes are measured
     t0, c0 = time.perf_counter(), time.process_time()
     avatar = train_avatar(train.meshes, train.params, train.visibility, train_dir,
-                          AvatarSettings(), body=body)
+                          settings or AvatarSettings(), body=body)
     t1, c1 = time.perf_counter(), time.process_time()
 
     times = [float(f) for f in fitted]  # frame ids are source indices
