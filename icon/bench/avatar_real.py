@@ -98,6 +98,9 @@ CHAIN_RECORD = "chain.json"
 HELDOUT_EVERY, HELDOUT_OFFSET = 4, 2
 #: held-out frames shown in the picture
 PICTURE_FRAMES = 4
+#: the held-out scores, per frame, per video and over the videos
+SCORES = ("heldout_iou", "nearest_frame_iou", "heldout_normal_deg", "nearest_frame_normal_deg",
+          "heldout_normal_back_deg", "nearest_frame_normal_back_deg")
 #: video file extensions the bench picks up
 VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm")
 #: the targets (heldout_iou also has to beat nearest_frame_iou)
@@ -177,7 +180,8 @@ def split_frames(frames: list[str]) -> tuple[list[int], list[int]]:
     held = list(range(HELDOUT_OFFSET, len(frames), HELDOUT_EVERY))
     if len(held) >= len(frames):
         held = []
-    return [i for i in range(len(frames)) if i not in set(held)], held
+    held_set = set(held)
+    return [i for i in range(len(frames)) if i not in held_set], held
 
 
 def nearest_frame(target: int, candidates: list[int], times: list[float],
@@ -347,9 +351,7 @@ def run(frames: int = DEFAULT_FRAMES, out_dir: str | Path = DEFAULT_OUT,
     rows = list(per_video.values())
     result: dict = {"bench": "avatar_real", "skipped": False, "videos": list(per_video),
                     "frames_requested": frames, "out_dir": str(out_dir)}
-    for key in ("heldout_iou", "nearest_frame_iou", "heldout_normal_deg",
-                "nearest_frame_normal_deg", "heldout_normal_back_deg",
-                "nearest_frame_normal_back_deg"):
+    for key in SCORES:
         result[key] = _mean(rows, key)
     for key in ("train_minutes", "train_cpu_minutes", "chain_minutes", "eval_minutes"):
         result[key] = _mean(rows, key, 2)
@@ -435,9 +437,7 @@ def _video(body, video: Path, root: Path, frames: int, workers: int, rerun: bool
     out = {"video": video.name, "stride": chain["settings"]["frames"]["stride"],
            "frames_decoded": decoded, "frames": len(fitted), "train_frames": len(train_pos),
            "heldout_frames": len(held_pos)}
-    for key in ("heldout_iou", "nearest_frame_iou", "heldout_normal_deg",
-                "nearest_frame_normal_deg", "heldout_normal_back_deg",
-                "nearest_frame_normal_back_deg"):
+    for key in SCORES:
         out[key] = _mean(rows, key, 4 if key.endswith("iou") else 2)
     out.update(train_minutes=round((t1 - t0) / 60, 2), train_cpu_minutes=round((c1 - c0) / 60, 2),
                chain_minutes=chain["minutes"]["total"],
