@@ -16,13 +16,19 @@ whose fit fails is a *failure*: it is listed (split, subject, yaw, reason) and l
 ``frames_*`` / ``failures_*`` say how many there were.
 
 ``--splits val`` fits the val split instead (figures suffixed ``_val``): the split the
-fit's settings are chosen on (``--lifter``, ``--w-bones``).
+fit's settings are chosen on (``--lifter``, ``--w-bones``, or any setting of the
+workflow's ``hps`` section with ``--fit KEY=VALUE``).
 
 Figures (last line, JSON):
 - ``pa_mpjpe_mm_fp`` / ``pa_mpjpe_mm_nfp``: mean COCO-17 joint error after a similarity
   (Procrustes) alignment of the fitted joints to the true ones, in the camera frame, mm;
 - ``pa_depth_mm_*`` / ``pa_plane_mm_*``: the same aligned residuals split into the camera's
   depth axis (mean absolute) and its image plane (mean length), mm;
+- ``pa_v2v_mm_*``: mean vertex error after a similarity alignment of the fitted body's
+  vertices to the true body's (same topology), mm: pose AND shape, where the joint error
+  does not see a body too fat or too thin;
+- ``shape_v2v_mm_*``: the same for the two bodies' shapes alone, both in the rest pose:
+  how far the fitted phenotype is from the true one, mm;
 - ``reproj_px``: mean 2D distance between the fitted and the true COCO-17 joints in the
   crop, pixels at 512;
 - ``mask_iou``: the fitted body's silhouette vs the true person (clothed) mask in the crop;
@@ -44,8 +50,8 @@ from icon.body import BodyParams, load_body_model
 from icon.config import validate_config
 from icon.hps.fit import fit_frames
 from icon.hps.landmarks import create_pose, observation_from
+from icon.hps.observe import fit_overrides, observe_frame
 from icon.hps.observe import fit_settings as hps_fit_settings
-from icon.hps.observe import observe_frame
 from icon.metrics.align import similarity_align
 from icon.render.camera import OrthoCamera
 from icon.render.raycast import RayCaster
@@ -76,16 +82,20 @@ def add_arguments(parser) -> None:
                              "(MediaPipe's world landmarks); default: the workflow's")
     parser.add_argument("--w-bones", type=float, default=None,
                         help="weight of the fit's 3D bones term (default: the workflow's)")
+    parser.add_argument("--fit", dest="fit", nargs="+", default=None, metavar="KEY=VALUE",
+                        help="fit settings in place of the workflow's (keys of its hps "
+                             "section, e.g. silhouette_inside_weight=0.5)")
     synthetic_data_arguments(parser)
 
 
 def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
         cloth: str | None = None, look: str | None = None, lifter: str | None = None,
         splits: tuple[str, ...] | list[str] = ("test-fp", "test-nfp"),
-        w_bones: float | None = None) -> dict:
+        w_bones: float | None = None, fit: list[str] | dict | None = None) -> dict:
     cfg = validate_config({})
     seg = dict(cfg["segment"])
-    fit_settings = hps_fit_settings(cfg["hps"])
+    overrides = fit_overrides(fit)
+    fit_settings = hps_fit_settings({**cfg["hps"], **overrides})
     if w_bones is not None:
         fit_settings = dataclasses.replace(fit_settings, w_bones=w_bones)
     if lifter is not None:
@@ -98,7 +108,8 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                              **data_settings(cloth, look))
     out: dict = {"bench": "hps", "subjects_per_split": subjects, "views": views,
                  "cloth": settings.cloth, "look": settings.look, "mask": "mediapipe",
-                 "lifter": fit_settings.lifter, "w_bones": fit_settings.w_bones}
+                 "lifter": fit_settings.lifter, "w_bones": fit_settings.w_bones,
+                 "fit_settings": dataclasses.asdict(fit_settings)}
     ious, seg_ious, reproj, failures = [], [], [], []
     seconds, frames = 0.0, 0
     with create_segmenter() as seg_pose, create_pose() as lm_pose:
@@ -125,7 +136,7 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
             t0 = time.perf_counter()
             results = fit_frames(body, obs, video=False, settings=fit_settings) if obs else []
             seconds += time.perf_counter() - t0
-            errors, depth, plane = [], [], []
+            errors, depth, plane, v2v, shape_v2v = [], [], [], [], []
             for res, (subject, camera, true_mask, seen_mask, where) in zip(results, truth,
                                                                          strict=True):
                 if not res.ok:
@@ -133,7 +144,8 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                     continue
                 gt = BodyParams.from_numpy(subject.meta["body_params"])
                 with torch.no_grad():
-                    gt_kp = body.keypoints(body(gt), "coco17")[0].numpy()
+                    gt_out = body(gt)
+                    gt_kp = body.keypoints(gt_out, "coco17")[0].numpy()
                     fit_out = body(res.params)
                     fit_kp = body.keypoints(fit_out, "coco17")[0].numpy()
                 g3 = gt_kp @ camera.rotation.T
@@ -142,6 +154,15 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                 errors.append(np.linalg.norm(residual, axis=1).mean() * 1e3)
                 depth.append(np.abs(residual[:, 2]).mean() * 1e3)
                 plane.append(np.linalg.norm(residual[:, :2], axis=1).mean() * 1e3)
+                gv = gt_out.vertices[0].numpy() @ camera.rotation.T
+                fv = fit_out.vertices[0].numpy() @ res.camera.rotation.T
+                v2v.append(np.linalg.norm(procrustes_align(fv, gv) - gv, axis=1).mean() * 1e3)
+                with torch.no_grad():
+                    rest = body.default_params(2)
+                    rest.shape = torch.cat([gt.shape, res.params.shape]).to(rest.shape.dtype)
+                    gr, fr = body(rest).vertices.numpy()
+                shape_v2v.append(np.linalg.norm(procrustes_align(fr, gr) - gr,
+                                                axis=1).mean() * 1e3)
                 reproj.append(np.linalg.norm(res.camera.to_pixels(fit_kp)
                                              - camera.to_pixels(gt_kp), axis=1).mean())
                 sil = RayCaster(fit_out.vertices[0].numpy(), faces,
@@ -151,6 +172,9 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
             out[f"pa_mpjpe_mm_{key}"] = round(float(np.mean(errors)), 2) if errors else None
             out[f"pa_depth_mm_{key}"] = round(float(np.mean(depth)), 2) if depth else None
             out[f"pa_plane_mm_{key}"] = round(float(np.mean(plane)), 2) if plane else None
+            out[f"pa_v2v_mm_{key}"] = round(float(np.mean(v2v)), 2) if v2v else None
+            out[f"shape_v2v_mm_{key}"] = (round(float(np.mean(shape_v2v)), 2) if shape_v2v
+                                          else None)
             out[f"frames_{key}"] = subjects * views
             out[f"failures_{key}"] = subjects * views - len(errors)
     fitted = frames - len(failures)

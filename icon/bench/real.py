@@ -101,6 +101,7 @@ import torch
 
 from icon.body import BodyParams, load_body_model
 from icon.config import validate_config
+from icon.hps.observe import fit_overrides
 from icon.normals.losses import angular_error_deg
 from icon.paths import shared_dir
 from icon.render.camera import OrthoCamera, encode_normals
@@ -138,6 +139,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lifter", default=None,
                         help="the fit's landmark lifter: packaged, a lifter.pt, or none "
                              "(MediaPipe's world landmarks); default: the workflow's")
+    parser.add_argument("--fit", dest="fit", nargs="+", default=None, metavar="KEY=VALUE",
+                        help="fit settings in place of the workflow's (keys of its hps "
+                             "section, e.g. silhouette_inside_weight=0.5)")
     parser.add_argument("--no-mirror", dest="mirror", action="store_false",
                         help="predict the normal maps without the mirror average "
                              "(refine.mirror_normals false)")
@@ -172,7 +176,7 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
         implicit_checkpoint: str | None = None, out_dir: str | Path = DEFAULT_OUT,
         shared: str | Path | None = None, *, resolution: int | None = None,
         scan_fit_iterations: int | None = None, lifter: str | None = None,
-        mirror: bool = True) -> dict:
+        mirror: bool = True, fit: list[str] | dict | None = None) -> dict:
     """Run the bench (see the module docstring); returns the JSON dict.
 
     Args:
@@ -188,6 +192,8 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
             the workflow's).
         mirror: ``refine.mirror_normals`` (every normal map the mirror average, as the
             workflow's default; False: the networks' single answer).
+        fit: settings of the workflow's ``hps`` section in place of its defaults
+            (``["KEY=VALUE", ...]`` or a dict: :func:`icon.bench.hps.fit_overrides`).
     """
     started = time.perf_counter()
     folder = (Path(shared) if shared is not None else shared_dir()) / SCAN_SUBDIR
@@ -197,12 +203,13 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
         print(reason, file=sys.stderr, flush=True)
         return {"bench": "real", "skipped": True, "reason": reason}
     return _run(folder, views, normals_checkpoint, implicit_checkpoint, Path(out_dir), started,
-                resolution, scan_fit_iterations, lifter, mirror)
+                resolution, scan_fit_iterations, lifter, mirror, fit)
 
 
 def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: Path,
          started: float, resolution: int | None, scan_fit_iterations: int | None,
-         lifter: str | None = None, mirror: bool = True) -> dict:
+         lifter: str | None = None, mirror: bool = True,
+         fit: list[str] | dict | None = None) -> dict:
     # lazy: open3d, MediaPipe and the networks, which the skip path and --help do without
     # (see the module docstring)
     from icon.eval.scan import read_scan
@@ -219,6 +226,7 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
     if lifter is not None:
         cfg["hps"]["lifter"] = None if lifter.lower() == "none" else lifter
     cfg["refine"]["mirror_normals"] = bool(mirror)
+    cfg["hps"].update(fit_overrides(fit))
     out_dir.mkdir(parents=True, exist_ok=True)
     gt = (scan.vertices, scan.faces)
 
@@ -245,6 +253,7 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
               "implicit_checkpoint": implicit_checkpoint or "packaged",
               "loop_normals": cfg["refine"]["loop_normals"], "lifter": cfg["hps"]["lifter"],
               "w_bones": cfg["hps"]["w_bones"],
+              "fit_overrides": fit_overrides(fit),
               "lambda_normal": cfg["refine"]["lambda_normal"],
               "mirror_normals": cfg["refine"]["mirror_normals"],
               "out_dir": str(out_dir)}

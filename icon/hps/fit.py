@@ -9,7 +9,8 @@ weak-perspective camera, by gradient descent on
                   visibility and by how well each landmark corresponds to a body point)
   + w_bones     * (1 - cos) between the body's bone directions and the 3D landmarks' ones
   + w_silhouette* |S_body - S_mask| / area(S_mask) (about 1 - IoU), body-outside-mask
-                  counted fully, mask-not-covered at SILHOUETTE_INSIDE_WEIGHT
+                  counted fully, mask-not-covered at ``silhouette_inside_weight`` (the
+                  mask is the CLOTHED person's: clothes widen it beyond the body)
   + w_pose_prior* |body_pose|^2 (towards anny's rest pose) + joint limits (projection
                   onto the range-of-motion box after each step)
   + w_shape_prior*|shape - default|^2 (+ projection onto the phenotype box)
@@ -85,8 +86,6 @@ for _name in MEDIAPIPE33:
     elif _name == "nose":
         LANDMARK_TRUST[_I[_name]] = 0.5
 
-#: weight of mask pixels the body does not cover (clothes), relative to body outside mask
-SILHOUETTE_INSIDE_WEIGHT = 1.0
 #: robust 2D residual scale, as a fraction of the image side
 KEYPOINT_SIGMA = 0.04
 #: Charbonnier epsilon of the temporal term (metres)
@@ -124,6 +123,9 @@ class FitSettings:
     w_keypoints: float = 1.0
     w_bones: float = 32.0
     w_silhouette: float = 1.0
+    #: weight of mask pixels the body does not cover (clothes, or a body too thin),
+    #: relative to body pixels outside the mask (a body too fat, or misplaced)
+    silhouette_inside_weight: float = 1.0
     w_pose_prior: float = 0.005
     w_shape_prior: float = 0.01
     w_smooth: float = 0.1
@@ -234,8 +236,6 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
                       for o in observations])
     world_cam = torch.tensor(world, dtype=dt)
     rotation = torch.tensor(FRONT_VIEW, dtype=dt)
-    masks = torch.tensor(np.stack([resize_mask(o.mask, s.silhouette_size) for o in observations]),
-                         dtype=dt)
 
     # ---- initial values -------------------------------------------------------------
     params = body.default_params(1 if video else n)
@@ -250,6 +250,8 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
         log_scale, offset = _initial_camera(kp0, kp_obs, vis * trust, rotation, size)
     log_scale.requires_grad_(True)
     offset.requires_grad_(True)
+    masks = torch.tensor(np.stack([resize_mask(o.mask, s.silhouette_size) for o in observations]),
+                         dtype=dt)
 
     lower, upper = body.bounds()
     sl = body.param_slices()
@@ -289,7 +291,7 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
             outside = (sil * (1 - masks)).sum((1, 2)) / area
             uncovered = ((1 - sil) * masks).sum((1, 2)) / area
             losses["silhouette"] = s.w_silhouette * (
-                outside + SILHOUETTE_INSIDE_WEIGHT * uncovered).mean()
+                outside + s.silhouette_inside_weight * uncovered).mean()
         total = sum(losses.values())
         total.backward()
         if it < bones_end:  # camera is meaningless before the image terms join

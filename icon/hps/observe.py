@@ -14,6 +14,7 @@ from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import yaml
 
 from icon.segment import segment_image
 
@@ -86,6 +87,22 @@ def fit_settings(hps_section: Mapping[str, Any] | None) -> Any:
 
     return settings_of(FitSettings, {k: v for k, v in (hps_section or {}).items()
                                        if k not in STAGE_KEYS})
+
+
+def fit_overrides(items: list[str] | dict | None) -> dict:
+    """``["KEY=VALUE", ...]`` (a bench's ``--fit`` option) as a dict of the workflow's ``hps``
+    settings, each value read as YAML (``0.5`` a number, ``null`` None); a dict passes
+    through. The keys are checked where the settings are made
+    (:func:`icon.hps.observe.fit_settings`: an unknown key is a ValueError)."""
+    if isinstance(items, dict) or items is None:
+        return dict(items or {})
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--fit wants KEY=VALUE, got {item!r}")
+        out[key.strip()] = yaml.safe_load(value)
+    return out
 
 
 def settings_of(settings_cls: type, settings: Mapping[str, Any] | None) -> Any:

@@ -141,6 +141,17 @@ properties:
         type: number
         minimum: 0
         default: 1.0
+      silhouette_inside_weight:
+        description: >
+          Weight of the person-mask pixels the body leaves uncovered, relative to body
+          pixels outside the mask. The mask is the clothed person's, so clothes are
+          uncovered pixels of a body of the right size; below 1 the fit swells the body
+          less into them. 1 stays: on the val split (`python -m icon.bench hps --splits
+          val`) 0.5 changes the joint and vertex errors by less than 1 mm.
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 1.0
       w_pose_prior:
         description: Weight of the pose prior (towards the rest pose).
         type: number
@@ -161,7 +172,7 @@ properties:
           The 3D landmarks the fit uses for depth: null = MediaPipe's world landmarks as
           detected; "packaged" = those corrected by the landmark lifter
           (icon/hps/weights/lifter.pt, icon.hps.lifter, trained on the project's synthetic
-          people); or a lifter.pt of `python -m icon.hps.lifter train`, relative to the
+          people); or a lifter.pt of `python -m icon.hps.lifter_train train`, relative to the
           working directory. The lifter halves the joint error on poses like its training
           families but does not carry over to unseen poses or to the real scan (see
           icon/hps/weights/README.md), hence off by default. Its file is an input of rule

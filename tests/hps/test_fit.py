@@ -106,6 +106,43 @@ def test_video_fit_shares_one_shape(body):
     assert all(r.ok for r in results)
 
 
+def test_a_lower_inside_weight_swells_the_body_less_into_the_clothes(body):
+    """Clothes widen the person's mask beyond the body (here by 6 px): the uncovered
+    pixels pull the body out into them, less so at a lower ``silhouette_inside_weight``."""
+    import cv2
+
+    truth = _pose(body, yaw=0.0)
+    camera = _camera_for(body, truth)
+    obs, _ = _observe(body, truth, camera)
+    true_area = obs.mask.sum()
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (13, 13))
+    obs.mask = cv2.dilate(obs.mask.astype(np.uint8), kernel).astype(bool)
+    area = {}
+    for inside in (1.0, 0.25):
+        settings = FitSettings(iterations=100, silhouette_size=128, lifter=None,
+                               silhouette_inside_weight=inside)
+        (res,) = fit_frames(body, [obs], video=False, settings=settings)
+        assert res.ok, res.reason
+        with torch.no_grad():
+            v = body(res.params).vertices[0].numpy()
+        area[inside] = RayCaster(v, body.faces.numpy(), size=SIZE).render(
+            "front", res.camera).mask.sum()
+    # measured: 10296 and 9221 px, the true body 8455 px, the widened mask 14357 px
+    assert true_area < area[0.25] < area[1.0] - 0.05 * true_area < obs.mask.sum(), area
+
+
+def test_fit_overrides_read_key_value_pairs():
+    from icon.hps.observe import fit_overrides, fit_settings
+
+    got = fit_overrides(["silhouette_inside_weight=0.5", "lifter=null", "w_bones = 8"])
+    assert got == {"silhouette_inside_weight": 0.5, "lifter": None, "w_bones": 8}
+    assert fit_settings(got).silhouette_inside_weight == 0.5
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        fit_overrides(["silhouette_inside_weight"])
+    with pytest.raises(ValueError, match="unknown fit setting"):
+        fit_settings(fit_overrides(["silhouette_weight=0.5"]))
+
+
 def test_divergence_is_reported(body):
     truth = body.default_params(1)
     obs, _ = _observe(body, truth, _camera_for(body, truth))
