@@ -29,6 +29,10 @@ Figures (last line, JSON):
   does not see a body too fat or too thin;
 - ``shape_v2v_mm_*``: the same for the two bodies' shapes alone, both in the rest pose:
   how far the fitted phenotype is from the true one, mm;
+- ``lean_deg_*`` / ``lean_abs_deg_*``: the torso's lean towards (+) or away from the
+  camera, fitted minus true, signed mean and mean absolute, degrees: the angle, in the
+  camera's vertical plane, of the hips-to-shoulders line (COCO-17 midpoints), each body
+  through its own camera (no alignment);
 - ``reproj_px``: mean 2D distance between the fitted and the true COCO-17 joints in the
   crop, pixels at 512;
 - ``mask_iou``: the fitted body's silhouette vs the true person (clothed) mask in the crop;
@@ -47,6 +51,7 @@ import numpy as np
 import torch
 
 from icon.body import BodyParams, load_body_model
+from icon.body.keypoints import COCO17
 from icon.config import validate_config
 from icon.hps.fit import fit_frames
 from icon.hps.landmarks import create_pose, observation_from
@@ -68,6 +73,19 @@ def procrustes_align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a`` (N, 3) aligned to ``b`` (N, 3) by the best similarity transform (Umeyama:
     :func:`icon.metrics.align.similarity_align`)."""
     return similarity_align(a, b).apply(a)
+
+
+_HIPS = [COCO17.index("left_hip"), COCO17.index("right_hip")]
+_SHOULDERS = [COCO17.index("left_shoulder"), COCO17.index("right_shoulder")]
+
+
+def torso_lean_deg(coco_cam: np.ndarray) -> float:
+    """Lean of the torso towards the camera, degrees (0 upright, + the shoulders nearer the
+    camera than the hips): the angle of the hips-to-shoulders midpoint line in the camera
+    frame's y-z plane (y up, z towards the viewer). ``coco_cam``: (17, 3) COCO-17
+    keypoints in the camera frame."""
+    up = coco_cam[_SHOULDERS].mean(0) - coco_cam[_HIPS].mean(0)
+    return float(np.degrees(np.arctan2(up[2], up[1])))
 
 
 def add_arguments(parser) -> None:
@@ -136,7 +154,7 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
             t0 = time.perf_counter()
             results = fit_frames(body, obs, video=False, settings=fit_settings) if obs else []
             seconds += time.perf_counter() - t0
-            errors, depth, plane, v2v, shape_v2v = [], [], [], [], []
+            errors, depth, plane, v2v, shape_v2v, lean = [], [], [], [], [], []
             for res, (subject, camera, true_mask, seen_mask, where) in zip(results, truth,
                                                                          strict=True):
                 if not res.ok:
@@ -151,6 +169,7 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                 g3 = gt_kp @ camera.rotation.T
                 f3 = fit_kp @ res.camera.rotation.T
                 residual = procrustes_align(f3, g3) - g3  # camera frame: z towards the viewer
+                lean.append(torso_lean_deg(f3) - torso_lean_deg(g3))
                 errors.append(np.linalg.norm(residual, axis=1).mean() * 1e3)
                 depth.append(np.abs(residual[:, 2]).mean() * 1e3)
                 plane.append(np.linalg.norm(residual[:, :2], axis=1).mean() * 1e3)
@@ -174,6 +193,9 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
             out[f"pa_plane_mm_{key}"] = round(float(np.mean(plane)), 2) if plane else None
             out[f"pa_v2v_mm_{key}"] = round(float(np.mean(v2v)), 2) if v2v else None
             out[f"shape_v2v_mm_{key}"] = (round(float(np.mean(shape_v2v)), 2) if shape_v2v
+                                          else None)
+            out[f"lean_deg_{key}"] = round(float(np.mean(lean)), 2) if lean else None
+            out[f"lean_abs_deg_{key}"] = (round(float(np.mean(np.abs(lean))), 2) if lean
                                           else None)
             out[f"frames_{key}"] = subjects * views
             out[f"failures_{key}"] = subjects * views - len(errors)
