@@ -32,7 +32,8 @@ Figures (last line, JSON):
 - ``lean_deg_*`` / ``lean_abs_deg_*``: the torso's lean towards (+) or away from the
   camera, fitted minus true, signed mean and mean absolute, degrees: the angle, in the
   camera's vertical plane, of the hips-to-shoulders line (COCO-17 midpoints), each body
-  through its own camera (no alignment);
+  through its own camera (no alignment); ``landmarks_lean_deg_*``: the same for the 3D
+  landmarks the frames gave the fit (MediaPipe's world landmarks);
 - ``reproj_px``: mean 2D distance between the fitted and the true COCO-17 joints in the
   crop, pixels at 512;
 - ``mask_iou``: the fitted body's silhouette vs the true person (clothed) mask in the crop;
@@ -51,9 +52,9 @@ import numpy as np
 import torch
 
 from icon.body import BodyParams, load_body_model
-from icon.body.keypoints import COCO17
+from icon.body.keypoints import COCO17, MEDIAPIPE33
 from icon.config import validate_config
-from icon.hps.fit import fit_frames
+from icon.hps.fit import MP_WORLD_TO_CAMERA, fit_frames
 from icon.hps.landmarks import create_pose, observation_from
 from icon.hps.observe import fit_overrides, observe_frame
 from icon.hps.observe import fit_settings as hps_fit_settings
@@ -77,6 +78,8 @@ def procrustes_align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 _HIPS = [COCO17.index("left_hip"), COCO17.index("right_hip")]
 _SHOULDERS = [COCO17.index("left_shoulder"), COCO17.index("right_shoulder")]
+_MP_HIPS = [MEDIAPIPE33.index("left_hip"), MEDIAPIPE33.index("right_hip")]
+_MP_SHOULDERS = [MEDIAPIPE33.index("left_shoulder"), MEDIAPIPE33.index("right_shoulder")]
 
 
 def torso_lean_deg(coco_cam: np.ndarray) -> float:
@@ -154,9 +157,9 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
             t0 = time.perf_counter()
             results = fit_frames(body, obs, video=False, settings=fit_settings) if obs else []
             seconds += time.perf_counter() - t0
-            errors, depth, plane, v2v, shape_v2v, lean = [], [], [], [], [], []
-            for res, (subject, camera, true_mask, seen_mask, where) in zip(results, truth,
-                                                                         strict=True):
+            errors, depth, plane, v2v, shape_v2v, lean, lean_3d = [], [], [], [], [], [], []
+            for res, o, (subject, camera, true_mask, seen_mask, where) in zip(
+                    results, obs, truth, strict=True):
                 if not res.ok:
                     failures.append({**where, "reason": f"fit: {res.reason}"})
                     continue
@@ -170,6 +173,11 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                 f3 = fit_kp @ res.camera.rotation.T
                 residual = procrustes_align(f3, g3) - g3  # camera frame: z towards the viewer
                 lean.append(torso_lean_deg(f3) - torso_lean_deg(g3))
+                if o.world is not None:
+                    lm = o.world @ MP_WORLD_TO_CAMERA.T
+                    up = lm[_MP_SHOULDERS].mean(0) - lm[_MP_HIPS].mean(0)
+                    lean_3d.append(float(np.degrees(np.arctan2(up[2], up[1])))
+                                   - torso_lean_deg(g3))
                 errors.append(np.linalg.norm(residual, axis=1).mean() * 1e3)
                 depth.append(np.abs(residual[:, 2]).mean() * 1e3)
                 plane.append(np.linalg.norm(residual[:, :2], axis=1).mean() * 1e3)
@@ -197,6 +205,8 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
             out[f"lean_deg_{key}"] = round(float(np.mean(lean)), 2) if lean else None
             out[f"lean_abs_deg_{key}"] = (round(float(np.mean(np.abs(lean))), 2) if lean
                                           else None)
+            out[f"landmarks_lean_deg_{key}"] = (round(float(np.mean(lean_3d)), 2) if lean_3d
+                                                else None)
             out[f"frames_{key}"] = subjects * views
             out[f"failures_{key}"] = subjects * views - len(errors)
     fitted = frames - len(failures)
