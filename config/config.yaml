@@ -30,7 +30,6 @@ hps:
   w_keypoints: 1.0     # 2D landmark reprojection
   w_bones: 32.0        # 3D bone directions (the 3D landmarks of `lifter`; chosen on val)
   w_silhouette: 1.0    # body versus person mask
-  silhouette_inside_weight: 1.0  # uncovered mask pixels (clothes) vs body outside the mask
   w_pose_prior: 0.005
   w_shape_prior: 0.01
   w_smooth: 0.1        # temporal smoothness (video)

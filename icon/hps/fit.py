@@ -124,7 +124,10 @@ class FitSettings:
     w_bones: float = 32.0
     w_silhouette: float = 1.0
     #: weight of mask pixels the body does not cover (clothes, or a body too thin),
-    #: relative to body pixels outside the mask (a body too fat, or misplaced)
+    #: relative to body pixels outside the mask (a body too fat, or misplaced). Not in
+    #: the workflow's config (a new key there would rerun every cached fit): on the val
+    #: split 0.5 changes the joint and vertex errors by < 1 mm; benches set it with
+    #: ``--fit silhouette_inside_weight=...``
     silhouette_inside_weight: float = 1.0
     w_pose_prior: float = 0.005
     w_shape_prior: float = 0.01

@@ -141,17 +141,6 @@ properties:
         type: number
         minimum: 0
         default: 1.0
-      silhouette_inside_weight:
-        description: >
-          Weight of the person-mask pixels the body leaves uncovered, relative to body
-          pixels outside the mask. The mask is the clothed person's, so clothes are
-          uncovered pixels of a body of the right size; below 1 the fit swells the body
-          less into them. 1 stays: on the val split (`python -m icon.bench hps --splits
-          val`) 0.5 changes the joint and vertex errors by less than 1 mm.
-        type: number
-        minimum: 0
-        maximum: 1
-        default: 1.0
       w_pose_prior:
         description: Weight of the pose prior (towards the rest pose).
         type: number
