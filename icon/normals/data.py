@@ -302,9 +302,12 @@ def paint_pattern(rgb: np.ndarray, mask: np.ndarray, rng: np.random.Generator,
     checks; prints, blobs of smooth noise; blocks, a few rectangles as logos or patches),
     of period 4-48 pixels (about 1.5-18 cm on a person framed at 512^2), bent by a smooth
     random displacement of up to half a period and softened by up to 1.5 pixels. Where
-    ``t`` is on, each channel is scaled by a random factor in [0.15, 2.5] (multiplying
-    keeps the shading: pixel = albedo x shading). It covers the whole mask or the part on
-    one side of a random line (one garment of two).
+    ``t`` is on, the colour is scaled by random factors in [0.15, 2.5] (multiplying keeps
+    the shading: pixel = albedo x shading): in half the patterns one per channel (another
+    hue), in the other half one for all three, in [0.15, 0.8] or [1.25, 2.5] (a darker or
+    lighter shade of the same colour, as black-and-white stripes: the prints a network
+    most easily reads as shading). It covers the whole mask or the part on one side of a
+    random line (one garment of two).
 
     Args:
         rgb: (h, w, 3) float32 in [0, 1]; mask: (h, w) bool, the person.
@@ -352,6 +355,8 @@ def paint_pattern(rgb: np.ndarray, mask: np.ndarray, rng: np.random.Generator,
     if soft > 0.3:
         weight = cv2.GaussianBlur(weight, (0, 0), soft) * region
     factor = rng.uniform(0.15, 2.5, size=3).astype(np.float32)
+    if rng.random() < 0.5:  # achromatic: a clearly darker or lighter shade of the colour
+        factor[:] = rng.uniform(0.15, 0.8) if rng.random() < 0.6 else rng.uniform(1.25, 2.5)
     out = rgb * (1.0 + weight[..., None] * (factor - 1.0))
     return np.clip(out, 0.0, 1.0).astype(np.float32)
 

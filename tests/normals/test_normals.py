@@ -193,6 +193,21 @@ def test_painted_patterns_change_the_albedo_not_the_shading(kind):
     assert (np.abs(ratios[0][mask] - 1) > 0.05).any()
 
 
+def test_patterns_are_other_hues_or_shades_of_the_same_colour():
+    """Half the patterns scale the three channels alike (black-and-white prints), half
+    apart (another hue)."""
+    rgb = np.full((32, 32, 3), 0.4, np.float32)
+    mask = np.ones((32, 32), bool)
+    grey = 0
+    for seed in range(40):
+        out = paint_pattern(rgb, mask, np.random.default_rng(seed), kind="blocks")
+        ratio = out[(np.abs(out - rgb) > 1e-3).any(-1)] / 0.4
+        if len(ratio) == 0:
+            continue
+        grey += bool(np.allclose(ratio, ratio[:, :1], atol=1e-4))
+    assert 10 <= grey <= 30, grey
+
+
 def test_pattern_augmentation_changes_the_image_only():
     samples = _samples()
     off = dict(colour=0, blur=0, noise=0, jpeg=0, mask_morph=0, occlusion=0, out_of_frame=0,
