@@ -82,12 +82,14 @@ _MP_HIPS = [MEDIAPIPE33.index("left_hip"), MEDIAPIPE33.index("right_hip")]
 _MP_SHOULDERS = [MEDIAPIPE33.index("left_shoulder"), MEDIAPIPE33.index("right_shoulder")]
 
 
-def torso_lean_deg(coco_cam: np.ndarray) -> float:
+def torso_lean_deg(points_cam: np.ndarray, keypoints: str = "coco17") -> float:
     """Lean of the torso towards the camera, degrees (0 upright, + the shoulders nearer the
     camera than the hips): the angle of the hips-to-shoulders midpoint line in the camera
-    frame's y-z plane (y up, z towards the viewer). ``coco_cam``: (17, 3) COCO-17
-    keypoints in the camera frame."""
-    up = coco_cam[_SHOULDERS].mean(0) - coco_cam[_HIPS].mean(0)
+    frame's y-z plane (y up, z towards the viewer). ``points_cam``: (K, 3) keypoints of
+    the set ``keypoints`` ("coco17" or "mediapipe33") in the camera frame."""
+    hips, shoulders = (_HIPS, _SHOULDERS) if keypoints == "coco17" else (_MP_HIPS,
+                                                                         _MP_SHOULDERS)
+    up = points_cam[shoulders].mean(0) - points_cam[hips].mean(0)
     return float(np.degrees(np.arctan2(up[2], up[1])))
 
 
@@ -174,10 +176,8 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                 residual = procrustes_align(f3, g3) - g3  # camera frame: z towards the viewer
                 lean.append(torso_lean_deg(f3) - torso_lean_deg(g3))
                 if o.world is not None:
-                    lm = o.world @ MP_WORLD_TO_CAMERA.T
-                    up = lm[_MP_SHOULDERS].mean(0) - lm[_MP_HIPS].mean(0)
-                    lean_3d.append(float(np.degrees(np.arctan2(up[2], up[1])))
-                                   - torso_lean_deg(g3))
+                    lean_3d.append(torso_lean_deg(o.world @ MP_WORLD_TO_CAMERA.T,
+                                                  "mediapipe33") - torso_lean_deg(g3))
                 errors.append(np.linalg.norm(residual, axis=1).mean() * 1e3)
                 depth.append(np.abs(residual[:, 2]).mean() * 1e3)
                 plane.append(np.linalg.norm(residual[:, :2], axis=1).mean() * 1e3)

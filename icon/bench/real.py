@@ -193,7 +193,7 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
         mirror: ``refine.mirror_normals`` (every normal map the mirror average, as the
             workflow's default; False: the networks' single answer).
         fit: settings of the workflow's ``hps`` section in place of its defaults
-            (``["KEY=VALUE", ...]`` or a dict: :func:`icon.bench.hps.fit_overrides`).
+            (``["KEY=VALUE", ...]`` or a dict: :func:`icon.hps.observe.fit_overrides`).
     """
     started = time.perf_counter()
     folder = (Path(shared) if shared is not None else shared_dir()) / SCAN_SUBDIR
@@ -226,7 +226,8 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
     if lifter is not None:
         cfg["hps"]["lifter"] = None if lifter.lower() == "none" else lifter
     cfg["refine"]["mirror_normals"] = bool(mirror)
-    cfg["hps"].update(fit_overrides(fit))
+    overrides = fit_overrides(fit)
+    cfg["hps"].update(overrides)
     out_dir.mkdir(parents=True, exist_ok=True)
     gt = (scan.vertices, scan.faces)
 
@@ -253,7 +254,7 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
               "implicit_checkpoint": implicit_checkpoint or "packaged",
               "loop_normals": cfg["refine"]["loop_normals"], "lifter": cfg["hps"]["lifter"],
               "w_bones": cfg["hps"]["w_bones"],
-              "fit_overrides": fit_overrides(fit),
+              "fit_overrides": overrides,
               "lambda_normal": cfg["refine"]["lambda_normal"],
               "mirror_normals": cfg["refine"]["mirror_normals"],
               "out_dir": str(out_dir)}

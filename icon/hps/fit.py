@@ -239,6 +239,8 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
                       for o in observations])
     world_cam = torch.tensor(world, dtype=dt)
     rotation = torch.tensor(FRONT_VIEW, dtype=dt)
+    masks = torch.tensor(np.stack([resize_mask(o.mask, s.silhouette_size) for o in observations]),
+                         dtype=dt)
 
     # ---- initial values -------------------------------------------------------------
     params = body.default_params(1 if video else n)
@@ -253,8 +255,6 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
         log_scale, offset = _initial_camera(kp0, kp_obs, vis * trust, rotation, size)
     log_scale.requires_grad_(True)
     offset.requires_grad_(True)
-    masks = torch.tensor(np.stack([resize_mask(o.mask, s.silhouette_size) for o in observations]),
-                         dtype=dt)
 
     lower, upper = body.bounds()
     sl = body.param_slices()
