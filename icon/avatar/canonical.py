@@ -203,14 +203,26 @@ def repose_with_body_weights(body: BodyModel, vertices: np.ndarray, source: Body
                          for k in range(targets.batch_size)])
 
 
+#: (8, 3) x, y, z index offsets of a voxel cell's corners
+_CELL_CORNERS = tuple((dx, dy, dz) for dz in (0, 1) for dy in (0, 1) for dx in (0, 1))
+
+
 class VoxelField(nn.Module):
     """A vector field sampled on a regular canonical grid, trilinearly interpolated
     (differentiable, twice, in the points).
 
     Buffers: ``grid`` (1, C, nz, ny, nx) float32; ``lo``, ``hi`` (3,) the box of the grid
     points (the first and last voxel centres), canonical frame, metres. Outside the box
-    the border values are used. With ``persistent=False`` the grid is left out of the
-    state dict (for grids that are recomputed rather than stored).
+    the border values are used (the points are clamped into it, so the gradient there is
+    zero). With ``persistent=False`` the grid is left out of the state dict (for grids
+    that are recomputed rather than stored).
+
+    The interpolation is eight gathers from a channels-last copy of the grid (made on
+    first use, again whenever the grid is replaced or changed in place), weighted by the
+    corners' trilinear weights, all plain autograd: the same values as ``grid_sample``
+    (``align_corners=True``, border padding) to float rounding, at about a fifth of its
+    cost with its double backward for 19 channels and a seventh forward for 104 (measured
+    on the CPU, 8192 points), whose CPU kernel walks the channels one by one.
     """
 
     def __init__(self, grid: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor,
@@ -219,18 +231,40 @@ class VoxelField(nn.Module):
         self.register_buffer("grid", grid, persistent=persistent)
         self.register_buffer("lo", lo)
         self.register_buffer("hi", hi)
+        self._table: tuple[tuple, torch.Tensor] | None = None
 
     @property
     def channels(self) -> int:
         return self.grid.shape[1]
 
+    def _channels_last(self) -> torch.Tensor:
+        """(nz * ny * nx, C) the grid's values, one row per grid point (cached)."""
+        key = (self.grid.data_ptr(), self.grid._version, self.grid.device, self.grid.shape)
+        if self._table is None or self._table[0] != key:
+            table = self.grid[0].permute(1, 2, 3, 0).reshape(-1, self.channels).contiguous()
+            self._table = (key, table)
+        return self._table[1]
+
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         """(..., 3) canonical points -> (..., C) values."""
         lead = points.shape[:-1]
-        g = 2.0 * (points.reshape(1, -1, 1, 1, 3) - self.lo) / (self.hi - self.lo) - 1.0
-        v = nn.functional.grid_sample(self.grid, g.to(self.grid.dtype), mode="bilinear",
-                                      padding_mode="border", align_corners=True)
-        return v.reshape(self.channels, -1).T.reshape(*lead, self.channels)
+        table = self._channels_last()
+        nz, ny, nx = self.grid.shape[2:]
+        size = torch.tensor([nx, ny, nz], device=points.device)
+        top = (size - 1).to(table.dtype)
+        p = points.reshape(-1, 3).to(table.dtype)
+        f = torch.minimum(((p - self.lo) / (self.hi - self.lo) * top).clamp(min=0.0), top)
+        i0 = torch.minimum(f.detach().floor().long(), (size - 2).clamp(min=0))
+        t = f - i0
+        out = torch.zeros(len(p), self.channels, dtype=table.dtype, device=table.device)
+        for dx, dy, dz in _CELL_CORNERS:
+            ix = (i0[:, 0] + dx).clamp(max=nx - 1)
+            iy = (i0[:, 1] + dy).clamp(max=ny - 1)
+            iz = (i0[:, 2] + dz).clamp(max=nz - 1)
+            w = ((t[:, 0] if dx else 1 - t[:, 0]) * (t[:, 1] if dy else 1 - t[:, 1])
+                 * (t[:, 2] if dz else 1 - t[:, 2]))
+            out = out + w[:, None] * table[(iz * ny + iy) * nx + ix]
+        return out.reshape(*lead, self.channels)
 
 
 class WeightGrid(VoxelField):

@@ -144,14 +144,18 @@ class CanonicalShape(nn.Module):
         d, _ = self.base(points)
         return d + self.offset(points, pose)
 
-    def value_and_gradient(self, points: torch.Tensor, pose: torch.Tensor | None
+    def value_and_gradient(self, points: torch.Tensor, pose: torch.Tensor | None,
+                           base: tuple[torch.Tensor, torch.Tensor] | None = None
                            ) -> tuple[torch.Tensor, torch.Tensor]:
-        """``f`` (B, N) and ``grad_x f`` (B, N, 3), differentiable w.r.t. the parameters."""
+        """``f`` (B, N) and ``grad_x f`` (B, N, 3), differentiable w.r.t. the parameters.
+
+        ``base``: :meth:`base` of these points, (B, N) and (B, N, 3), when the caller has
+        it already (fixed samples: the closest-point query is the costly part)."""
         x = points.detach().requires_grad_(True)
         with torch.enable_grad():
             g = self.offset(x, pose)
             (grad_g,) = torch.autograd.grad(g.sum(), x, create_graph=True)
-        d, grad_d = self.base(points)
+        d, grad_d = self.base(points) if base is None else base
         return d + g, grad_d + grad_g
 
 
@@ -165,7 +169,8 @@ class IGRLosses:
 
 
 def igr_losses(field, surface_points: torch.Tensor, surface_normals: torch.Tensor,
-               surface_weights: torch.Tensor, free_points: torch.Tensor) -> IGRLosses:
+               surface_weights: torch.Tensor, free_points: torch.Tensor,
+               surface_field=None) -> IGRLosses:
     """IGR's terms for any field.
 
     Args:
@@ -174,8 +179,10 @@ def igr_losses(field, surface_points: torch.Tensor, surface_normals: torch.Tenso
         surface_points: (B, N, 3) points on the surface; surface_normals: (B, N, 3) unit.
         surface_weights: (B, N) per-point weights (:func:`visibility_weights`).
         free_points: (B, M, 3) points off the surface.
+        surface_field: the field for the surface points (default ``field``), e.g. one
+            that reuses what it knows of them.
     """
-    f_s, g_s = field(surface_points)
+    f_s, g_s = (surface_field or field)(surface_points)
     f_f, g_f = field(free_points)
     w = surface_weights / surface_weights.sum().clamp_min(1e-12)
     grads = torch.cat([g_s, g_f], dim=1).norm(dim=-1)

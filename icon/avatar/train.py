@@ -268,6 +268,10 @@ class CanonicalSamples:
     normals: torch.Tensor
     weights: torch.Tensor  # (F, N) visibility weights
     kept: list[float]  # fraction of samples kept, per frame
+    #: (F, N) and (F, N, 3): the canonical body's signed distance and its gradient at the
+    #: points (``CanonicalShape.base``, fixed: computed once here, not at every step)
+    base_distance: torch.Tensor
+    base_gradient: torch.Tensor
 
 
 def consensus_support(points: list[np.ndarray], valid: list[np.ndarray],
@@ -297,7 +301,7 @@ def canonicalise_samples(avatar, data: FrameSamples, transforms, poses,
     (cycle residual, distance from the body, cross-frame consensus: see the module)."""
     sk = avatar.skinning
     frames = data.points.shape[0]
-    canon, normals, ok = [], [], []
+    canon, normals, ok, base = [], [], [], []
     with torch.no_grad():
         for k in range(frames):
             x_p = data.points[k:k + 1]
@@ -306,7 +310,8 @@ def canonicalise_samples(avatar, data: FrameSamples, transforms, poses,
             w_fwd, _ = sk.forward_weights(x_c, refined)
             residual = (forward_lbs(x_c, w_fwd, a) - x_p).norm(dim=-1)[0]
             normals.append(unskin_normals(data.normals[k:k + 1], w, a)[0])
-            d, _ = avatar.shape.base(x_c[0])
+            d, grad_d = avatar.shape.base(x_c[0])
+            base.append((d, grad_d))
             canon.append(x_c[0])
             ok.append((residual <= settings.max_cycle_m) & (d.abs() <= settings.max_offset_m))
     if settings.consensus_fraction > 0 and frames >= 3:
@@ -314,7 +319,7 @@ def canonicalise_samples(avatar, data: FrameSamples, transforms, poses,
                                     [o.cpu().numpy() for o in ok], settings.consensus_radius_m)
         ok = [o & torch.as_tensor(s >= settings.consensus_fraction, device=o.device)
               for o, s in zip(ok, support, strict=True)]
-    pts, nrm, wts, kept = [], [], [], []
+    pts, nrm, wts, kept, dist, grad = [], [], [], [], [], []
     for k in range(frames):
         idx = torch.nonzero(ok[k]).squeeze(1)
         if len(idx) == 0:
@@ -326,7 +331,10 @@ def canonicalise_samples(avatar, data: FrameSamples, transforms, poses,
         wts.append(visibility_weights(data.visible[k, idx], settings.unseen_weight)
                    .to(canon[k].device))
         kept.append(float(ok[k].float().mean()))
-    return CanonicalSamples(torch.stack(pts), torch.stack(nrm), torch.stack(wts), kept)
+        dist.append(base[k][0][idx])
+        grad.append(base[k][1][idx])
+    return CanonicalSamples(torch.stack(pts), torch.stack(nrm), torch.stack(wts), kept,
+                            torch.stack(dist), torch.stack(grad))
 
 
 def free_points(surface: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor,
@@ -357,7 +365,9 @@ def _shape_step(run: _Run, canon: CanonicalSamples, poses) -> dict:
                        s.free_uniform_fraction, g)
     shape = run.avatar.shape
     pose = poses[f]
-    losses = igr_losses(lambda x: shape.value_and_gradient(x, pose), pts, nrm, wts, free)
+    base = (canon.base_distance[sel], canon.base_gradient[sel])
+    losses = igr_losses(lambda x: shape.value_and_gradient(x, pose), pts, nrm, wts, free,
+                        surface_field=lambda x: shape.value_and_gradient(x, pose, base))
     loss = (s.surface_weight * losses.surface + s.normal_weight * losses.normal
             + s.eikonal_weight * losses.eikonal)
     for group in run.opt_shape.param_groups:

@@ -280,14 +280,34 @@ class _Grid:
             straddle = (cu >= 0).any(1) & (cu <= 0).any(1)
             todo = corners[straddle & ~ce.all(1)].reshape(-1, 3)
             todo = todo[~self.exact[tuple(todo.T)]]
-            idx = np.unique(todo, axis=0) if len(todo) else todo
+            idx = _unique_rows(todo) if len(todo) else todo
 
 
 def _cells_around(points: np.ndarray, n_cells: np.ndarray) -> np.ndarray:
     """(N, 3) point indices -> (K, 3) unique indices of the cells having them as corners."""
     cells = (points[:, None, :] - _CORNER_OFFSETS[None, :, :]).reshape(-1, 3)
     valid = np.all((cells >= 0) & (cells < n_cells), axis=1)
-    return np.unique(cells[valid], axis=0)
+    return _unique_rows(cells[valid])
+
+
+def _row_keys(rows: np.ndarray) -> np.ndarray | None:
+    """(N, 3) non-negative ints -> (N,) int64 keys in the rows' lexicographic order (one
+    number per row, base ``max + 1``), or None where they would overflow int64."""
+    base = int(rows.max(initial=0)) + 1
+    if base**3 >= 2**63:
+        return None
+    r = rows.astype(np.int64)
+    return (r[:, 0] * base + r[:, 1]) * base + r[:, 2]
+
+
+def _unique_rows(rows: np.ndarray) -> np.ndarray:
+    """``np.unique(rows, axis=0)`` for (N, 3) non-negative ints, by one int64 key per row
+    (several times faster than the row-wise unique)."""
+    keys = _row_keys(rows)
+    if keys is None:
+        return np.unique(rows, axis=0)
+    _, first = np.unique(keys, return_index=True)
+    return rows[first]
 
 
 def _levels(resolution: int, coarse_resolution: int) -> int:
@@ -360,7 +380,11 @@ def _remove_back_to_back_faces(faces: np.ndarray) -> np.ndarray:
     copies leaves the surrounding surface closed and manifold.
     """
     key = np.sort(faces, axis=1)
-    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    flat = _row_keys(key) if len(key) else None
+    if flat is None:
+        _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    else:
+        _, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
     return faces[counts[inverse.reshape(-1)] == 1]
 
 
@@ -377,17 +401,40 @@ def _compact(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.nd
 def _marching_cubes(u: np.ndarray, lo: np.ndarray, step: np.ndarray,
                     ) -> tuple[np.ndarray, np.ndarray]:
     """Triangulate ``u = 0`` (positive inside) of a (n0, n1, n2) grid -> vertices (V, 3)
-    float32 in the field's frame, faces (F, 3) int64 oriented outward."""
-    padded = _pad_outside(u)
-    if not padded.max() > 0:  # nothing inside (the padding is strictly outside)
+    float32 in the field's frame, faces (F, 3) int64 oriented outward.
+
+    Only the box around the inside points (``u >= 0``) grown by one point is meshed
+    (:func:`_inside_box`): every cell beyond it has all corners strictly outside, so it
+    holds no triangle, and the box's own border points are strictly outside too, which
+    the padding keeps. A person fills about a tenth of its cube, so this is about ten
+    times less grid for scikit-image to walk (the same triangles, in the same order)."""
+    box = _inside_box(u)
+    if box is None:  # nothing inside
+        return np.zeros((0, 3), dtype=np.float32), np.zeros((0, 3), dtype=np.int64)
+    origin = np.array([b.start for b in box], dtype=np.float64)
+    padded = _pad_outside(u[box])
+    if not padded.max() > 0:  # nothing strictly inside (the padding is strictly outside)
         return np.zeros((0, 3), dtype=np.float32), np.zeros((0, 3), dtype=np.int64)
     # the inside is where the values are larger; scikit-image's "ascent" winding then
     # gives counter-clockwise faces seen from outside (checked by the positive volume of
     # a sphere in the tests)
     verts, faces, _, _ = marching_cubes(padded, level=0.0, gradient_direction=_WINDING)
     verts, faces = _compact(verts, _remove_back_to_back_faces(faces.astype(np.int64)))
-    verts = lo + (verts.astype(np.float64) - _PAD) * step
+    verts = lo + (verts.astype(np.float64) + (origin - _PAD)) * step
     return verts.astype(np.float32), faces
+
+
+def _inside_box(u: np.ndarray) -> tuple[slice, slice, slice] | None:
+    """Slices of the smallest box of grid points that holds every point with ``u >= 0``
+    and one more point on each side (within the grid); None when no point is inside."""
+    inside = u >= 0
+    box = []
+    for axis in range(3):
+        hit = np.flatnonzero(inside.any(axis=tuple(a for a in range(3) if a != axis)))
+        if not len(hit):
+            return None
+        box.append(slice(max(int(hit[0]) - 1, 0), min(int(hit[-1]) + 2, u.shape[axis])))
+    return tuple(box)
 
 
 def coarse_resolution_for(resolution: int) -> int:

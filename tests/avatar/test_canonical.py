@@ -161,6 +161,35 @@ def test_voxel_field_is_trilinear():
     assert torch.allclose(field(x)[:, 0], expected, atol=1e-12)
 
 
+def test_voxel_field_matches_grid_sample_and_is_twice_differentiable():
+    """The reference: torch's grid_sample (align_corners, border padding), values and
+    gradients in the points, inside and outside the box; gradgradcheck in float64."""
+    torch.manual_seed(0)
+    g = torch.rand(1, 5, 4, 6, 7, dtype=torch.float64)
+    lo, hi = torch.tensor([-0.5, -1.0, 0.0], dtype=torch.float64), torch.tensor(
+        [0.5, 1.0, 0.6], dtype=torch.float64)
+    field = VoxelField(g, lo, hi)
+    x = (torch.rand(64, 3, dtype=torch.float64) * 1.4 - 0.2) * (hi - lo) + lo  # some outside
+    x.requires_grad_(True)
+
+    def reference(points):
+        u = 2.0 * (points.reshape(1, -1, 1, 1, 3) - lo) / (hi - lo) - 1.0
+        v = torch.nn.functional.grid_sample(g, u, mode="bilinear", padding_mode="border",
+                                            align_corners=True)
+        return v.reshape(5, -1).T
+
+    ours, ref = field(x), reference(x)
+    assert torch.allclose(ours, ref, atol=1e-12)
+    w = torch.rand(64, 5, dtype=torch.float64)
+    (g_ours,) = torch.autograd.grad((ours * w).sum(), x)
+    (g_ref,) = torch.autograd.grad((ref * w).sum(), x)
+    assert torch.allclose(g_ours, g_ref, atol=1e-10)
+    inner = x.detach()[(x.detach() > lo + 0.05).all(1) & (x.detach() < hi - 0.05).all(1)]
+    assert torch.autograd.gradgradcheck(lambda p: field(p), (inner[:6].requires_grad_(True),))
+    g.mul_(2.0)  # changed in place: the cached channels-last copy follows
+    assert torch.allclose(field(x), 2 * ref, atol=1e-12)
+
+
 def test_pose_codes_and_local_features(body):
     canon = body.canonical_pose
     codes = pose_vector(canon[None], canon)

@@ -236,6 +236,29 @@ def test_surface_cut_by_the_box_is_capped():
                                         + np.pi * radius**2 * half_voxel, rel=0.01)
 
 
+def test_meshing_the_inside_box_equals_meshing_the_whole_grid():
+    """Marching cubes walks only the box around the inside points: the same triangles, in
+    the same order, as the whole grid padded and meshed (vertices to float rounding)."""
+    from skimage.measure import marching_cubes
+
+    from icon.geometry import surface
+
+    n = 65
+    axis = np.linspace(-1.0, 1.0, n)
+    points = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
+    u = -blobs_sdf(points).reshape(n, n, n).astype(np.float32)  # positive inside
+    assert surface._inside_box(u) != (slice(0, n),) * 3  # the box is smaller than the grid
+    step = np.full(3, 2.0 / (n - 1))
+    verts, faces = surface._marching_cubes(u, LO, step)
+    whole_v, whole_f, _, _ = marching_cubes(surface._pad_outside(u), level=0.0,
+                                            gradient_direction="ascent")
+    whole_v, whole_f = surface._compact(whole_v, surface._remove_back_to_back_faces(
+        whole_f.astype(np.int64)))
+    np.testing.assert_array_equal(faces, whole_f)
+    np.testing.assert_allclose(verts, LO + (whole_v - 1) * step, atol=1e-6)
+    assert surface._inside_box(-np.ones((4, 4, 4), np.float32)) is None
+
+
 def test_no_surface_gives_empty_mesh():
     result = extract_surface(lambda p: np.ones(len(p)), LO, HI, resolution=16,
                              level=0.0, inside="below", coarse_resolution=8)
