@@ -112,7 +112,11 @@ class NormalNet(nn.Module):
             if body is None:
                 raise ValueError("this network takes the body normal map: pass `body`")
             parts.append(body)
-        x = F.pixel_unshuffle(torch.cat(parts, 1), SHUFFLE)
+        # channels-last: oneDNN's convolutions on the CPU are about 1.6x faster in it
+        # (one 512^2 pass, batch 2: 553 -> 349 ms on one thread, 404 -> 235 on two; the
+        # outputs agree to 3e-5); every layer keeps the layout of its input
+        x = F.pixel_unshuffle(torch.cat(parts, 1), SHUFFLE).contiguous(
+            memory_format=torch.channels_last)
         skips = []
         for block in self.enc:
             x = block(x)
@@ -122,7 +126,7 @@ class NormalNet(nn.Module):
             skip = skips.pop()
             x = F.interpolate(x, size=skip.shape[-2:], mode="bilinear", align_corners=False)
             x = block(torch.cat([x, skip], 1))
-        n = F.pixel_shuffle(self.head(x), SHUFFLE).float()
+        n = F.pixel_shuffle(self.head(x), SHUFFLE).float().contiguous()
         return F.normalize(n, dim=1, eps=1e-6) * mask
 
 
