@@ -187,9 +187,14 @@ class Batch:
     body_back: torch.Tensor
     target_front: torch.Tensor  # (B, 3) clothed normals
     target_back: torch.Tensor
+    #: (B, 3) the same crops as ``rgb`` without the painted pattern, every other
+    #: augmentation the same, and (B, 1) 1 where a pattern was painted; None unless the
+    #: batches were asked for them (``Batches(plain=True)``: the pattern leak loss)
+    rgb_plain: torch.Tensor | None = None
+    painted: torch.Tensor | None = None
 
     def to(self, device) -> Batch:
-        return Batch(*(t.to(device) for t in dataclasses.astuple(self)))
+        return Batch(*(None if t is None else t.to(device) for t in dataclasses.astuple(self)))
 
 
 class Batches:
@@ -197,8 +202,9 @@ class Batches:
 
     def __init__(self, samples: Samples, *, batch_size: int = 8, crop: int = 256,
                  perturb_prob: float = 0.75, augment: Augment | None = None, seed: int = 0,
-                 fitted_prob: float = 0.0):
+                 fitted_prob: float = 0.0, plain: bool = False):
         self.samples, self.batch_size, self.crop = samples, batch_size, crop
+        self.plain = bool(plain)
         self.perturb_prob, self.fitted_prob = perturb_prob, fitted_prob
         if fitted_prob > 0 and samples.fitted is None:
             raise ValueError("fitted_prob > 0 needs samples loaded with fitted bodies "
@@ -243,15 +249,19 @@ class Batches:
         body_b = decode_maps(s.maps[prefix + "normal_back"][i][win])
         tgt_f = decode_maps(s.maps["normal_front"][i][win])
         tgt_b = decode_maps(s.maps["normal_back"][i][win])
+        plain, painted = rgb, False
         if a.pattern > 0 and rng.random() < a.pattern:  # no draw at 0: older recipes' streams
-            rgb = paint_pattern(rgb, mask, rng)
-        rgb = _photometric(rgb, a, rng)
+            rgb, painted = paint_pattern(rgb, mask, rng), True
+        keep = self.plain and painted
+        rgb, plain = _twice(_photometric, rgb, plain, a, rng, keep=keep)
         mask_in = mask.copy()
         if rng.random() < a.mask_morph:
             mask_in = _morph(mask_in, int(rng.integers(1, a.mask_morph_px + 1)),
                              dilate=bool(rng.random() < 0.5))
         if rng.random() < a.occlusion:
-            rgb, mask_in = _occlude(rgb, mask_in, rng)
+            (rgb, occluded), other = _twice(_occlude, rgb, plain, mask_in, rng, keep=keep)
+            plain = other[0] if keep else plain
+            mask_in = occluded
         frame = np.ones((c, c), bool)
         if rng.random() < a.out_of_frame:
             frame = _frame_cut(c, rng)
@@ -262,11 +272,28 @@ class Batches:
         rgb = rgb * frame[..., None]
         arrays = [np.moveaxis(rgb, -1, 0), mask_in[None].astype(np.float32),
                   loss_mask[None].astype(np.float32), body_f, body_b, tgt_f, tgt_b]
+        if self.plain:
+            plain = rgb if not painted else plain * frame[..., None]
+            arrays += [np.moveaxis(plain, -1, 0), np.float32(painted)]
         if rng.random() < a.flip:
-            arrays = [np.ascontiguousarray(x[..., ::-1]) for x in arrays]
-            for x in arrays[3:]:
+            arrays = [x if x.ndim == 0 else np.ascontiguousarray(x[..., ::-1]) for x in arrays]
+            for x in arrays[3:7]:
                 x[0] = -x[0]  # mirrored normals: x component negated
         return [np.ascontiguousarray(x, dtype=np.float32) for x in arrays]
+
+
+def _twice(augment, rgb: np.ndarray, plain: np.ndarray, *args, keep: bool):
+    """``(augment(rgb, *args), augment(plain, *args))`` with the same random draws (the
+    generator, ``args[-1]``, is rewound in between: every augmentation here draws the same
+    numbers whatever the pixels), so the stream goes on as after one call; without
+    ``keep``, ``plain`` is returned as it is and only ``rgb`` is augmented."""
+    if not keep:
+        return augment(rgb, *args), plain
+    rng = args[-1]
+    state = rng.bit_generator.state
+    out = augment(plain, *args)
+    rng.bit_generator.state = state
+    return augment(rgb, *args), out
 
 
 def _photometric(rgb: np.ndarray, a: Augment, rng: np.random.Generator) -> np.ndarray:

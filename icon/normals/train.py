@@ -74,6 +74,10 @@ class TrainSettings:
     fill_prob: float = 0.0  # perturbed bodies also fattened into their clothes (data.py)
     fitted_prob: float = 0.0  # of the perturbed inputs, this share the pipeline's fitted body
     pattern_prob: float = 0.0  # albedo patterns painted over the person (data.paint_pattern)
+    #: weight of the pattern leak loss (:func:`_pair_loss`): on the painted crops, the
+    #: masked L1 between the prediction and the same network's prediction for the crop
+    #: without the pattern (no gradient through that one); 0: off (needs pattern_prob > 0)
+    leak_weight: float = 0.0
     seed: int = 0
     val_every: int = 100
     checkpoint_every: int | None = None  # also checkpoint every k steps (None: at validations)
@@ -84,6 +88,13 @@ class TrainSettings:
     precision: str = "auto"
     max_train_samples: int | None = None
     init_from: str | None = None  # folder of exported weights to start from (fine-tuning)
+
+    def __post_init__(self) -> None:
+        if self.leak_weight < 0:
+            raise ValueError(f"train_normals.leak_weight must be >= 0, got {self.leak_weight}")
+        if self.leak_weight > 0 and self.pattern_prob <= 0:
+            raise ValueError("train_normals.leak_weight > 0 needs painted crops: set "
+                             "train_normals.pattern_prob > 0 too")
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -111,17 +122,35 @@ def _variants(s: TrainSettings) -> dict[str, torch.nn.Module]:
     return nets
 
 
-def _pair_loss(net, batch, detail_weight: float) -> tuple[torch.Tensor, dict[str, float]]:
+def _pair_loss(net, batch, detail_weight: float,
+               leak_weight: float = 0.0) -> tuple[torch.Tensor, dict[str, float]]:
+    """Per network: masked L1 + ``detail_weight`` x detail loss against the targets, plus
+    ``leak_weight`` x the pattern leak on the crops a pattern was painted over (the batch's
+    ``painted``): masked L1 between the prediction and the network's own prediction for
+    the same crop without the pattern (``rgb_plain``, no gradient). The targets alone
+    do not teach a network to ignore a print: a 5-degree ridge along a stripe is a small
+    part of a 16-degree error, while here it is the whole of the term."""
     out: dict[str, float] = {}
     total = 0.0
     sides = (("front", net.front, batch.body_front, batch.target_front),
              ("back", net.back, batch.body_back, batch.target_back)) if isinstance(
         net, NormalPair) else (("front", net, batch.body_front, batch.target_front),)
+    painted = None
+    if leak_weight and batch.painted is not None:
+        painted = torch.nonzero(batch.painted.reshape(-1) > 0).squeeze(1)
     for side, g, body, target in sides:
-        pred = g(batch.rgb, batch.mask_in, body if g.use_body else None)
+        body = body if g.use_body else None
+        pred = g(batch.rgb, batch.mask_in, body)
         l1 = masked_l1(pred, target, batch.mask)
         loss = l1 + detail_weight * detail_loss(pred, target, batch.mask) if detail_weight else l1
         out[f"{side}_l1"] = float(l1.detach())
+        if painted is not None and len(painted):
+            with torch.no_grad():
+                ref = g(batch.rgb_plain[painted], batch.mask_in[painted],
+                        None if body is None else body[painted])
+            leak = masked_l1(pred[painted], ref, batch.mask[painted])
+            loss = loss + leak_weight * leak
+            out[f"{side}_leak"] = float(leak.detach())
         total = total + loss
     return total, out
 
@@ -262,7 +291,7 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
                 init_weights(nets[name], Path(s.init_from) / file)
     batches = Batches(train, batch_size=s.batch_size, crop=s.crop, perturb_prob=s.perturb_prob,
                       fitted_prob=s.fitted_prob, augment=Augment(pattern=s.pattern_prob),
-                      seed=s.seed * 1000)
+                      seed=s.seed * 1000, plain=s.leak_weight > 0 and s.pattern_prob > 0)
     if ckpt is not None:
         for k in nets:
             nets[k].load_state_dict(ckpt["models"][k])
@@ -296,7 +325,8 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
             if name == "l1" and step >= s.l1_control_steps:
                 continue
             with autocast(device, s.precision):
-                loss, parts = _pair_loss(net, batch, 0.0 if name == "l1" else s.detail_weight)
+                loss, parts = _pair_loss(net, batch, 0.0 if name == "l1" else s.detail_weight,
+                                         0.0 if name == "l1" else s.leak_weight)
             opts[name].zero_grad(set_to_none=True)
             loss.backward()
             opts[name].step()

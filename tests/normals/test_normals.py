@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -223,6 +224,65 @@ def test_pattern_augmentation_changes_the_image_only():
     with pytest.raises(ValueError, match="unknown pattern kind"):
         paint_pattern(np.zeros((8, 8, 3), np.float32), np.ones((8, 8), bool),
                       np.random.default_rng(0), kind="tartan")
+
+
+def test_plain_crops_are_the_painted_ones_without_the_pattern():
+    """Batches(plain=True): the same stream as without (every array equal), and each
+    painted crop's plain twin went through the same augmentations: with the pattern off
+    it is exactly the crop, and with every augmentation on it differs from the painted
+    crop only where the pattern is (the occluder, noise and JPEG are shared)."""
+    samples = _samples()
+    kw = dict(batch_size=6, crop=64, seed=4, augment=Augment(pattern=0.5, jpeg=0.0,
+                                                             occlusion=1.0))
+    with_plain = [next(b) for b in [Batches(samples, plain=True, **kw)] for _ in range(3)]
+    without = [next(b) for b in [Batches(samples, **kw)] for _ in range(3)]
+    for a, b in zip(with_plain, without, strict=True):
+        for name in ("rgb", "mask_in", "mask", "body_front", "target_front", "target_back"):
+            assert torch.equal(getattr(a, name), getattr(b, name))
+        assert b.rgb_plain is None and b.painted is None
+        assert a.painted.shape == (6, 1) and a.rgb_plain.shape == a.rgb.shape
+        unpainted = a.painted[:, 0] == 0
+        assert torch.equal(a.rgb_plain[unpainted], a.rgb[unpainted])
+    painted = torch.cat([a.painted[:, 0] for a in with_plain]) > 0
+    assert 3 <= int(painted.sum()) <= 15
+    # no pattern, every other augmentation: the plain twin is the crop itself
+    nopattern = dict(kw, augment=Augment(pattern=1e-9, occlusion=1.0))
+    batch = next(Batches(samples, plain=True, **nopattern))
+    assert torch.equal(batch.rgb_plain, batch.rgb)
+    # painted, the shared occluder (same place, same colours) and the same noise draws
+    off = dict(colour=0, blur=0, jpeg=0, mask_morph=0, out_of_frame=0, flip=0)
+    batch = next(Batches(samples, plain=True, batch_size=4, crop=64, seed=5,
+                         augment=Augment(**off, noise=1.0, occlusion=1.0, pattern=1.0)))
+    outside = batch.mask_in[:, 0] == 0  # the occluder and the background are not painted
+    assert torch.allclose(batch.rgb_plain.permute(0, 2, 3, 1)[outside],
+                          batch.rgb.permute(0, 2, 3, 1)[outside])
+    assert (batch.rgb_plain != batch.rgb).any()
+
+
+def test_leak_loss_is_zero_for_a_network_that_ignores_the_pattern():
+    """The leak term compares the painted crop's prediction with the plain one's: zero for
+    a network blind to the image, positive for one that reads it; refused without
+    painted crops."""
+    from icon.normals.model import NormalPair
+    from icon.normals.train import TrainSettings, _pair_loss
+
+    samples = _samples()
+    batch = next(Batches(samples, plain=True, batch_size=4, crop=64, seed=5,
+                         augment=Augment(pattern=1.0)))
+    torch.manual_seed(0)
+    net = NormalPair(use_body=True, widths=(8, 8, 8, 8, 8))
+    _, parts = _pair_loss(net, batch, 0.0, leak_weight=1.0)
+    assert parts["front_leak"] > 0 and parts["back_leak"] > 0
+    blind = dataclasses.replace(batch, rgb=torch.zeros_like(batch.rgb),
+                                rgb_plain=torch.zeros_like(batch.rgb))
+    _, parts = _pair_loss(net, blind, 0.0, leak_weight=1.0)
+    assert parts["front_leak"] == 0.0
+    with torch.no_grad():
+        with_leak, _ = _pair_loss(net, batch, 0.0, leak_weight=1.0)
+        without, parts = _pair_loss(net, batch, 0.0)
+    assert "front_leak" not in parts and with_leak.item() > without.item()
+    with pytest.raises(ValueError, match="pattern_prob"):
+        TrainSettings(leak_weight=1.0)
 
 
 def test_filled_bodies_come_from_their_own_stream(body, tmp_path):
