@@ -27,6 +27,13 @@ def masked_l1(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> t
     return ((pred - target).abs().sum(1, keepdim=True) * mask).sum() / mask.sum().clamp(min=1)
 
 
+def masked_sq(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean over mask pixels of the squared distance (summed over the 3 channels): for
+    residuals that are small almost everywhere, where L1's gradient (the same size
+    however small the residual) would swamp every other term. mask: (B,1,H,W)."""
+    return ((pred - target).square().sum(1, keepdim=True) * mask).sum() / mask.sum().clamp(min=1)
+
+
 def _diffs(x: torch.Tensor, mask: torch.Tensor):
     dx, dy = x[..., :, 1:] - x[..., :, :-1], x[..., 1:, :] - x[..., :-1, :]
     mx, my = mask[..., :, 1:] * mask[..., :, :-1], mask[..., 1:, :] * mask[..., :-1, :]

@@ -44,6 +44,7 @@ from icon.normals.losses import (
     gradient_energy_ratio,
     gradient_error,
     masked_l1,
+    masked_sq,
 )
 from icon.normals.model import CHECKPOINT_FORMAT, WIDTHS, NormalNet, NormalPair
 from icon.plots import curve_png
@@ -75,8 +76,9 @@ class TrainSettings:
     fitted_prob: float = 0.0  # of the perturbed inputs, this share the pipeline's fitted body
     pattern_prob: float = 0.0  # albedo patterns painted over the person (data.paint_pattern)
     #: weight of the pattern leak loss (:func:`_pair_loss`): on the painted crops, the
-    #: masked L1 between the prediction and the same network's prediction for the crop
-    #: without the pattern (no gradient through that one); 0: off (needs pattern_prob > 0)
+    #: masked squared distance between the prediction and the same network's prediction
+    #: for the crop without the pattern (no gradient through that one); 0: off (needs
+    #: pattern_prob > 0)
     leak_weight: float = 0.0
     seed: int = 0
     val_every: int = 100
@@ -126,10 +128,14 @@ def _pair_loss(net, batch, detail_weight: float,
                leak_weight: float = 0.0) -> tuple[torch.Tensor, dict[str, float]]:
     """Per network: masked L1 + ``detail_weight`` x detail loss against the targets, plus
     ``leak_weight`` x the pattern leak on the crops a pattern was painted over (the batch's
-    ``painted``): masked L1 between the prediction and the network's own prediction for
-    the same crop without the pattern (``rgb_plain``, no gradient). The targets alone
-    do not teach a network to ignore a print: a 5-degree ridge along a stripe is a small
-    part of a 16-degree error, while here it is the whole of the term."""
+    ``painted``): the masked squared distance between the prediction and the network's
+    own prediction for the same crop without the pattern (``rgb_plain``, no gradient).
+    The targets alone do not teach a network to ignore a print: a 5-degree ridge along a
+    stripe is a small part of a 16-degree error, while here it is the whole of the term.
+    Squared, not L1: the leak is near zero almost everywhere, and an L1 term's gradient
+    there (as large as for a big residual) swamped the targets' (measured: 30 steps of
+    the recipe below at weight 10 took the train L1 of version 3 from 0.41 to 0.51, and
+    its validation from 16.3 / 18.1 to 23.9 / 28.5 deg in 200)."""
     out: dict[str, float] = {}
     total = 0.0
     sides = (("front", net.front, batch.body_front, batch.target_front),
@@ -148,7 +154,7 @@ def _pair_loss(net, batch, detail_weight: float,
             with torch.no_grad():
                 ref = g(batch.rgb_plain[painted], batch.mask_in[painted],
                         None if body is None else body[painted])
-            leak = masked_l1(pred[painted], ref, batch.mask[painted])
+            leak = masked_sq(pred[painted], ref, batch.mask[painted])
             loss = loss + leak_weight * leak
             out[f"{side}_leak"] = float(leak.detach())
         total = total + loss
