@@ -380,7 +380,7 @@ def _remove_back_to_back_faces(faces: np.ndarray) -> np.ndarray:
     copies leaves the surrounding surface closed and manifold.
     """
     key = np.sort(faces, axis=1)
-    flat = _row_keys(key) if len(key) else None
+    flat = _row_keys(key)
     if flat is None:
         _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
     else:

@@ -194,7 +194,9 @@ class Batch:
     painted: torch.Tensor | None = None
 
     def to(self, device) -> Batch:
-        return Batch(*(None if t is None else t.to(device) for t in dataclasses.astuple(self)))
+        # field by field: dataclasses.astuple would deep-copy every tensor first
+        return Batch(*(None if t is None else t.to(device)
+                       for t in (getattr(self, f.name) for f in dataclasses.fields(self))))
 
 
 class Batches:

@@ -133,9 +133,9 @@ def _pair_loss(net, batch, detail_weight: float,
     The targets alone do not teach a network to ignore a print: a 5-degree ridge along a
     stripe is a small part of a 16-degree error, while here it is the whole of the term.
     Squared, not L1: the leak is near zero almost everywhere, and an L1 term's gradient
-    there (as large as for a big residual) swamped the targets' (measured: 30 steps of
-    the recipe below at weight 10 took the train L1 of version 3 from 0.41 to 0.51, and
-    its validation from 16.3 / 18.1 to 23.9 / 28.5 deg in 200)."""
+    there (as large as for a big residual) swamped the targets' (measured: at weight 10,
+    ``config/normals_v4.yaml``'s recipe took the train L1 of version 3 from 0.41 to 0.51
+    in 30 steps, and its validation from 16.3 / 18.1 to 23.9 / 28.5 deg in 200)."""
     out: dict[str, float] = {}
     total = 0.0
     sides = (("front", net.front, batch.body_front, batch.target_front),
@@ -297,7 +297,7 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
                 init_weights(nets[name], Path(s.init_from) / file)
     batches = Batches(train, batch_size=s.batch_size, crop=s.crop, perturb_prob=s.perturb_prob,
                       fitted_prob=s.fitted_prob, augment=Augment(pattern=s.pattern_prob),
-                      seed=s.seed * 1000, plain=s.leak_weight > 0 and s.pattern_prob > 0)
+                      seed=s.seed * 1000, plain=s.leak_weight > 0)
     if ckpt is not None:
         for k in nets:
             nets[k].load_state_dict(ckpt["models"][k])
