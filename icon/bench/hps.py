@@ -39,7 +39,9 @@ Figures (last line, JSON):
 - ``mask_iou``: the fitted body's silhouette vs the true person (clothed) mask in the crop;
   ``segment_iou``: MediaPipe's mask (what the fit sees) vs the true mask;
 - ``sec_per_frame``: segmentation, landmark detection and fitting, per frame;
-- ``detect_rate``: frames fitted / frames (over both splits); ``failures``: the list.
+- ``detect_rate``: frames fitted / frames (over both splits); ``failures``: the list;
+- ``per_frame``: every fitted frame (split, subject, pose family, yaw), its PA-MPJPE and
+  where its 3D landmarks came from (``landmarks_3d``: lifted, mediapipe or none).
 """
 
 from __future__ import annotations
@@ -133,7 +135,7 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                  "cloth": settings.cloth, "look": settings.look, "mask": "mediapipe",
                  "lifter": fit_settings.lifter, "w_bones": fit_settings.w_bones,
                  "fit_settings": dataclasses.asdict(fit_settings)}
-    ious, seg_ious, reproj, failures = [], [], [], []
+    ious, seg_ious, reproj, failures, per_frame = [], [], [], [], []
     seconds, frames = 0.0, 0
     with create_segmenter() as seg_pose, create_pose() as lm_pose:
         for split in splits:
@@ -143,6 +145,7 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                 for view in subject_views(body, split, index, seed, settings):
                     frames += 1
                     where = {"split": split, "subject": index,
+                             "family": view.subject.meta["pose_family"],
                              "yaw_deg": round(math.degrees(view.meta["yaw"]), 1)}
                     t0 = time.perf_counter()
                     seen = observe_frame(seg_pose, lm_pose, view.images["rgb"], seg)
@@ -179,6 +182,8 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                     lean_3d.append(torso_lean_deg(o.world @ MP_WORLD_TO_CAMERA.T,
                                                   "mediapipe33") - torso_lean_deg(g3))
                 errors.append(np.linalg.norm(residual, axis=1).mean() * 1e3)
+                per_frame.append({**where, "pa_mpjpe_mm": round(float(errors[-1]), 1),
+                                  "landmarks_3d": res.losses.get("landmarks_3d")})
                 depth.append(np.abs(residual[:, 2]).mean() * 1e3)
                 plane.append(np.linalg.norm(residual[:, :2], axis=1).mean() * 1e3)
                 gv = gt_out.vertices[0].numpy() @ camera.rotation.T
@@ -217,6 +222,7 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
         "sec_per_frame": round(seconds / max(frames, 1), 3),
         "detect_rate": round(fitted / max(frames, 1), 4),
         "failures": failures,
+        "per_frame": per_frame,
         "targets": {"pa_mpjpe_mm_fp": 45, "pa_mpjpe_mm_nfp": 60, "detect_rate": 0.95,
                     "sec_per_frame": 3},
     })

@@ -58,6 +58,11 @@ its reason and left out of the means):
    predict the clothed normals from the same crop and that body seen by the exact
    camera, inside the scan's own mask (the crop of ``mask_YYY.png``); reconstruction and
    cleaning as in 1; scored WITHOUT any alignment (the body is in the scan's frame).
+7. **Joints** (:func:`joint_errors`, mm): the 3D landmarks (MediaPipe's, and the
+   landmark lifter's when ``hps.lifter`` is set) and our fitted body's joints against the
+   ground-truth body of 6, after a similarity alignment: ``real_landmarks_pa_mpjpe_mm``,
+   ``real_lifted_pa_mpjpe_mm``, ``real_fit_pa_mpjpe_mm`` and their ``*_depth_mm``. What
+   ``python -m icon.bench hps`` measures on synthetic people, on a real one.
 
 Figures (last line, JSON): ``per_view`` (by yaw), and their means: ``real_chamfer_cm``,
 ``real_p2s_cm``, ``real_normal_err`` (clothed, ours), ``real_body_chamfer_cm`` /
@@ -245,6 +250,8 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
             rows[yaw] = _score_view(body, scan, front, gt_body, net, implicit, cfg, out_dir)
         except _ViewFailed as exc:
             failed[yaw] = str(exc)
+            continue
+        rows[yaw].update(joint_errors(body, front, gt_body.params, cfg["hps"]["lifter"]))
     per_view = [rows[y] for y in sorted(rows)]
     result = {"bench": "real", "skipped": False, "scan": scan.name,
               "resolution": cfg["reconstruct"]["resolution"],
@@ -265,7 +272,7 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
             "real_normal_back_deg_gtbody", "body_copy_front_deg_gtbody",
             "body_copy_back_deg_gtbody", "loop_target_front_deg", "loop_target_back_deg",
             "real_pattern_leak_front_deg", "real_pattern_leak_back_deg",
-            "mask_iou", "icp_scale", "icp_scale_oneway")
+            "mask_iou", "icp_scale", "icp_scale_oneway", *JOINT_KEYS)
     for key in keys:
         result[key] = _mean(per_view, key)
     for key in ("real_normal_err", "real_body_normal_err", "real_fit_normal_err",
@@ -307,6 +314,58 @@ def _targets_met(r: dict) -> dict:
         "real_chamfer_cm": ok(r["real_chamfer_cm"], lambda x: x <= 1.5),
         "real_body_chamfer_cm": ok(r["real_body_chamfer_cm"], lambda x: x <= 1.7),
     }
+
+
+#: per-view joint figures of :func:`joint_errors` (mm)
+JOINT_KEYS = ("real_landmarks_pa_mpjpe_mm", "real_landmarks_depth_mm",
+              "real_lifted_pa_mpjpe_mm", "real_lifted_depth_mm",
+              "real_fit_pa_mpjpe_mm", "real_fit_depth_mm")
+
+
+def joint_errors(body, front: _Front, scan_params: BodyParams, lifter: str | None
+                 ) -> dict[str, float | None]:
+    """The 3D landmarks and the fitted body's joints of one view against the body fitted
+    to the scan, mm: what :func:`icon.bench.hps` measures on synthetic people, here on a
+    real one (the scan-fitted body standing in for the truth).
+
+    COCO-17 joints in the crop's camera frame after a similarity alignment to the
+    scan body's (``*_pa_mpjpe_mm``: mean distance; ``*_depth_mm``: mean absolute residual
+    along the viewing axis): ``real_landmarks_*`` MediaPipe's world landmarks against the
+    scan body's MediaPipe-convention keypoints; ``real_lifted_*`` the same for the
+    landmark lifter's keypoints (None without ``lifter``); ``real_fit_*`` our fitted
+    body's COCO-17 joints (each body seen through its own camera) against the scan body's.
+    """
+    from icon.body.keypoints import MEDIAPIPE_TO_COCO
+    from icon.hps.fit import MP_WORLD_TO_CAMERA
+    from icon.hps.lifter import INDEX, lift, lifter_of
+    from icon.metrics.align import similarity_align
+
+    def errors(points: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+        residual = similarity_align(points, truth).apply(points) - truth
+        return (_round(np.linalg.norm(residual, axis=1).mean() * 1e3, 1),
+                _round(np.abs(residual[:, 2]).mean() * 1e3, 1))
+
+    idx = [INDEX[n] for n in MEDIAPIPE_TO_COCO]
+    rot = np.asarray(front.camera.rotation, np.float64)
+    with torch.no_grad():
+        scan_out = body(scan_params)
+        truth_mp = body.keypoints(scan_out, "mediapipe33")[0].double().numpy()[idx] @ rot.T
+        truth = body.keypoints(scan_out, "coco17")[0].double().numpy() @ rot.T
+        fitted = body.keypoints(body(front.fit.params), "coco17")[0].double().numpy()
+    fitted = fitted @ np.asarray(front.fit.camera.rotation, np.float64).T
+    marks = front.landmarks
+    out: dict[str, float | None] = dict.fromkeys(JOINT_KEYS)
+    if marks.world is not None:
+        world = np.asarray(marks.world, np.float64)
+        out["real_landmarks_pa_mpjpe_mm"], out["real_landmarks_depth_mm"] = errors(
+            world[idx] @ MP_WORLD_TO_CAMERA.T, truth_mp)
+        net = lifter_of(lifter)
+        if net is not None:
+            lifted = lift(net, marks.keypoints_px, marks.visibility, world, front.mask.shape[0])
+            out["real_lifted_pa_mpjpe_mm"], out["real_lifted_depth_mm"] = errors(
+                lifted[idx] @ MP_WORLD_TO_CAMERA.T, truth_mp)
+    out["real_fit_pa_mpjpe_mm"], out["real_fit_depth_mm"] = errors(fitted, truth)
+    return out
 
 
 class _ViewFailed(RuntimeError):

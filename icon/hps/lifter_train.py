@@ -7,7 +7,9 @@ frame would be (:func:`icon.hps.observe.observe_frame`), and the same view mirro
 truth mirrored, left and right swapped) for a second sample. Training
 (:func:`train_lifter`): AdamW with a cosine learning rate on the mean per-keypoint
 distance, the weights of the lowest validation MPJPE kept. ``python -m
-icon.hps.lifter_train data|train`` (see ``icon/hps/weights/README.md``).
+icon.hps.lifter_train data|train`` (see ``icon/hps/weights/README.md``). ``data --split
+wide`` draws the people of the split "wide", whose poses span the joints' range instead
+of coming from the families (:mod:`icon.synth.poses`).
 """
 
 from __future__ import annotations

@@ -17,6 +17,9 @@ right joints).
 - :data:`HARD_FAMILIES`: large joint angles, occlusions and contacts ("lunge",
   "deep_squat", "kick", "sitting", "bending", "twisting", "arms_overhead", "dance",
   "jumping").
+- :data:`WIDE_FAMILIES`: "wide", no recipe of a kind of pose but limbs, torso and head
+  drawn independently across their range (the split "wide" only: training data for
+  what must not learn the families' poses, such as the landmark lifter).
 
 Every pose is clamped into :meth:`BodyModel.bounds`; a draft that the clamp would move by
 more than :data:`MAX_CLAMP_DEG` at some joint is redrawn rather than distorted. Feet are
@@ -31,7 +34,9 @@ Splits
 The splits of :mod:`icon.synth.splits` mirror the paper's CAPE-FP / CAPE-NFP evaluation:
 "train" and "val" draw from :data:`TRAINING_FAMILIES`, "test-fp" from the fashion families
 (in-distribution poses, all of them training families), and "test-nfp" only from
-:data:`HELD_OUT_FAMILIES`, which never occur in the other splits.
+:data:`HELD_OUT_FAMILIES`, which never occur in the other splits. The split "wide" is
+outside that scheme: training data of the "wide" family, whose draws may come near any
+family's poses, held out ones included, by chance and not by recipe.
 The held-out families are "kick" (one leg raised high in front or to the side while
 balancing on the other), "sitting" (seated on an unseen chair: thighs horizontal, shins
 vertical, torso upright, hands on the thighs or in the lap) and "dance" (on one leg with
@@ -101,9 +106,11 @@ ALL_FAMILIES: tuple[str, ...] = FASHION_FAMILIES + HARD_FAMILIES
 HELD_OUT_FAMILIES: tuple[str, ...] = ("kick", "sitting", "dance")
 TRAINING_FAMILIES: tuple[str, ...] = tuple(f for f in ALL_FAMILIES
                                            if f not in HELD_OUT_FAMILIES)
+#: poses across the joints' range, not from a recipe (split "wide" only)
+WIDE_FAMILIES: tuple[str, ...] = ("wide",)
 _SPLIT_FAMILIES: dict[str, tuple[str, ...]] = {
     "train": TRAINING_FAMILIES, "val": TRAINING_FAMILIES, "test-fp": FASHION_FAMILIES,
-    "test-nfp": HELD_OUT_FAMILIES,
+    "test-nfp": HELD_OUT_FAMILIES, "wide": WIDE_FAMILIES,
 }
 
 #: drafts tried per sample before giving up
@@ -683,14 +690,69 @@ def _jumping(rng: np.random.Generator, rig: Rig) -> Draft:
                  mirror=rng.random() < 0.5)
 
 
+def _wide_arm(rng: np.random.Generator) -> Aim:
+    """A LEFT arm aimed anywhere the shoulder reaches (hanging to straight up, behind the
+    back to across the chest), the elbow bent anywhere from straight to folded."""
+    bend = UP if rng.random() < 0.3 else None
+    return Aim(arm_direction(rng.uniform(0, 180), rng.uniform(-70, 130)),
+               rng.uniform(5, 145), bend=bend)
+
+
+def _wide(rng: np.random.Generator, rig: Rig) -> Draft:
+    """Poses across the joints' range rather than a recipe: each arm aimed independently
+    anywhere it reaches; the legs standing in a wide, deep or staggered stance, on one
+    leg with the other aimed freely, or both aimed freely (off the floor: ``lift_m``);
+    the torso bent, leaned, twisted and the head turned over wide ranges. For data whose
+    poses do not come from the families (the landmark lifter's), so that what is learned
+    is the mapping, not the families' poses."""
+    leg = rig.limbs["leg_l"]
+    a = rig.head("foot.L")
+    length = leg.l1 + leg.l2
+    goals: dict[str, Goal] = {"arm_l": _wide_arm(rng), "arm_r": _mirror_goal(_wide_arm(rng))}
+    feet: dict[str, Foot] = {}
+    lift = 0.0
+    style = rng.choice(["stance", "stance", "one_leg", "free"])
+    if style == "stance":
+        floor = rig.floor_z + length * rng.choice([rng.uniform(0.0, 0.05),
+                                                   rng.uniform(0.05, 0.35)])
+        for side, sign in (("l", 1.0), ("r", -1.0)):
+            x = sign * (a[0] + rng.uniform(-0.03, 0.3 * length))
+            y = a[1] + rng.uniform(-0.45, 0.45) * length
+            pitch = rng.choice([0.0, rng.uniform(-15, 40)])
+            goals[f"leg_{side}"] = Reach(_ankle_on_floor(rig, x, y, floor, pitch),
+                                         np.array([sign * rng.uniform(-0.2, 0.8), -1.0, 0.0]))
+            feet[side] = Foot("flat", pitch)
+    else:
+        free = ["l"] if style == "one_leg" else ["l", "r"]
+        if style == "one_leg":
+            floor = rig.floor_z + length * rng.uniform(0.0, 0.15)
+            goals["leg_r"] = Reach(_ankle_on_floor(rig, -a[0] - rng.uniform(-0.05, 0.1),
+                                                   a[1] + rng.uniform(-0.1, 0.1), floor),
+                                   np.array([-0.2, -1.0, 0.0]))
+        else:
+            lift = rng.uniform(0.0, 0.3)
+        for side in free:
+            aim = Aim(leg_direction(rng.uniform(-40, 110), rng.uniform(-15, 70)),
+                      rng.uniform(0, 140), frame="heading")
+            goals[f"leg_{side}"] = aim if side == "l" else _mirror_goal(aim)
+            feet[side] = Foot("relative", rng.uniform(-10, 45))
+    pitch = rng.uniform(50, 90) if rng.random() < 0.15 else rng.uniform(-15, 30)
+    return Draft(heading_deg=rng.uniform(-30, 30),
+                 tilt_deg=(pitch, rng.uniform(-15, 15), rng.uniform(-20, 20)),
+                 local_deg={**_spine(rng, (-20, 40), (-25, 25), (-40, 40)),
+                            **_neck(rng, (-35, 35), (-25, 25), (-60, 60))},
+                 goals=goals, feet=feet, lift_m=lift, mirror=rng.random() < 0.5)
+
+
 _RECIPES: dict[str, Callable[[np.random.Generator, Rig], Draft]] = {
     "standing": _standing, "contrapposto": _contrapposto, "walking": _walking,
     "arms_at_sides": _arms_at_sides, "akimbo": _akimbo, "arms_crossed": _arms_crossed,
     "arms_raised": _arms_raised, "lunge": _lunge, "deep_squat": _deep_squat, "kick": _kick,
     "sitting": _sitting, "bending": _bending, "twisting": _twisting,
     "arms_overhead": _arms_overhead, "dance": _dance, "jumping": _jumping,
+    "wide": _wide,
 }
-assert tuple(_RECIPES) == ALL_FAMILIES
+assert tuple(_RECIPES) == ALL_FAMILIES + WIDE_FAMILIES
 
 
 def _shape_tensor(body: BodyModel, shape) -> torch.Tensor:

@@ -1,8 +1,9 @@
 """The seed-fixed splits of the synthetic data: their names, and one random stream per
 sample and kind of draw.
 
-``SPLITS = ("train", "val", "test-fp", "test-nfp")``, mirroring the paper's CAPE-FP /
-CAPE-NFP evaluation (the pose families each split draws from:
+``SPLITS = ("train", "val", "test-fp", "test-nfp", "wide")``: the first four mirror the
+paper's CAPE-FP / CAPE-NFP evaluation, "wide" is extra training data with poses drawn
+across the joints' range (the pose families each split draws from:
 :func:`icon.synth.poses.families_for_split`). Sample ``index`` of a split has its own
 stream for each kind of draw ("pose", "subject", ...),
 ``SeedSequence([seed, sha256(kind/split), index])`` (:func:`split_kind_rng`), so the same
@@ -15,7 +16,7 @@ import hashlib
 
 import numpy as np
 
-SPLITS: tuple[str, ...] = ("train", "val", "test-fp", "test-nfp")
+SPLITS: tuple[str, ...] = ("train", "val", "test-fp", "test-nfp", "wide")
 
 
 def check_split(split: str) -> None:

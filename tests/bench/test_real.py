@@ -40,6 +40,7 @@ def test_one_view_end_to_end(tmp_path) -> None:
     assert 0.9 < view["mask_iou"] <= 1.0  # MediaPipe's person against the scan's mask
     assert 0.8 < view["icp_scale"] < 1.25  # the cameras' start is close
     assert 0 < view["real_normal_front_deg"] < 60 and 0 < view["real_normal_back_deg"] < 60
+    assert 0 < view["real_fit_pa_mpjpe_mm"] < 200 and 0 < view["real_landmarks_pa_mpjpe_mm"] < 200
     assert r["real_clothing_gain_cm"] == pytest.approx(
         r["real_body_chamfer_cm"] - r["real_chamfer_cm"], abs=2e-3)
     assert r["scan_fit_chamfer_cm"] < 4.0
@@ -47,3 +48,42 @@ def test_one_view_end_to_end(tmp_path) -> None:
     assert (tmp_path / "view_000_normals.png").is_file()
     assert (tmp_path / "view_000_side.png").is_file()
     json.dumps(r)  # the last line must serialise
+
+
+def test_joint_errors_against_the_scan_body(body) -> None:
+    """Landmarks and a fit that are the scan body itself score 0 (any camera, any
+    similarity); another pose scores its joints' distance; no lifter, no lifted figure."""
+    import numpy as np
+    import torch
+    from scipy.spatial.transform import Rotation
+
+    from icon.bench.real import JOINT_KEYS, _Front, joint_errors
+    from icon.hps.fit import MP_WORLD_TO_CAMERA
+    from icon.hps.landmarks import Landmarks
+    from icon.render.camera import FRONT_VIEW, OrthoCamera
+
+    rot = Rotation.from_euler("z", 40, degrees=True).as_matrix()
+    camera = OrthoCamera(rotation=FRONT_VIEW @ rot.T, scale=1.2)
+    params = body.default_params(1)
+    with torch.no_grad():
+        mp33 = body.keypoints(body(params), "mediapipe33")[0].double().numpy()
+    world = 1.1 * mp33 @ (MP_WORLD_TO_CAMERA @ camera.rotation).T + 0.3  # scaled, shifted
+    marks = Landmarks(keypoints_px=np.zeros((33, 2)), visibility=np.ones(33),
+                      presence=np.ones(33), world=world)
+
+    class Fit:
+        pass
+
+    fit = Fit()
+    fit.params, fit.camera = params, camera
+    front = _Front(0, None, np.zeros((512, 512), bool), None, camera, marks, fit, {})
+    same = joint_errors(body, front, params, None)
+    assert set(same) == set(JOINT_KEYS)
+    for key in ("real_landmarks_pa_mpjpe_mm", "real_fit_pa_mpjpe_mm",
+                "real_landmarks_depth_mm", "real_fit_depth_mm"):
+        assert same[key] == pytest.approx(0.0, abs=0.1), key
+    assert same["real_lifted_pa_mpjpe_mm"] is None
+    bent = body.default_params(1)
+    bent.body_pose[0, list(body.joint_names).index("upperleg01.L"), 0] = -1.2  # thigh up
+    moved = joint_errors(body, front, bent, None)
+    assert moved["real_fit_pa_mpjpe_mm"] > 20 and moved["real_landmarks_pa_mpjpe_mm"] > 20

@@ -48,6 +48,24 @@ def test_split_separation_by_family():
         else:
             assert not families & set(P.HELD_OUT_FAMILIES)
     assert {P.split_family("train", i) for i in range(100)} == set(P.TRAINING_FAMILIES)
+    assert P.families_for_split("wide") == P.WIDE_FAMILIES
+    assert not set(P.WIDE_FAMILIES) & set(P.ALL_FAMILIES)
+
+
+def test_wide_poses_spread_beyond_the_families(body):
+    """The "wide" family covers more of the joints' range than all training families
+    together (total variance of the axis-angle pose vector: 8.0 against 5.5 rad^2 at
+    the time of writing), and reaches poses the held-out families have (a thigh raised
+    far from the zero pose)."""
+    def poses(split, n):
+        return np.stack([P.sample_split_pose(body, split, i).body_pose for i in range(n)])
+    wide, train = poses("wide", 40), poses("train", 40)
+    variance = [np.trace(np.cov(p.reshape(len(p), -1).T)) for p in (wide, train)]
+    assert variance[0] > 1.25 * variance[1]
+    names = list(body.joint_names)
+    thigh = np.linalg.norm(wide[:, [names.index("upperleg01.L"),
+                                    names.index("upperleg01.R")]], axis=-1)
+    assert (thigh.max(1) > np.radians(70)).mean() > 0.1
 
 
 def test_split_pose_deterministic_and_distinct(body):
@@ -66,7 +84,7 @@ def test_split_pose_deterministic_and_distinct(body):
     json.dumps(a.as_dict())
 
 
-@pytest.mark.parametrize("family", P.ALL_FAMILIES)
+@pytest.mark.parametrize("family", P.ALL_FAMILIES + P.WIDE_FAMILIES)
 def test_every_family_gives_valid_poses(body, family):
     """In bounds, free of self-intersection, feet on the floor (jumping: above it)."""
     lower, upper = (b.numpy() for b in body.bounds())
