@@ -105,7 +105,9 @@ import numpy as np
 import torch
 
 from icon.body import BodyParams, load_body_model
+from icon.body.keypoints import MEDIAPIPE_TO_COCO
 from icon.config import validate_config
+from icon.hps.lifter import INDEX, lift, lifter_of
 from icon.hps.observe import fit_overrides
 from icon.normals.losses import angular_error_deg
 from icon.paths import shared_dir
@@ -335,9 +337,8 @@ def joint_errors(body, front: _Front, scan_params: BodyParams, lifter: str | Non
     landmark lifter's keypoints (None without ``lifter``); ``real_fit_*`` our fitted
     body's COCO-17 joints (each body seen through its own camera) against the scan body's.
     """
-    from icon.body.keypoints import MEDIAPIPE_TO_COCO
+    # lazy: the fit module and the alignment's (open3d), as in _run
     from icon.hps.fit import MP_WORLD_TO_CAMERA
-    from icon.hps.lifter import INDEX, lift, lifter_of
     from icon.metrics.align import similarity_align
 
     def errors(points: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
