@@ -105,9 +105,8 @@ import numpy as np
 import torch
 
 from icon.body import BodyParams, load_body_model
-from icon.body.keypoints import MEDIAPIPE_TO_COCO
 from icon.config import validate_config
-from icon.hps.lifter import INDEX, lift, lifter_of
+from icon.hps.lifter import COCO_SUBSET, lift, lifter_of
 from icon.hps.observe import fit_overrides
 from icon.normals.losses import angular_error_deg
 from icon.paths import shared_dir
@@ -346,7 +345,7 @@ def joint_errors(body, front: _Front, scan_params: BodyParams, lifter: str | Non
         return (_round(np.linalg.norm(residual, axis=1).mean() * 1e3, 1),
                 _round(np.abs(residual[:, 2]).mean() * 1e3, 1))
 
-    idx = [INDEX[n] for n in MEDIAPIPE_TO_COCO]
+    idx = COCO_SUBSET
     rot = np.asarray(front.camera.rotation, np.float64)
     with torch.no_grad():
         scan_out = body(scan_params)

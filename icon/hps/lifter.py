@@ -44,7 +44,7 @@ import torch
 from torch import nn
 
 from icon import weights
-from icon.body.keypoints import MEDIAPIPE33
+from icon.body.keypoints import MEDIAPIPE33, MEDIAPIPE_TO_COCO
 
 if TYPE_CHECKING:
     from icon.hps.fit import Observation
@@ -54,6 +54,8 @@ NUM = len(MEDIAPIPE33)
 #: features per landmark: 2D (2), visibility (1), world (3)
 PER_LANDMARK = 6
 INDEX = {name: i for i, name in enumerate(MEDIAPIPE33)}
+#: the landmarks that are COCO-17 keypoints, in COCO-17 order (what the errors are scored on)
+COCO_SUBSET = [INDEX[n] for n in MEDIAPIPE_TO_COCO]
 #: the packaged lifter
 PACKAGED = weights.LIFTER
 

@@ -29,10 +29,17 @@ import numpy as np
 import torch
 
 from icon.body import BodyParams, load_body_model
-from icon.body.keypoints import MEDIAPIPE_TO_COCO
 from icon.hps.fit import MP_WORLD_TO_CAMERA
 from icon.hps.landmarks import MIRROR_INDEX, create_pose
-from icon.hps.lifter import INDEX, NUM, PER_LANDMARK, LandmarkLifter, features, hip_mid, lift
+from icon.hps.lifter import (
+    COCO_SUBSET,
+    NUM,
+    PER_LANDMARK,
+    LandmarkLifter,
+    features,
+    hip_mid,
+    lift,
+)
 from icon.hps.observe import observe_frame
 from icon.io import atomic_path
 from icon.metrics.align import similarity_align
@@ -150,7 +157,7 @@ def evaluate(net: LandmarkLifter | None, data: Mapping[str, np.ndarray]) -> dict
     hip-centred) against the truth: ``mpjpe_mm`` (hip-centred), ``pa_mpjpe_mm`` (after a
     similarity alignment per sample), ``depth_mm`` (mean |z| error, hip-centred), over the
     17 landmarks that are COCO-17 keypoints."""
-    idx = [INDEX[n] for n in MEDIAPIPE_TO_COCO]
+    idx = COCO_SUBSET
     if net is None:
         w = np.asarray(data["world"], np.float64)
         pred = w - hip_mid(w)[:, None]

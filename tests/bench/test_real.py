@@ -53,6 +53,8 @@ def test_one_view_end_to_end(tmp_path) -> None:
 def test_joint_errors_against_the_scan_body(body) -> None:
     """Landmarks and a fit that are the scan body itself score 0 (any camera, any
     similarity); another pose scores its joints' distance; no lifter, no lifted figure."""
+    from types import SimpleNamespace
+
     import numpy as np
     import torch
     from scipy.spatial.transform import Rotation
@@ -71,11 +73,7 @@ def test_joint_errors_against_the_scan_body(body) -> None:
     marks = Landmarks(keypoints_px=np.zeros((33, 2)), visibility=np.ones(33),
                       presence=np.ones(33), world=world)
 
-    class Fit:
-        pass
-
-    fit = Fit()
-    fit.params, fit.camera = params, camera
+    fit = SimpleNamespace(params=params, camera=camera)
     front = _Front(0, None, np.zeros((512, 512), bool), None, camera, marks, fit, {})
     same = joint_errors(body, front, params, None)
     assert set(same) == set(JOINT_KEYS)
