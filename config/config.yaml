@@ -64,6 +64,8 @@ reconstruct:
   resolution: 256      # final grid cells per axis over the body's cube (a multiple of 8)
   margin_m: 0.15       # how far clothes may reach from the body, metres
   use_body_normal: true
+  thin_radius_m: 0.0   # remove thin horizontal plates away from the body (0: off; README)
+  thin_body_m: 0.03    # ... only where they are this far outside the body, metres
 
 # Mesh clean-up (stage clean; icon.post.clean.CleanSettings).
 clean:

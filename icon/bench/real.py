@@ -148,6 +148,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fit", dest="fit", nargs="+", default=None, metavar="KEY=VALUE",
                         help="fit settings in place of the workflow's (keys of its hps "
                              "section, e.g. silhouette_inside_weight=0.5)")
+    parser.add_argument("--reconstruct", dest="reconstruct", nargs="+", default=None,
+                        metavar="KEY=VALUE",
+                        help="reconstruction settings in place of the workflow's (keys of "
+                             "its reconstruct section, e.g. thin_radius_m=0.016)")
     parser.add_argument("--no-mirror", dest="mirror", action="store_false",
                         help="predict the normal maps without the mirror average "
                              "(refine.mirror_normals false)")
@@ -182,7 +186,8 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
         implicit_checkpoint: str | None = None, out_dir: str | Path = DEFAULT_OUT,
         shared: str | Path | None = None, *, resolution: int | None = None,
         scan_fit_iterations: int | None = None, lifter: str | None = None,
-        mirror: bool = True, fit: list[str] | dict | None = None) -> dict:
+        mirror: bool = True, fit: list[str] | dict | None = None,
+        reconstruct: list[str] | dict | None = None) -> dict:
     """Run the bench (see the module docstring); returns the JSON dict.
 
     Args:
@@ -200,6 +205,8 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
             workflow's default; False: the networks' single answer).
         fit: settings of the workflow's ``hps`` section in place of its defaults
             (``["KEY=VALUE", ...]`` or a dict: :func:`icon.hps.observe.fit_overrides`).
+        reconstruct: the same for the ``reconstruct`` section (an unknown key is a
+            ValueError).
     """
     started = time.perf_counter()
     folder = (Path(shared) if shared is not None else shared_dir()) / SCAN_SUBDIR
@@ -209,13 +216,14 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
         print(reason, file=sys.stderr, flush=True)
         return {"bench": "real", "skipped": True, "reason": reason}
     return _run(folder, views, normals_checkpoint, implicit_checkpoint, Path(out_dir), started,
-                resolution, scan_fit_iterations, lifter, mirror, fit)
+                resolution, scan_fit_iterations, lifter, mirror, fit, reconstruct)
 
 
 def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: Path,
          started: float, resolution: int | None, scan_fit_iterations: int | None,
          lifter: str | None = None, mirror: bool = True,
-         fit: list[str] | dict | None = None) -> dict:
+         fit: list[str] | dict | None = None,
+         reconstruct: list[str] | dict | None = None) -> dict:
     # lazy: open3d, MediaPipe and the networks, which the skip path and --help do without
     # (see the module docstring)
     from icon.eval.scan import read_scan
@@ -234,6 +242,13 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
     cfg["refine"]["mirror_normals"] = bool(mirror)
     overrides = fit_overrides(fit)
     cfg["hps"].update(overrides)
+    rec_overrides = fit_overrides(reconstruct)
+    known = set(cfg["reconstruct"]) - {"checkpoint"}  # the checkpoint: --implicit
+    unknown = sorted(set(rec_overrides) - known)
+    if unknown:
+        raise ValueError(f"unknown reconstruct setting(s) {', '.join(unknown)} (known: "
+                         f"{', '.join(sorted(known))})")
+    cfg["reconstruct"].update(rec_overrides)
     out_dir.mkdir(parents=True, exist_ok=True)
     gt = (scan.vertices, scan.faces)
 
@@ -262,7 +277,7 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
               "implicit_checkpoint": implicit_checkpoint or "packaged",
               "loop_normals": cfg["refine"]["loop_normals"], "lifter": cfg["hps"]["lifter"],
               "w_bones": cfg["hps"]["w_bones"],
-              "fit_overrides": overrides,
+              "fit_overrides": overrides, "reconstruct_overrides": rec_overrides,
               "lambda_normal": cfg["refine"]["lambda_normal"],
               "mirror_normals": cfg["refine"]["mirror_normals"],
               "out_dir": str(out_dir)}

@@ -64,6 +64,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from scipy import ndimage
 from skimage.measure import marching_cubes
 
 #: a field: (N, 3) float32 points, same frame as the bounds -> (N,) values
@@ -437,6 +438,41 @@ def _inside_box(u: np.ndarray) -> tuple[slice, slice, slice] | None:
     return tuple(box)
 
 
+def thin_parts(inside: np.ndarray, radius_cells: int, axis: int | None = None) -> np.ndarray:
+    """(n0, n1, n2) bool: the points of the (n0, n1, n2) bool grid ``inside`` that a binary
+    opening removes, i.e. the parts of the shape that its structuring element fits in
+    nowhere. ``axis`` None: a ball of ``radius_cells`` (sheets and rods thinner than about
+    ``2 * radius_cells + 1`` cells go, and the rest's edges and corners are rounded to
+    that radius); an axis: a segment of ``2 * radius_cells + 1`` points along it (only
+    what is thinner than that along the axis goes: plates across the axis, the ends of
+    everything else along it untouched). Computed on the box around the inside points
+    only, grown by the radius; the grid's border counts as outside. 0 removes nothing."""
+    inside = np.asarray(inside, dtype=bool)
+    removed = np.zeros(inside.shape, dtype=bool)
+    r = int(radius_cells)
+    if r < 0:
+        raise ValueError(f"radius_cells must be >= 0, got {radius_cells}")
+    if axis is not None and axis not in (0, 1, 2):
+        raise ValueError(f"axis must be None, 0, 1 or 2, got {axis}")
+    if r == 0 or not inside.any():
+        return removed
+    hit = [np.flatnonzero(inside.any(axis=tuple(a for a in range(3) if a != ax)))
+           for ax in range(3)]
+    box = tuple(slice(max(int(h[0]) - r - 1, 0), min(int(h[-1]) + r + 2, n))
+                for h, n in zip(hit, inside.shape, strict=True))
+    grid = np.pad(inside[box], r + 1)  # the outside beyond the grid's border
+    offsets = np.arange(-r, r + 1)
+    if axis is None:  # the digital (Euclidean) ball
+        element = (offsets[:, None, None]**2 + offsets[None, :, None]**2
+                   + offsets[None, None, :]**2) <= r * r
+    else:
+        element = np.ones([2 * r + 1 if a == axis else 1 for a in range(3)], dtype=bool)
+    opened = ndimage.binary_opening(grid, structure=element)
+    inner = tuple(slice(r + 1, -(r + 1)) for _ in range(3))
+    removed[box] = grid[inner] & ~opened[inner]
+    return removed
+
+
 def coarse_resolution_for(resolution: int) -> int:
     """A coarse grid for ``resolution``: halved while even and above 24 (160 -> 20,
     128 -> 16, 256 -> 16), so that ``resolution`` is it times a power of two."""
@@ -446,11 +482,15 @@ def coarse_resolution_for(resolution: int) -> int:
     return coarse
 
 
+#: ``grid_filter(u, lo, step) -> u`` of :func:`extract_surface`
+GridFilter = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+
 def extract_surface(field: Field, bounds_min, bounds_max, resolution: int = 256,
                     level: float = 0.5, coarse_resolution: int = DEFAULT_COARSE_RESOLUTION,
                     batch_size: int = DEFAULT_BATCH_SIZE, inside: str = "above",
                     dense: bool = False, fine_dilation: int = _DILATION_CELLS,
-                    ) -> SurfaceResult:
+                    grid_filter: GridFilter | None = None) -> SurfaceResult:
     """Mesh the level set ``field == level`` inside a box, coarse-to-fine.
 
     Args:
@@ -476,6 +516,12 @@ def extract_surface(field: Field, bounds_min, bounds_max, resolution: int = 256,
         fine_dilation: cells the band around the surface is grown by at the doublings
             after the first (the first grows it by one): 0 halves the queries and keeps
             every component seen at the first doubling (see the module docstring).
+        grid_filter: called as ``grid_filter(u, lo, step)`` on the final grid before it
+            is meshed: ``u`` (n, n, n) float32 values normalised so that ``u >= 0`` is
+            inside (``sign * (field - level)``; exact around the surface, interpolated
+            elsewhere), grid point ``(i, j, k)`` at ``lo + (i, j, k) * step``; returns
+            the values to mesh (the same shape and sign convention), e.g.
+            :func:`thin_parts` made outside.
 
     Returns:
         :class:`SurfaceResult`; empty vertices and faces where no grid point lies on the
@@ -507,6 +553,8 @@ def extract_surface(field: Field, bounds_min, bounds_max, resolution: int = 256,
     else:
         u = _octree_grid(resolution, coarse_resolution, evaluator, per_level,
                          int(fine_dilation))
+    if grid_filter is not None:
+        u = np.asarray(grid_filter(u, lo, step), dtype=np.float32)
     vertices, faces = _marching_cubes(u, lo, step)
     return SurfaceResult(vertices=vertices, faces=faces, queries=evaluator.queries,
                          grid_shape=(resolution + 1,) * 3,

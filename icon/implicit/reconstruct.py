@@ -21,18 +21,27 @@ import numpy as np
 import torch
 
 from icon.geometry import topology
-from icon.geometry.surface import SurfaceResult, extract_surface
+from icon.geometry.query import MeshQuery
+from icon.geometry.surface import SurfaceResult, extract_surface, thin_parts
 from icon.image import bilinear
 from icon.implicit.features import BodyFeatures, View
 
 #: how far clothes may reach from the body (metres): the extraction box margin
 DEFAULT_MARGIN_M = 0.15
+#: the thin-plate removal (see the module docstring): half the length of the opening's
+#: segment (metres, rounded to grid cells; 0: off), how far outside the body (metres) a
+#: point must be to be removed, and the segment's axis (2: the body frame's vertical;
+#: None: a ball of that radius)
+THIN_RADIUS_M = 0.0
+THIN_BODY_M = 0.03
+THIN_AXIS: int | None = 2
 
 
 def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: View, *,
                 resolution: int = 256, margin_m: float = DEFAULT_MARGIN_M,
                 use_body_normal: bool = True, batch_size: int = 2**18,
-                level: float = 0.5) -> SurfaceResult:
+                level: float = 0.5, thin_radius_m: float = THIN_RADIUS_M,
+                thin_body_m: float = THIN_BODY_M) -> SurfaceResult:
     """Mesh the clothed person of one view.
 
     Args:
@@ -42,6 +51,8 @@ def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: 
         view: camera and clothed normal maps.
         resolution: final grid resolution over the cube (a multiple of 8 times 2^k).
         level: the occupancy at the surface (the paper's 0.5).
+        thin_radius_m, thin_body_m: the thin-plate removal (:func:`thin_sheet_filter`
+            along the vertical; ``thin_radius_m`` 0, the default, turns it off).
     """
     features = BodyFeatures(body_vertices, body_faces)
     silhouette = bool(getattr(model, "silhouette", False))
@@ -68,8 +79,46 @@ def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: 
     lo, hi = extraction_box(body_vertices, margin_m)
     result = extract_surface(field, lo, hi, resolution=resolution,
                              coarse_resolution=resolution // 8, level=level, inside="above",
-                             batch_size=batch_size, fine_dilation=FINE_DILATION)
+                             batch_size=batch_size, fine_dilation=FINE_DILATION,
+                             grid_filter=thin_sheet_filter(features.query, thin_radius_m,
+                                                           thin_body_m))
     return largest_component(result)
+
+
+def thin_sheet_filter(body: MeshQuery, radius_m: float = THIN_RADIUS_M,
+                      body_m: float = THIN_BODY_M, axis: int | None = THIN_AXIS):
+    """A ``grid_filter`` for :func:`~icon.geometry.surface.extract_surface` that makes
+    outside the grid points which a binary opening removes and which lie more than
+    ``body_m`` metres outside the body ``body`` (signed distance, a
+    :class:`~icon.geometry.query.MeshQuery` of the body). The opening's element
+    (:func:`~icon.geometry.surface.thin_parts`): a segment along grid ``axis`` reaching
+    ``radius_m`` (metres, rounded to whole cells) either side of its centre, or a ball
+    of that radius (``axis`` None); ``radius_m`` 0: no filter (None). A removed point's
+    value becomes minus its magnitude, so the surface between it and a kept neighbour
+    lies where the two values' interpolation crosses zero."""
+    if radius_m < 0 or body_m < 0:
+        raise ValueError(f"thin_radius_m and thin_body_m must be >= 0, got {radius_m} "
+                         f"and {body_m}")
+    if radius_m == 0:
+        return None
+
+    def apply(u: np.ndarray, lo: np.ndarray, step: np.ndarray) -> np.ndarray:
+        radius_cells = int(round(radius_m / float(np.mean(step))))
+        idx = np.argwhere(thin_parts(u >= 0, radius_cells, axis))
+        if not len(idx):
+            return u
+        points = (lo + idx * step).astype(np.float32)
+        idx = idx[body.closest(points, sign=True).signed_distance > body_m]
+        u = u.copy()
+        at = tuple(idx.T)
+        u[at] = -np.maximum(np.abs(u[at]), THIN_EPS)
+        return u
+
+    return apply
+
+
+#: the least magnitude of a removed grid point's value (normalised units)
+THIN_EPS = 1e-3
 
 
 #: the extraction band's dilation after the first doubling

@@ -351,6 +351,22 @@ properties:
           must match how the checkpoint was trained).
         type: boolean
         default: true
+      thin_radius_m:
+        description: >
+          Remove thin horizontal plates away from the body before meshing: the grid
+          points that a binary opening with a vertical segment reaching this far (metres)
+          either side removes, where they lie more than thin_body_m outside the body
+          (icon.implicit.reconstruct.thin_sheet_filter). 0 = off, the default: on the
+          synthetic val split it removes the closed hems of skirts as well as the false
+          plates real photos get behind the body (README, "Thin plates").
+        type: number
+        minimum: 0
+        default: 0.0
+      thin_body_m:
+        description: How far outside the body (metres) a thin plate must be to be removed.
+        type: number
+        minimum: 0
+        default: 0.03
 
   clean:
     description: >

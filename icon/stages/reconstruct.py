@@ -56,11 +56,15 @@ class ReconstructSettings:
         margin_m: how far clothes may reach from the body, metres (the cube's margin).
         use_body_normal: feed the body-normal feature (False: the paper's ablation; it
             must match how the checkpoint was trained).
+        thin_radius_m, thin_body_m: the removal of thin horizontal plates away from the
+            body (:func:`icon.implicit.reconstruct.thin_sheet_filter`; 0: off).
     """
 
     resolution: int = 256
     margin_m: float = 0.15
     use_body_normal: bool = True
+    thin_radius_m: float = 0.0
+    thin_body_m: float = 0.03
 
     def __post_init__(self) -> None:
         if self.resolution < 16 or self.resolution % 8:
@@ -68,6 +72,9 @@ class ReconstructSettings:
                              f"got {self.resolution}")
         if not self.margin_m > 0:
             raise ValueError(f"reconstruct margin_m must be > 0, got {self.margin_m}")
+        if self.thin_radius_m < 0 or self.thin_body_m < 0:
+            raise ValueError(f"reconstruct thin_radius_m and thin_body_m must be >= 0, got "
+                             f"{self.thin_radius_m} and {self.thin_body_m}")
 
 
 def reconstruct_frame(refine_dir: str | os.PathLike, out_path: str | os.PathLike,
@@ -119,7 +126,8 @@ def reconstruct_frame(refine_dir: str | os.PathLike, out_path: str | os.PathLike
     view = View.from_encoded(camera, front, back)
     surface = reconstruct(model, vertices, body.faces.cpu().numpy(), view,
                           resolution=s.resolution, margin_m=s.margin_m,
-                          use_body_normal=s.use_body_normal)
+                          use_body_normal=s.use_body_normal,
+                          thin_radius_m=s.thin_radius_m, thin_body_m=s.thin_body_m)
     if len(surface.faces) == 0:
         raise ReconstructError(f"{refine_dir}: the implicit function found no surface "
                                "(check the normal maps and the refined body)")

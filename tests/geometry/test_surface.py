@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+from scipy import ndimage
 
-from icon.geometry.surface import coarse_resolution_for, extract_surface
+from icon.geometry.surface import coarse_resolution_for, extract_surface, thin_parts
 
 #: the test box, [-1, 1]^3
 LO, HI = np.full(3, -1.0), np.full(3, 1.0)
@@ -293,3 +294,86 @@ def test_coarse_resolution_for_halves_while_even_and_above_24() -> None:
     for r in resolutions:  # a coarse level extract_surface accepts: r = coarse * 2^k
         ratio = r // coarse_resolution_for(r)
         assert r % coarse_resolution_for(r) == 0 and ratio & (ratio - 1) == 0
+
+
+def _reference_thin_parts(inside: np.ndarray, r: int) -> np.ndarray:
+    """scipy's opening on the whole grid, padded with outside: the reference."""
+    o = np.arange(-r, r + 1)
+    ball = (o[:, None, None]**2 + o[None, :, None]**2 + o[None, None, :]**2) <= r * r
+    padded = np.pad(inside, r + 1)
+    opened = ndimage.binary_opening(padded, structure=ball)[(slice(r + 1, -(r + 1)),) * 3]
+    return inside & ~opened
+
+
+@pytest.mark.parametrize("radius", [1, 2, 3])
+def test_thin_parts_is_the_opening_on_the_whole_grid(radius):
+    """Cropping to the inside box changes nothing: the same points as scipy's opening of
+    the whole grid (padded with outside), for a random shape that touches the border."""
+    rng = np.random.default_rng(radius)
+    inside = np.zeros((40, 36, 44), dtype=bool)
+    inside[5:30, 8:20, 10:40] = True
+    inside[0:12, 0:5, 30:44] = True  # against three borders
+    inside |= rng.random(inside.shape) < 0.02  # specks
+    np.testing.assert_array_equal(thin_parts(inside, radius),
+                                  _reference_thin_parts(inside, radius))
+
+
+def test_thin_parts_removes_sheets_and_keeps_bulk():
+    inside = np.zeros((48, 48, 48), dtype=bool)
+    inside[10:30, 10:30, 10:30] = True  # a 20-cell cube
+    inside[30:45, 18:20, 12:28] = True  # a sheet 2 cells thick sticking out of it
+    removed = thin_parts(inside, 2)  # a ball 5 cells across fits nowhere in the sheet
+    assert removed[31:45, 18:20, 12:28].all()
+    assert not removed[12:28, 12:28, 12:28].any()  # the cube's core stays
+    assert removed.sum() < inside[30:45].sum() + 6 * 20 * 20  # sheet, cube's skin at most
+    assert not thin_parts(inside, 0).any()
+    assert not thin_parts(np.zeros((4, 4, 4), dtype=bool), 2).any()
+    with pytest.raises(ValueError):
+        thin_parts(inside, -1)
+
+
+def test_grid_filter_sees_the_final_grid_and_decides_the_mesh():
+    """The filter gets the normalised grid (inside >= 0) with its corner and step, and what
+    it returns is meshed: the identity gives the same mesh, a plate made outside goes."""
+    seen = {}
+
+    def identity(u, lo, step):
+        seen.update(shape=u.shape, lo=lo.copy(), step=step.copy(), inside=(u >= 0).sum())
+        return u
+
+    def field(p):
+        return np.minimum(sphere_sdf(p, [0.0, 0.0, 0.0], 0.4),
+                          box_sdf(p, [0.6, 0.0, 0.0], [0.3, 0.3, 0.02]))
+
+    kw = dict(resolution=64, coarse_resolution=16, level=0.0, inside="below")
+    plain = extract_surface(field, LO, HI, **kw)
+    same = extract_surface(field, LO, HI, grid_filter=identity, **kw)
+    assert_same_mesh(plain, same)
+    assert seen["shape"] == (65, 65, 65)
+    np.testing.assert_allclose(seen["lo"], LO)
+    np.testing.assert_allclose(seen["step"], (HI - LO) / 64)
+
+    def drop_plate(u, lo, step):
+        u = u.copy()
+        removed = thin_parts(u >= 0, 2)
+        u[removed] = -1e-3
+        return u
+
+    opened = extract_surface(field, LO, HI, grid_filter=drop_plate, **kw)
+    assert plain.vertices[:, 0].max() > 0.85  # the plate, 0.04 thick (1.3 cells)
+    assert opened.vertices[:, 0].max() < 0.45  # gone; the sphere stays
+    assert_closed_outward(opened)
+
+
+def test_thin_parts_along_an_axis_removes_only_what_is_thin_along_it():
+    inside = np.zeros((40, 40, 40), dtype=bool)
+    inside[5:35, 5:35, 5:12] = True  # a slab, 7 cells thick along axis 2
+    inside[18:20, 10:30, 12:35] = True  # a wall on it, 2 cells thick along axis 0
+    inside[5:35, 5:35, 30:32] = True  # a plate, 2 cells thick along axis 2
+    removed = thin_parts(inside, 2, axis=2)  # segments of 5 cells along axis 2
+    assert removed[:, :, 30:32].sum() == inside[:, :, 30:32].sum() - (
+        inside[18:20, 10:30, 30:32].sum())  # the plate, except where the wall holds it
+    assert not removed[:, :, 5:30].any()  # slab and wall are long along axis 2
+    assert thin_parts(inside, 2, axis=0)[18:20, 10:30, 13:29].all()  # the wall, along 0
+    with pytest.raises(ValueError):
+        thin_parts(inside, 1, axis=3)

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import numpy as np
+import pytest
 import torch
 import trimesh
 
+from icon.geometry.query import MeshQuery
+from icon.geometry.surface import extract_surface
 from icon.implicit.features import SDF_SCALE, View
-from icon.implicit.reconstruct import reconstruct
+from icon.implicit.reconstruct import reconstruct, thin_sheet_filter
 from icon.metrics.surface import surface_metrics
 from icon.render.camera import OrthoCamera
 
@@ -119,3 +123,33 @@ def test_blocked_network_evaluation_is_the_whole_batch():
     blocked = _occupancy(model, features.numpy(), torch.device("cpu"))
     assert blocked.dtype == whole.dtype and blocked.shape == whole.shape
     assert abs(blocked - whole).max() < 1e-6
+
+
+def test_thin_sheets_far_from_the_body_are_removed_and_the_rest_kept():
+    """A 1 cm plate sticking 20 cm out of a body (a sphere grown by 2 cm) is cut back to
+    where it is at most ``body_m`` outside the body; the grown body itself, a bulk, and
+    the meshes of fields without thin parts are untouched."""
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.3)
+    body = MeshQuery(np.asarray(sphere.vertices, np.float32), np.asarray(sphere.faces))
+    lo, hi = np.full(3, -0.6), np.full(3, 0.6)
+
+    def grown(p):
+        return np.linalg.norm(p, axis=1) - 0.32
+
+    def with_plate(p):
+        q = np.abs(p - [0.45, 0.0, 0.0]) - [0.15, 0.1, 0.005]
+        plate = np.linalg.norm(np.maximum(q, 0), axis=1) + np.minimum(q.max(1), 0)
+        return np.minimum(grown(p), plate)
+
+    kw = dict(resolution=128, coarse_resolution=16, level=0.0, inside="below")
+    keep = thin_sheet_filter(body, 0.016, 0.03)
+    plain = extract_surface(with_plate, lo, hi, **kw)
+    cut = extract_surface(with_plate, lo, hi, grid_filter=keep, **kw)
+    assert plain.vertices[:, 0].max() > 0.59
+    assert 0.32 < cut.vertices[:, 0].max() < 0.34 + 0.01  # body_m outside, one cell more
+    ball = extract_surface(grown, lo, hi, **kw)
+    same = extract_surface(grown, lo, hi, grid_filter=keep, **kw)
+    assert len(same.faces) == len(ball.faces) and (same.vertices == ball.vertices).all()
+    assert thin_sheet_filter(body, 0.0, 0.03) is None
+    with pytest.raises(ValueError):
+        thin_sheet_filter(body, -0.01, 0.03)
