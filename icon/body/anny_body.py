@@ -271,6 +271,77 @@ class AnnyBody(BodyModel):
         bottom = torch.tensor([0.0, 0.0, 0.0, 1.0], **kw).expand(b, top.shape[1], 1, 4)
         return torch.cat([top, bottom], dim=-2)
 
+    # ------------------------------------------------------------------------------
+    def posed_keypoints(self, params: BodyParams, set_name: str = "coco17") -> torch.Tensor:
+        """(B, K, 3) the keypoints of ``set_name`` on the posed body (metres, body frame)
+        without the mesh: the same function as ``keypoints(self(params), set_name)``, to
+        float rounding, at a tenth of its cost (no blend shapes or skinning of the 13,718
+        vertices; the fit's landmark-only steps need nothing else).
+
+        Each keypoint is a fixed combination of vertices, ``k = sum_v R_kv v_v``, and each
+        posed vertex ``v_v = sum_j W_vj T_j [r_v; 1]`` with rest vertex ``r_v = t_v +
+        sum_c c_c B_cv`` (template, blend shapes, coefficients). So ``k = sum_j (A_j
+        M_kj + b_j a_kj)``, ``T_j = [A_j | b_j]``, with ``a_kj = sum_v R_kv W_vj`` and the
+        rest moments ``M_kj = sum_v R_kv W_vj r_v``, linear in the coefficients:
+        ``M0_kj + sum_c c_c Mc_ckj``, precomputed once per set (:meth:`_keypoint_moments`).
+        The bones' rest and posed frames are anny's own (its cached-orientation rest
+        model without the vertices, and its forward kinematics); where anny's rest model
+        is another kind, this falls back to the full forward.
+        """
+        self._check(params)
+        m = self._anny
+        if not self._rest_frames_without_vertices():
+            return self.keypoints(self(params), set_name)
+        import roma  # lazy: as in _pose_matrices
+
+        pose, phenotype, local, facial = m.get_tensor_inputs(
+            self._pose_matrices(params), params.shape, None, None)
+        coeffs = m._get_phenotype_blendshape_coefficients(phenotype, local, facial)
+        heads = m.template_bone_heads[None] + torch.einsum(
+            "bc,cjd->bjd", coeffs, m.bone_heads_blendshapes)
+        cross = m.bone_template_orientation_matrices[None] + torch.einsum(
+            "bc,cjxy->bjxy", coeffs, m.bone_orientation_blendshapes)
+        rest = roma.Rigid(linear=roma.special_procrustes(cross), translation=heads
+                          ).to_homogeneous()
+        if m.root_identity_orientation:
+            rest[:, 0, :3, :3] = torch.eye(3, dtype=rest.dtype, device=rest.device)
+        _, bone_poses = m.get_bone_transforms(pose, rest)
+        transforms = bone_poses @ torch.linalg.inv(rest).expand_as(bone_poses)
+        m0, mc, a = self._keypoint_moments(set_name)
+        moments = m0[None] + torch.einsum("bc,ckjd->bkjd", coeffs, mc)
+        return (torch.einsum("bjxy,bkjy->bkx", transforms[..., :3, :3], moments)
+                + torch.einsum("bjx,kj->bkx", transforms[..., :3, 3], a))
+
+    def _rest_frames_without_vertices(self) -> bool:
+        """Whether anny's rest bone frames come without the rest vertices (its
+        cached-orientation rest model without a refiner), as :meth:`posed_keypoints`
+        builds them."""
+        m = self._anny
+        return m.bone_orientation == "cached" and m.rest_orientation_refiner is None
+
+    def _keypoint_moments(self, set_name: str):
+        """(K, J, 3) ``M0``, (C, K, J, 3) ``Mc`` and (K, J) ``a`` of
+        :meth:`posed_keypoints` for ``set_name``, computed (in float64) on first use."""
+        cache = self.__dict__.setdefault("_moments", {})
+        if set_name not in cache:
+            m = self._anny
+            regressor = self.keypoint_regressor(set_name).double()
+            weights = self.skinning_weights.double()
+            template = m.template_vertices.double()
+            shapes = m.blendshapes.double()
+            k, j, c = regressor.shape[0], weights.shape[1], shapes.shape[0]
+            m0 = torch.zeros(k, j, 3, dtype=torch.float64)
+            mc = torch.zeros(c, k, j, 3, dtype=torch.float64)
+            for row in range(k):
+                used = torch.nonzero(regressor[row]).squeeze(1)
+                rw = regressor[row, used, None] * weights[used]  # (n, J)
+                m0[row] = rw.T @ template[used]
+                mc[:, row] = torch.einsum("vj,cvd->cjd", rw, shapes[:, used])
+            a = regressor @ weights
+            kw = {"dtype": self.dtype, "device": self.device}
+            cache[set_name] = (m0.to(**kw), mc.to(**kw), a.to(**kw))
+        return cache[set_name]
+
     def _forward(self, params: BodyParams) -> BodyOutput:
         out = self._anny(pose_parameters=self._pose_matrices(params),
                          phenotype_kwargs=params.shape)

@@ -232,6 +232,11 @@ class BodyModel(torch.nn.Module, ABC):
         """(B, K, 3) keypoints of ``set_name`` on the posed body, metres, body frame."""
         return torch.einsum("kv,bvc->bkc", self.keypoint_regressor(set_name), out.vertices)
 
+    def posed_keypoints(self, params: BodyParams, set_name: str = "coco17") -> torch.Tensor:
+        """(B, K, 3) ``keypoints(self(params), set_name)``, differentiably, for callers that
+        need the keypoints alone (a backend may get them without posing every vertex)."""
+        return self.keypoints(self(params), set_name)
+
     # parts ---------------------------------------------------------------------------
     @property
     def part_names(self) -> tuple[str, ...]:

@@ -27,7 +27,10 @@ Initialisation from the 3D landmarks: the global orientation comes from the tors
 (hips and shoulders) of MediaPipe's world landmarks, the camera scale and offset from the
 2D landmarks' extent, and a first phase fits the limbs to the 3D bone directions alone
 before the image terms join. The silhouette term, the costliest, is used in the last
-phase only. For a video, every frame is fitted in one batch with ONE shared shape.
+phase only; the steps before it need the body's keypoints alone, which
+:meth:`~icon.body.model.BodyModel.posed_keypoints` gives without posing the mesh (the same
+function, to float rounding). For a video, every frame is fitted in one batch with ONE
+shared shape.
 
 Frames (see :mod:`icon.render.camera`): the body lives in its body frame with zero
 translation; the camera (FRONT_VIEW rotation, fitted scale and 2D offset) maps it to the
@@ -270,8 +273,12 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
         opt.zero_grad()
         p = BodyParams(shape=shape.expand(n, -1), global_orient=orient, body_pose=pose,
                        transl=torch.zeros(n, 3, dtype=dt))
-        out = body(p)
-        kp = body.keypoints(out, "mediapipe33")
+        silhouette = it >= sil_start and s.w_silhouette > 0
+        if silhouette:  # the whole mesh
+            out = body(p)
+            kp = body.keypoints(out, "mediapipe33")
+        else:  # the keypoints alone: the same function, several times cheaper
+            kp = body.posed_keypoints(p, "mediapipe33")
         kp_cam = kp @ rotation.T
         losses = {"bones": s.w_bones * _bone_loss(kp_cam, world_cam, vis, has_world),
                   "pose_prior": s.w_pose_prior * pose.square().sum() / n,
@@ -286,7 +293,7 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
             acc = kp_cam[2:] - 2 * kp_cam[1:-1] + kp_cam[:-2]
             charb = torch.sqrt(acc.square().sum(-1) + SMOOTH_EPS_M**2) - SMOOTH_EPS_M
             losses["smooth"] = s.w_smooth * charb.mean()
-        if it >= sil_start and s.w_silhouette > 0:
+        if silhouette:
             ndc = _project(out.vertices, log_scale, offset, rotation)
             sil = torch.stack([renderer.silhouette(ndc[i]) for i in range(n)])
             # normalised by the mask's area: about 1 - IoU, whatever the image size

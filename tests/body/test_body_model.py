@@ -204,3 +204,43 @@ def test_float64_matches_float32(body, body64):
     out32 = body(p32)
     out64 = body64(p32.to(torch.float64))
     np.testing.assert_allclose(out32.vertices.numpy(), out64.vertices.numpy(), atol=1e-4)
+
+
+def _posed_batch(body) -> BodyParams:
+    """Two bodies, far from the default: random phenotypes, poses, orientations, shifts."""
+    g = torch.Generator().manual_seed(3)
+    p = body.default_params(2)
+    kw = {"dtype": body.dtype, "generator": g}
+    p.shape = torch.rand(2, body.num_shape, **kw)
+    p.body_pose = 0.4 * (torch.rand(2, body.num_joints, 3, **kw) - 0.5)
+    p.global_orient = torch.rand(2, 3, **kw) - 0.5
+    p.transl = torch.rand(2, 3, **kw) - 0.5
+    return p
+
+
+@pytest.mark.parametrize("set_name", ["mediapipe33", "coco17"])
+def test_posed_keypoints_equal_the_keypoints_of_the_posed_mesh(body64, set_name):
+    """The mesh-free keypoints are the same function: values and gradients agree with
+    ``keypoints(body(params))`` to float64 rounding."""
+    p = _posed_batch(body64)
+    x = body64.pack(p).clone().requires_grad_(True)
+    weights = torch.linspace(-1.0, 2.0, 3 * len(body64.keypoint_regressor(set_name)),
+                             dtype=torch.float64).reshape(-1, 3)
+    full = body64.keypoints(body64(body64.unpack(x)), set_name)
+    fast = body64.posed_keypoints(body64.unpack(x), set_name)
+    torch.testing.assert_close(fast, full, atol=1e-10, rtol=0)
+    (g_full,) = torch.autograd.grad((full * weights).sum(), x)
+    (g_fast,) = torch.autograd.grad((fast * weights).sum(), x)
+    torch.testing.assert_close(g_fast, g_full, atol=1e-8, rtol=1e-8)
+    assert torch.count_nonzero(g_fast[:, body64.param_slices()["shape"]]) == 2 * body64.num_shape
+
+
+def test_posed_keypoints_fall_back_to_the_mesh_for_other_rest_models(body64, monkeypatch):
+    p = _posed_batch(body64)
+    expected = body64.keypoints(body64(p), "mediapipe33")
+    monkeypatch.setattr(body64, "_rest_frames_without_vertices", lambda: False)
+    calls = []
+    forward = body64._forward
+    monkeypatch.setattr(body64, "_forward", lambda q: calls.append(1) or forward(q))
+    torch.testing.assert_close(body64.posed_keypoints(p, "mediapipe33"), expected)
+    assert calls == [1]
