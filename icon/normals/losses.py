@@ -18,6 +18,8 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from icon.normals.model import unit_normals
+
 #: scales of the gradient loss (average-pool factors)
 DETAIL_SCALES = (1, 2, 4)
 
@@ -57,7 +59,7 @@ def detail_loss(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor,
 def angular_error_deg(pred: torch.Tensor, target: torch.Tensor,
                       mask: torch.Tensor) -> torch.Tensor:
     """(B,) mean angle in degrees between unit normal maps inside ``mask`` (B, 1, H, W)."""
-    cos = (F.normalize(pred, dim=1, eps=1e-6) * target).sum(1, keepdim=True).clamp(-1, 1)
+    cos = (unit_normals(pred) * target).sum(1, keepdim=True).clamp(-1, 1)
     ang = torch.rad2deg(torch.acos(cos)) * mask
     return ang.sum((1, 2, 3)) / mask.sum((1, 2, 3)).clamp(min=1)
 

@@ -59,6 +59,15 @@ def _groups(c: int) -> int:
     return 4 if c % 4 == 0 else 1
 
 
+def unit_normals(x: torch.Tensor, dim: int = 1, eps: float = 1e-6) -> torch.Tensor:
+    """``x / max(|x|, eps)`` along ``dim``: ``F.normalize``'s answer (to float rounding),
+    as a sum of squares. Why: on the CPU, torch's vector norm over a dimension that is not
+    the innermost one is pathologically slow (torch 2.13: a (2, 3, 512, 512) map over
+    dim 1 takes 87 ms, the sum of squares 2 ms, for the same numbers). The clamp comes
+    before the square root so that a zero vector's gradient is 0, not NaN."""
+    return x / x.square().sum(dim, keepdim=True).clamp(min=eps * eps).sqrt()
+
+
 class _Residual(nn.Module):
     def __init__(self, c: int):
         super().__init__()
@@ -127,7 +136,7 @@ class NormalNet(nn.Module):
             x = F.interpolate(x, size=skip.shape[-2:], mode="bilinear", align_corners=False)
             x = block(torch.cat([x, skip], 1))
         n = F.pixel_shuffle(self.head(x), SHUFFLE).float().contiguous()
-        return F.normalize(n, dim=1, eps=1e-6) * mask
+        return unit_normals(n) * mask
 
 
 class NormalPair(nn.Module):

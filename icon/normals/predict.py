@@ -20,7 +20,14 @@ import numpy as np
 import torch
 
 from icon.device import autocast
-from icon.normals.model import CHECKPOINT_FORMAT, PACKAGED, WIDTHS, NormalNet, NormalPair
+from icon.normals.model import (
+    CHECKPOINT_FORMAT,
+    PACKAGED,
+    WIDTHS,
+    NormalNet,
+    NormalPair,
+    unit_normals,
+)
 from icon.render.raycast import RayCaster
 
 
@@ -85,8 +92,7 @@ def predict_normals_torch(net: NormalPair, rgb: torch.Tensor, mask: torch.Tensor
         front, back = net(rgb, mask, body_front, body_back)
     front, back = front.float(), back.float()
     if mirror:
-        front, back = (torch.nn.functional.normalize(m[:n] + mirror_maps(m[n:], True),
-                                                     dim=1, eps=1e-6) * mask[:n]
+        front, back = (unit_normals(m[:n] + mirror_maps(m[n:], True)) * mask[:n]
                        for m in (front, back))
     return front, back
 

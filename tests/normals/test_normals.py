@@ -18,7 +18,7 @@ from icon.normals.losses import (
     gradient_error,
     masked_l1,
 )
-from icon.normals.model import NormalNet, NormalPair
+from icon.normals.model import NormalNet, NormalPair, unit_normals
 from icon.normals.train import copy_body
 
 
@@ -376,3 +376,23 @@ def test_training_resumes_exports_and_loads(body, tmp_path):
     with pytest.raises(ValueError, match="nothing to train"):
         train_normals([train], [val], tmp_path / "none",
                       TrainSettings(**{**s.as_dict(), "prior": False, "noprior": False}))
+
+
+def test_unit_normals_is_f_normalize_with_finite_gradients_at_zero():
+    """The sum-of-squares normalisation gives F.normalize's values and gradients, along
+    the channels or any other dimension, and a zero vector gets 0, with a finite
+    gradient."""
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(2, 3, 16, 24, generator=g, dtype=torch.float64)
+    x[0, :, 3, 5] = 0.0  # a background pixel
+    for dim in (1, -1):
+        a = x.clone().requires_grad_(True)
+        b = x.clone().requires_grad_(True)
+        w = torch.randn(x.shape, generator=g, dtype=torch.float64)
+        ours, theirs = unit_normals(a, dim=dim), F.normalize(b, dim=dim, eps=1e-6)
+        torch.testing.assert_close(ours, theirs, atol=1e-12, rtol=0)
+        (ours * w).sum().backward()
+        (theirs * w).sum().backward()
+        assert torch.isfinite(a.grad).all()
+        torch.testing.assert_close(a.grad, b.grad, atol=1e-9, rtol=1e-9)
+    assert (unit_normals(x)[0, :, 3, 5] == 0).all()
