@@ -275,7 +275,8 @@ class AnnyBody(BodyModel):
     def posed_keypoints(self, params: BodyParams, set_name: str = "coco17") -> torch.Tensor:
         """(B, K, 3) the keypoints of ``set_name`` on the posed body (metres, body frame)
         without the mesh: the same function as ``keypoints(self(params), set_name)``, to
-        float rounding, at a tenth of its cost (no blend shapes or skinning of the 13,718
+        float rounding, at about half its cost (a forward and backward 10.6 against 19.0 ms: no
+        blend shapes or skinning of the 13,718
         vertices; the fit's landmark-only steps need nothing else).
 
         Each keypoint is a fixed combination of vertices, ``k = sum_v R_kv v_v``, and each

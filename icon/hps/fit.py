@@ -277,7 +277,7 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
         if silhouette:  # the whole mesh
             out = body(p)
             kp = body.keypoints(out, "mediapipe33")
-        else:  # the keypoints alone: the same function, several times cheaper
+        else:  # the keypoints alone: the same function, about half the cost
             kp = body.posed_keypoints(p, "mediapipe33")
         kp_cam = kp @ rotation.T
         losses = {"bones": s.w_bones * _bone_loss(kp_cam, world_cam, vis, has_world),
