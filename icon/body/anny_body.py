@@ -275,9 +275,9 @@ class AnnyBody(BodyModel):
     def posed_keypoints(self, params: BodyParams, set_name: str = "coco17") -> torch.Tensor:
         """(B, K, 3) the keypoints of ``set_name`` on the posed body (metres, body frame)
         without the mesh: the same function as ``keypoints(self(params), set_name)``, to
-        float rounding, at about half its cost (a forward and backward 10.6 against 19.0 ms: no
-        blend shapes or skinning of the 13,718
-        vertices; the fit's landmark-only steps need nothing else).
+        float rounding, at about half its cost (forward and backward 10.6 against 19.0 ms:
+        no blend shapes or skinning of the 13,718 vertices; the fit's landmark-only steps
+        need nothing else).
 
         Each keypoint is a fixed combination of vertices, ``k = sum_v R_kv v_v``, and each
         posed vertex ``v_v = sum_j W_vj T_j [r_v; 1]`` with rest vertex ``r_v = t_v +
