@@ -140,23 +140,72 @@ class PosedMesh:
     queries: int
 
 
+class BodyDistanceCache:
+    """The canonical body's signed distance (``d_body`` of
+    :class:`~icon.avatar.shape.CanonicalShape`) at the points of one extraction grid,
+    each computed once: every pose of an avatar meshes the same canonical cube at the same
+    resolution, and ``d_body`` does not depend on the pose, while the closest-point query
+    behind it is about a third of a posed mesh's cost. The values are the same numbers
+    as the shape's own, so a mesh made with the cache is the mesh made without it.
+
+    Args:
+        avatar: the avatar whose canonical cube and body are meshed.
+        resolution: the extraction grid (cells per axis); :func:`canonical_mesh` checks
+            that it is called with the same.
+    """
+
+    def __init__(self, avatar: Avatar, resolution: int):
+        self.avatar, self.resolution = avatar, int(resolution)
+        self.lo, hi = _canonical_cube(avatar)
+        self.step = (hi - self.lo) / self.resolution
+        n = self.resolution + 1
+        self.values = np.full(n**3, np.nan, dtype=np.float32)  # NaN: not computed yet
+        self.computed = 0
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """(N,) float32 signed distances of (N, 3) float32 grid points."""
+        n = self.resolution + 1
+        idx = np.rint((np.asarray(points, np.float64) - self.lo) / self.step).astype(np.int64)
+        flat = (idx[:, 0] * n + idx[:, 1]) * n + idx[:, 2]
+        missing = np.isnan(self.values[flat])
+        if missing.any():
+            d, _ = self.avatar.shape.body_sdf(points[missing])
+            self.values[flat[missing]] = d
+            self.computed += int(missing.sum())
+        return self.values[flat]
+
+
+def _canonical_cube(avatar: Avatar) -> tuple[np.ndarray, np.ndarray]:
+    """(3,), (3,) corners of the cube the canonical surface is meshed in."""
+    lo, hi = avatar.lo.cpu().numpy(), avatar.hi.cpu().numpy()
+    centre, half = (lo + hi) / 2.0, (hi - lo).max() / 2.0
+    return centre - half, centre + half
+
+
 def canonical_mesh(avatar: Avatar, pose: torch.Tensor | None = None,
-                   resolution: int = DEFAULT_RESOLUTION, batch_size: int = 65536
+                   resolution: int = DEFAULT_RESOLUTION, batch_size: int = 65536,
+                   body_distance: BodyDistanceCache | None = None
                    ) -> tuple[np.ndarray, np.ndarray, int]:
     """Mesh the canonical SDF for pose codes ``pose`` (1, J, 9) (default: the canonical
     pose, zero codes). Returns (V, 3) vertices, (F, 3) faces (canonical space) and the
-    number of queries."""
+    number of queries. ``body_distance``: a :class:`BodyDistanceCache` shared by the
+    meshes of several poses (the same mesh, the body's distances computed once)."""
     if pose is None:
         pose = torch.zeros(1, avatar.canonical_pose.shape[0], 9, device=avatar.device)
-    lo, hi = avatar.lo.cpu().numpy(), avatar.hi.cpu().numpy()
-    centre, half = (lo + hi) / 2.0, (hi - lo).max() / 2.0
+    if body_distance is not None and (body_distance.avatar is not avatar
+                                      or body_distance.resolution != resolution):
+        raise ValueError(f"body_distance was made for another avatar or resolution "
+                         f"({body_distance.resolution}, not {resolution})")
+    lo, hi = _canonical_cube(avatar)
 
     def field(points: np.ndarray) -> np.ndarray:
         x = torch.as_tensor(points, dtype=torch.float32, device=avatar.device)[None]
         with torch.no_grad():
-            return avatar.shape(x, pose)[0].cpu().numpy()
+            if body_distance is None:
+                return avatar.shape(x, pose)[0].cpu().numpy()
+            return body_distance(points) + avatar.shape.offset(x, pose)[0].cpu().numpy()
 
-    surface = extract_surface(field, centre - half, centre + half, resolution=resolution,
+    surface = extract_surface(field, lo, hi, resolution=resolution,
                               level=0.0, inside="below",
                               coarse_resolution=coarse_resolution_for(resolution),
                               batch_size=batch_size)
@@ -178,15 +227,18 @@ def skin_vertices(avatar: Avatar, canonical_vertices: np.ndarray, transforms: to
 
 
 def pose_avatar(avatar: Avatar, body: BodyModel, params: BodyParams,
-                resolution: int = DEFAULT_RESOLUTION, refined: bool = True) -> PosedMesh:
+                resolution: int = DEFAULT_RESOLUTION, refined: bool = True,
+                body_distance: BodyDistanceCache | None = None) -> PosedMesh:
     """The avatar in the pose of ``params`` (B = 1): see the module docstring.
 
     Args:
         refined: use the learned forward weights (False: the body's, for comparison).
+        body_distance: shared by the poses of a sequence (:func:`canonical_mesh`).
     """
     if params.batch_size != 1:
         raise ValueError(f"pose_avatar takes one pose (B = 1), got B = {params.batch_size}")
-    verts_c, faces, queries = canonical_mesh(avatar, avatar.pose_codes(params), resolution)
+    verts_c, faces, queries = canonical_mesh(avatar, avatar.pose_codes(params), resolution,
+                                             body_distance=body_distance)
     verts = skin_vertices(avatar, verts_c, avatar.transforms(body, params), refined)
     return PosedMesh(vertices=verts, faces=faces, canonical_vertices=verts_c, queries=queries)
 
@@ -277,9 +329,10 @@ def animate(avatar: Avatar, body: BodyModel, poses: BodyParams, out_dir: str | P
     the posed meshes with (:func:`transfer_colours`); grey without."""
     out_dir = Path(out_dir)
     meshes, painted = [], []
+    body_distance = BodyDistanceCache(avatar, resolution)
     for t in range(poses.batch_size):
         p = BodyParams(*(x[t:t + 1] for x in dataclasses.astuple(poses)))
-        mesh = pose_avatar(avatar, body, p, resolution)
+        mesh = pose_avatar(avatar, body, p, resolution, body_distance=body_distance)
         meshes.append(mesh)
         c = None if colours is None else transfer_colours(mesh.canonical_vertices, *colours)
         painted.append((mesh.vertices, mesh.faces, c))

@@ -208,3 +208,26 @@ def test_canonical_colours_trust_what_each_frame_saw(body, avatar, canonical):
     with pytest.raises(ValueError, match="frame 0"):
         canonical_colours(avatar, body, canonical[0], [(frames[0][0], frames[0][1][:5],
                                                         frames[0][2], frames[0][3])])
+
+
+def test_a_shared_body_distance_cache_gives_the_same_meshes(body, avatar):
+    """Posing with a shared BodyDistanceCache gives the meshes posing without it gives,
+    bit for bit, and the second pose asks the body for only the distances the first did
+    not need; a cache made for another resolution is refused."""
+    from icon.avatar.animate import BodyDistanceCache, pose_avatar
+
+    params = _posed_params(body, avatar)
+    bent = dataclasses.replace(params, body_pose=params.body_pose * 0.5)
+    cache = BodyDistanceCache(avatar, 48)
+    for k, p in enumerate((params, bent)):
+        plain = pose_avatar(avatar, body, p, resolution=48)
+        before = cache.computed
+        cached = pose_avatar(avatar, body, p, resolution=48, body_distance=cache)
+        np.testing.assert_array_equal(cached.vertices, plain.vertices)
+        np.testing.assert_array_equal(cached.faces, plain.faces)
+        if k == 0:
+            assert cache.computed == plain.queries  # every distance once, the first time
+        else:
+            assert cache.computed - before < 0.5 * plain.queries
+    with pytest.raises(ValueError, match="another avatar or resolution"):
+        pose_avatar(avatar, body, params, resolution=40, body_distance=cache)
