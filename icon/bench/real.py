@@ -107,11 +107,12 @@ import torch
 from icon.body import BodyParams, load_body_model
 from icon.config import validate_config
 from icon.hps.lifter import COCO_SUBSET, lift, lifter_of
-from icon.hps.observe import fit_overrides
+from icon.hps.observe import fit_overrides, settings_of
 from icon.normals.losses import angular_error_deg
 from icon.paths import shared_dir
 from icon.render.camera import OrthoCamera, encode_normals
 from icon.segment import create_segmenter, crop_camera, crop_mask
+from icon.stages.reconstruct import ReconstructSettings
 from icon.stages.refine import refine_settings
 from icon.tiles import contact_sheet
 
@@ -243,11 +244,7 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
     overrides = fit_overrides(fit)
     cfg["hps"].update(overrides)
     rec_overrides = fit_overrides(reconstruct)
-    known = set(cfg["reconstruct"]) - {"checkpoint"}  # the checkpoint: --implicit
-    unknown = sorted(set(rec_overrides) - known)
-    if unknown:
-        raise ValueError(f"unknown reconstruct setting(s) {', '.join(unknown)} (known: "
-                         f"{', '.join(sorted(known))})")
+    settings_of(ReconstructSettings, rec_overrides)  # unknown keys and bad values fail here
     cfg["reconstruct"].update(rec_overrides)
     out_dir.mkdir(parents=True, exist_ok=True)
     gt = (scan.vertices, scan.faces)

@@ -215,6 +215,8 @@ class AnnyBody(BodyModel):
         self.register_buffer("_part_labels", labels_from_weights(weights, bone_part),
                              persistent=False)
         self._build_keypoint_regressors(anny, model)
+        #: set name -> the rest moments of :meth:`posed_keypoints` (made on first use)
+        self._moments: dict[str, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
 
     # ------------------------------------------------------------------------------
     def _build_keypoint_regressors(self, anny, model) -> None:
@@ -323,7 +325,7 @@ class AnnyBody(BodyModel):
     def _keypoint_moments(self, set_name: str):
         """(K, J, 3) ``M0``, (C, K, J, 3) ``Mc`` and (K, J) ``a`` of
         :meth:`posed_keypoints` for ``set_name``, computed (in float64) on first use."""
-        cache = self.__dict__.setdefault("_moments", {})
+        cache = self._moments
         if set_name not in cache:
             m = self._anny
             regressor = self.keypoint_regressor(set_name).double()
