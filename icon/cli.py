@@ -122,6 +122,7 @@ def _cmd_setup_cache(args: argparse.Namespace) -> int:
     result = setup_cache()
     if result is not None:
         print(result)
+    _import("icon.render.raster", "compile_kernels")()  # before parallel jobs need it
     return 0
 
 
@@ -211,7 +212,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("snakemake_args", nargs=argparse.REMAINDER,
                    help="arguments passed on to snakemake (e.g. --dry-run)")
 
-    add("setup-cache", _cmd_setup_cache, "build the body-model cache once")
+    add("setup-cache", _cmd_setup_cache,
+        "build the body-model cache and compile the rasteriser once")
 
     p = add("train-implicit", _cmd_train_implicit,
             "train (or resume) the implicit function on synth shards")

@@ -7,9 +7,9 @@ camera and body parameters).
 
 How it works, and why
 ---------------------
-1. **Visibility (not differentiable)**: a vectorised rasteriser in torch. Every triangle
-   enumerates the pixel centres in its bounding box, keeps those inside it, and a
-   scatter-max (front) / scatter-min (back) over NDC depth picks the visible triangle per
+1. **Visibility (not differentiable)**: a rasteriser (:mod:`icon.render.raster`, a warp
+   kernel). Every triangle enumerates the pixel centres in its bounding box, keeps those
+   inside it, and a max (front) / min (back) over NDC depth picks the visible triangle per
    pixel. Which triangle covers a pixel is piecewise constant in the vertex positions, so
    nothing is lost by doing this without gradients.
 2. **Normals (differentiable)**: for each covered pixel the barycentric coordinates of its
@@ -42,7 +42,10 @@ import torch
 import torch.nn.functional as F
 from scipy.spatial import cKDTree
 
-from icon.geometry.mesh import face_normals, mesh_edges, vertex_normals
+from icon.geometry.mesh import mesh_edges, vertex_normals
+from icon.render.raster import coverage, rasterize, to_pixels
+
+__all__ = ["DiffMaps", "DiffRenderer", "coverage", "front_facing", "rasterize", "to_pixels"]
 
 
 @dataclasses.dataclass
@@ -73,84 +76,18 @@ class DiffMaps:
         return vis
 
 
-def _to_pixels(xy: torch.Tensor, size: int) -> torch.Tensor:
-    """NDC (..., 2) -> continuous pixel (u, v) (same convention as :mod:`camera`)."""
-    half = size / 2.0
-    return torch.stack([(xy[..., 0] + 1.0) * half, (1.0 - xy[..., 1]) * half], dim=-1)
-
-
 def _edge(a: torch.Tensor, b: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
     """2D cross product (b - a) x (p - a): twice the signed area of (a, b, p)."""
     return (b[..., 0] - a[..., 0]) * (p[..., 1] - a[..., 1]) - \
         (b[..., 1] - a[..., 1]) * (p[..., 0] - a[..., 0])
 
 
-def _pixel_hits(vertices_ndc: torch.Tensor, faces: torch.Tensor, size: int
-                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Every (triangle, pixel centre inside it) pair: (K,) int64 triangle, (K,) int64 pixel
-    (row-major) and (K, 3) barycentric weights of the centre (no gradients)."""
-    device = vertices_ndc.device
-    uv = _to_pixels(vertices_ndc[:, :2], size)
-    tri = uv[faces]  # (F, 3, 2)
-    lo = torch.ceil(tri.amin(1) - 0.5).clamp(0, size - 1).long()
-    hi = torch.floor(tri.amax(1) - 0.5).clamp(-1, size - 1).long()
-    extent = (hi - lo + 1).clamp(min=0)  # (F, 2) columns, rows
-    area = _edge(tri[:, 0], tri[:, 1], tri[:, 2])
-    counts = extent[:, 0] * extent[:, 1] * (area.abs() > 1e-12)
-    face_of = torch.repeat_interleave(torch.arange(len(faces), device=device), counts)
-    start = torch.cumsum(counts, 0) - counts
-    local = torch.arange(len(face_of), device=device) - start[face_of]
-    width = extent[face_of, 0]
-    px = lo[face_of, 0] + local % width
-    py = lo[face_of, 1] + local // width
-    centre = torch.stack([px, py], dim=-1).to(uv.dtype) + 0.5
-    t = tri[face_of]
-    inv_area = 1.0 / area[face_of]
-    b0 = _edge(t[:, 1], t[:, 2], centre) * inv_area
-    b1 = _edge(t[:, 2], t[:, 0], centre) * inv_area
-    b2 = 1.0 - b0 - b1
-    inside = (b0 >= 0) & (b1 >= 0) & (b2 >= 0)
-    bary = torch.stack([b0[inside], b1[inside], b2[inside]], dim=-1)
-    return face_of[inside], py[inside] * size + px[inside], bary
-
-
-@torch.no_grad()
-def rasterize(vertices_ndc: torch.Tensor, faces: torch.Tensor,
-              size: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Visible triangle per pixel, seen from the front and from the back.
-
-    Args:
-        vertices_ndc: (V, 3) NDC camera frame.
-        faces: (F, 3) int64.
-        size: image size in pixels.
-
-    Returns:
-        face_front, face_back: (size * size,) int64 triangle index per pixel (row-major),
-        -1 where no triangle covers the pixel centre.
-    """
-    device = vertices_ndc.device
-    face_of, pixel, bary = _pixel_hits(vertices_ndc, faces, size)
-    zf = vertices_ndc[faces, 2][face_of]  # (K, 3)
-    depth = bary[:, 0] * zf[:, 0] + bary[:, 1] * zf[:, 1] + bary[:, 2] * zf[:, 2]
-    out = []
-    for reduce, init in (("amax", -torch.inf), ("amin", torch.inf)):
-        zbuf = torch.full((size * size,), init, dtype=depth.dtype, device=device)
-        zbuf.scatter_reduce_(0, pixel, depth, reduce=reduce)
-        win = depth == zbuf[pixel]
-        ids = torch.full((size * size,), -1, dtype=torch.long, device=device)
-        ids.scatter_reduce_(0, pixel[win], face_of[win], reduce="amax")
-        out.append(ids)
-    return out[0], out[1]
-
-
-@torch.no_grad()
-def coverage(vertices_ndc: torch.Tensor, faces: torch.Tensor, size: int) -> torch.Tensor:
-    """(size * size,) bool, row-major: some triangle covers the pixel centre (the same
-    pixels as ``rasterize(...)[0] >= 0``, without the depth test)."""
-    _, pixel, _ = _pixel_hits(vertices_ndc, faces, size)
-    mask = torch.zeros(size * size, dtype=torch.bool, device=vertices_ndc.device)
-    mask[pixel] = True
-    return mask
+def front_facing(vertices_ndc: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
+    """(F,) bool: the triangle faces the camera (the z of its unnormalised NDC normal,
+    the cross product of its projected edges, is positive)."""
+    tri = vertices_ndc[faces]  # (F, 3, 3)
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    return e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] > 0
 
 
 def _dilate(mask: torch.Tensor, radius: int) -> torch.Tensor:
@@ -205,7 +142,7 @@ class DiffRenderer:
         """(H*W, 3) normals for pixels whose visible face is ``face_ids`` (-1: none)."""
         pix = torch.nonzero(face_ids >= 0).squeeze(1)
         tri_idx = self.faces[face_ids[pix]]  # (N, 3)
-        uv = _to_pixels(vertices[:, :2], self.size)
+        uv = to_pixels(vertices[:, :2], self.size)
         a, b, c = uv[tri_idx[:, 0]], uv[tri_idx[:, 1]], uv[tri_idx[:, 2]]
         p = self._pixel_uv[pix].to(uv.dtype)
         inv_area = 1.0 / _edge(a, b, c)
@@ -218,8 +155,10 @@ class DiffRenderer:
         out = torch.zeros(self.size * self.size, 3, dtype=vertices.dtype, device=vertices.device)
         return out.index_put((pix,), n)
 
-    def _silhouette(self, vertices: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """(H*W,) soft silhouette; see the module docstring."""
+    def _silhouette(self, vertices: torch.Tensor, mask: torch.Tensor,
+                    facing: torch.Tensor | None = None) -> torch.Tensor:
+        """(H*W,) soft silhouette; see the module docstring. ``facing``: (F,) bool
+        :func:`front_facing` of ``vertices``, when the caller has it."""
         n, r = self.size, self.band_px
         m = mask.reshape(n, n)
         band = (_dilate(m, r) & ~_erode(m, r)).reshape(-1)
@@ -228,9 +167,10 @@ class DiffRenderer:
         if len(band_pix) == 0:
             return sil
         # contour edges on the outer silhouette
-        uv = _to_pixels(vertices[:, :2], n)
+        uv = to_pixels(vertices[:, :2], n)
         with torch.no_grad():
-            facing = face_normals(vertices, self.faces, normalize=False)[:, 2] > 0
+            if facing is None:
+                facing = front_facing(vertices, self.faces)
             f0, f1 = self.edge_faces[:, 0], self.edge_faces[:, 1]
             boundary = f1 < 0
             contour = boundary | (facing[f0] != facing[f1.clamp(min=0)])
@@ -260,8 +200,8 @@ class DiffRenderer:
         """(H, W) soft silhouette alone (no normal maps): for fitting to a mask."""
         if vertices_ndc.ndim != 2 or vertices_ndc.shape[1] != 3:
             raise ValueError(f"vertices_ndc must be (V, 3), got {tuple(vertices_ndc.shape)}")
-        sil = self._silhouette(vertices_ndc, coverage(vertices_ndc.detach(), self.faces,
-                                                      self.size))
+        mask = coverage(vertices_ndc, self.faces, self.size)
+        sil = self._silhouette(vertices_ndc, mask)
         return sil.reshape(self.size, self.size)
 
     def render(self, vertices_ndc: torch.Tensor) -> DiffMaps:

@@ -115,10 +115,12 @@ properties:
         type: [boolean, "null"]
         default: null
       iterations:
-        description: Gradient steps of the fit.
+        description: >
+          Gradient steps of the fit (the first 12.5 % on the 3D bones alone, the last
+          62.5 % with the silhouette).
         type: integer
         minimum: 1
-        default: 150
+        default: 120
       silhouette_size:
         description: Side of the silhouettes compared in the mask term, pixels.
         type: integer

@@ -1,0 +1,74 @@
+"""The warp kernel of :mod:`icon.render.raster` (imported by it once warp's kernel cache
+is configured; see there for what it computes).
+
+One thread per triangle of a projected mesh: ``uv`` (V, 2) continuous pixel coordinates
+(pixel ``(i, j)`` has its centre at ``(i + 0.5, j + 0.5)``), ``z`` (V,) NDC depth (larger
+is nearer), ``faces`` (F, 3). A triangle covers the pixel centres whose three barycentric
+weights are all >= 0 (edges shared by two triangles count for both), and its depth there
+is the barycentric interpolation of its corners' depths.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+#: what :func:`raster_pass` writes: 1 where a triangle covers a pixel; the largest signed
+#: depth per pixel; the largest triangle index whose signed depth equals that largest one
+COVER, DEPTH, WINNER = 0, 1, 2
+
+
+@wp.func
+def _edge(ax: float, ay: float, bx: float, by: float, px: float, py: float):
+    """2D cross product (b - a) x (p - a): twice the signed area of (a, b, p)."""
+    return (bx - ax) * (py - ay) - (by - ay) * (px - ax)
+
+
+@wp.kernel
+def raster_pass(uv: wp.array2d(dtype=wp.float32), z: wp.array(dtype=wp.float32),
+                faces: wp.array2d(dtype=wp.int64), size: int, side: int, sign: float,
+                mode: int, zbuf: wp.array(dtype=wp.float32), out: wp.array(dtype=wp.int32)):
+    """For the triangles of ``side`` (0 all non-degenerate ones, 1 those facing the camera:
+    negative pixel-space area, as the pixel frame's v axis points down; -1 those facing
+    away), at each pixel ``p`` they cover, with ``d = sign * depth``: ``mode`` COVER
+    ``out[p] = 1``; DEPTH ``zbuf[p] = max(zbuf[p], d)``; WINNER, after a DEPTH pass with
+    the same arguments (the same arithmetic), ``out[p] = max(out[p], f)`` where
+    ``d == zbuf[p]``."""
+    f = wp.tid()
+    i0 = faces[f, 0]
+    i1 = faces[f, 1]
+    i2 = faces[f, 2]
+    ax = uv[i0, 0]
+    ay = uv[i0, 1]
+    bx = uv[i1, 0]
+    by = uv[i1, 1]
+    cx = uv[i2, 0]
+    cy = uv[i2, 1]
+    area = _edge(ax, ay, bx, by, cx, cy)
+    if side == 0 and wp.abs(area) <= 1.0e-12:
+        return
+    if side == 1 and area >= -1.0e-12:
+        return
+    if side == -1 and area <= 1.0e-12:
+        return
+    inv = 1.0 / area
+    x0 = wp.max(int(wp.ceil(wp.min(wp.min(ax, bx), cx) - 0.5)), 0)
+    x1 = wp.min(int(wp.floor(wp.max(wp.max(ax, bx), cx) - 0.5)), size - 1)
+    y0 = wp.max(int(wp.ceil(wp.min(wp.min(ay, by), cy) - 0.5)), 0)
+    y1 = wp.min(int(wp.floor(wp.max(wp.max(ay, by), cy) - 0.5)), size - 1)
+    for py in range(y0, y1 + 1):
+        for px in range(x0, x1 + 1):
+            qx = float(px) + 0.5
+            qy = float(py) + 0.5
+            b0 = _edge(bx, by, cx, cy, qx, qy) * inv
+            b1 = _edge(cx, cy, ax, ay, qx, qy) * inv
+            b2 = 1.0 - b0 - b1
+            if b0 >= 0.0 and b1 >= 0.0 and b2 >= 0.0:
+                p = py * size + px
+                if mode == 0:
+                    out[p] = 1
+                else:
+                    d = sign * (b0 * z[i0] + b1 * z[i1] + b2 * z[i2])
+                    if mode == 1:
+                        wp.atomic_max(zbuf, p, d)
+                    elif d == zbuf[p]:
+                        wp.atomic_max(out, p, wp.int32(f))

@@ -1,0 +1,102 @@
+"""Which triangle a pixel sees: the visibility pass of :mod:`icon.render.diff`, in warp.
+
+Not differentiable (which triangle covers a pixel is piecewise constant in the vertex
+positions), so it runs as a compiled kernel, one thread per triangle enumerating the pixel
+centres of its bounding box (:mod:`icon.render._raster_kernels`), on the device of the
+vertices (the CPU, or CUDA). In torch the same enumeration cost 6 ms of a 256^2 body
+mask, mostly in gathers of the per-(triangle, pixel) lists; here 1 ms.
+
+For a closed mesh (anny's is) the nearest surface along a ray faces the camera and the
+farthest faces away, so the front map's depth test sees only the front-facing triangles,
+the back map's only the others, and the coverage mask is that of the front-facing ones.
+Depths are compared in float32 whatever the vertices' dtype.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+
+import torch
+
+from icon.paths import warp_cache_dir
+
+
+@functools.cache
+def _kernels():
+    """warp and the kernel module, with warp's kernel cache in the project's cache (the
+    first use compiles the kernel, about 3 s, once per cache)."""
+    os.environ.setdefault("WARP_CACHE_PATH", str(warp_cache_dir()))
+    import warp  # lazy: warp reads WARP_CACHE_PATH when it starts; most jobs never rasterise
+
+    from icon.render import _raster_kernels  # lazy: imports warp
+
+    warp.init()
+    return warp, _raster_kernels
+
+
+def compile_kernels() -> None:
+    """Compile the kernel into the cache now (set-up does, so that parallel jobs find it)."""
+    wp, k = _kernels()
+    wp.load_module(k, device="cpu")
+
+
+def to_pixels(xy: torch.Tensor, size: int) -> torch.Tensor:
+    """NDC (..., 2) -> continuous pixel (u, v) (same convention as :mod:`camera`)."""
+    half = size / 2.0
+    return torch.stack([(xy[..., 0] + 1.0) * half, (1.0 - xy[..., 1]) * half], dim=-1)
+
+
+def _arrays(vertices_ndc: torch.Tensor, faces: torch.Tensor, size: int):
+    wp, _ = _kernels()
+    v = vertices_ndc.detach().float()
+    uv = to_pixels(v[:, :2], size).contiguous()
+    return (wp.from_torch(uv), wp.from_torch(v[:, 2].contiguous()),
+            wp.from_torch(faces.to(device=v.device, dtype=torch.long).contiguous()))
+
+
+def _launch(arrays, size: int, side: int, sign: float, mode: int, zbuf, out) -> None:
+    wp, k = _kernels()
+    uv, z, faces = arrays
+    wp.launch(k.raster_pass, dim=faces.shape[0], device=uv.device,
+              inputs=[uv, z, faces, size, side, sign, mode, wp.from_torch(zbuf),
+                      wp.from_torch(out)])
+
+
+@torch.no_grad()
+def rasterize(vertices_ndc: torch.Tensor, faces: torch.Tensor,
+              size: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Visible triangle per pixel, seen from the front and from the back.
+
+    Args:
+        vertices_ndc: (V, 3) NDC camera frame (z towards the camera).
+        faces: (F, 3) int64, counter-clockwise = outward.
+        size: image size in pixels.
+
+    Returns:
+        face_front, face_back: (size * size,) int64 triangle index per pixel (row-major),
+        -1 where no triangle covers the pixel centre; ties in depth go to the larger index.
+    """
+    _, k = _kernels()
+    arrays = _arrays(vertices_ndc, faces, size)
+    device = vertices_ndc.device
+    out = []
+    for side, sign in ((1, 1.0), (-1, -1.0)):
+        zbuf = torch.full((size * size,), -torch.inf, dtype=torch.float32, device=device)
+        ids = torch.full((size * size,), -1, dtype=torch.int32, device=device)
+        _launch(arrays, size, side, sign, k.DEPTH, zbuf, ids)
+        _launch(arrays, size, side, sign, k.WINNER, zbuf, ids)
+        out.append(ids.long())
+    return out[0], out[1]
+
+
+@torch.no_grad()
+def coverage(vertices_ndc: torch.Tensor, faces: torch.Tensor, size: int) -> torch.Tensor:
+    """(size * size,) bool, row-major: a front-facing triangle covers the pixel centre (for
+    a closed mesh, the pixels any triangle covers: ``rasterize(...)[0] >= 0`` without the
+    depth test)."""
+    _, k = _kernels()
+    mask = torch.zeros(size * size, dtype=torch.int32, device=vertices_ndc.device)
+    zbuf = torch.empty(1, dtype=torch.float32, device=vertices_ndc.device)
+    _launch(_arrays(vertices_ndc, faces, size), size, 1, 1.0, k.COVER, zbuf, mask)
+    return mask.bool()
