@@ -155,5 +155,5 @@ def run(subjects: int = 3, seed: int = 0, loop_normals: str | None = None,
         "sec_per_frame": mean("sec", 2),
         "sec_breakdown": {k[4:]: mean(k, 2) for k in rows if k.startswith("sec_")},
         "targets": {"body_err_after_cm": "<= 0.75 x body_err_before_cm",
-                    "chamfer_cm_loop": "<= 0.9 x chamfer_cm_noloop", "sec_per_frame": 40},
+                    "chamfer_cm_loop": "<= 0.9 x chamfer_cm_noloop", "sec_per_frame": 6},
     }

@@ -35,8 +35,11 @@ def load_body_model(backend: str = "anny", *, dtype: torch.dtype = torch.float32
 
 
 def setup_cache() -> str:
-    """Build the anny model cache once (set-up; see :func:`icon.body.anny_body.setup_cache`)."""
-    return _setup()
+    """Build the anny model cache once (set-up; see :func:`icon.body.anny_body.setup_cache`)
+    and the coarse mesh of its silhouettes beside it (:meth:`AnnyBody.coarse_mesh`)."""
+    folder = _setup()
+    AnnyBody().coarse_mesh()
+    return folder
 
 
 __all__ = ["BACKENDS", "COCO17", "KEYPOINT_SETS", "MEDIAPIPE33", "PART_NAMES", "BodyModel",

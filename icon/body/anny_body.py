@@ -19,11 +19,13 @@ import functools
 import math
 import os
 
+import numpy as np
 import torch
 
 from icon.body.keypoints import COCO17, MEDIAPIPE33
-from icon.body.model import BodyModel, BodyOutput, BodyParams
+from icon.body.model import BodyModel, BodyOutput, BodyParams, lbs
 from icon.body.parts import PART_NAMES, labels_from_weights
+from icon.io import atomic_path
 from icon.paths import anny_cache_dir, warp_cache_dir
 
 DEG = math.pi / 180.0
@@ -173,6 +175,46 @@ def setup_cache(prune: bool = True) -> str:
     return str(folder)
 
 
+#: triangles of :func:`coarse_anny_mesh` (anny's own mesh has 27,420)
+COARSE_FACES = 7000
+
+
+def coarse_anny_mesh(body: AnnyBody) -> tuple[np.ndarray, np.ndarray]:
+    """anny's mesh decimated to :data:`COARSE_FACES` triangles on a subset of its own
+    vertices: (S,) int64 vertex indices, (F', 3) int64 faces into them.
+
+    Quadric edge collapse (pymeshlab) of the default body in its rest pose, each
+    collapse keeping one of the edge's two vertices (no optimal placement), topology and
+    orientation preserved, so the coarse mesh stays closed and its vertices are anny's:
+    any pose and shape of the body poses it exactly. 27,420 -> 7,000 triangles (13,718
+    -> 3,508 vertices); its silhouettes differ from the full mesh's by a fraction of a
+    pixel at 256^2 (measured in the tests). Cached beside anny's model data (built in
+    set-up; about 0.5 s otherwise), written atomically.
+    """
+    path = anny_cache_dir() / f"coarse_mesh_{body.num_vertices}_{COARSE_FACES}.npz"
+    if path.exists():
+        with np.load(path) as data:
+            return data["index"], data["faces"]
+    import pymeshlab  # lazy: only this builds the coarse mesh, once per cache
+    from scipy.spatial import cKDTree  # lazy: as pymeshlab
+
+    with torch.no_grad():
+        rest = body(body.default_params(1)).vertices[0].double().cpu().numpy()
+    meshes = pymeshlab.MeshSet()
+    meshes.add_mesh(pymeshlab.Mesh(rest, body.faces.cpu().numpy()))
+    meshes.meshing_decimation_quadric_edge_collapse(
+        targetfacenum=COARSE_FACES, optimalplacement=False, preservetopology=True,
+        preserveboundary=True, preservenormal=True, planarquadric=False, autoclean=True)
+    coarse = meshes.current_mesh()
+    distance, index = cKDTree(rest).query(coarse.vertex_matrix())
+    if distance.max() > 1e-9 or len(np.unique(index)) != len(index):
+        raise RuntimeError("the decimated anny mesh has vertices of its own")
+    index, faces = index.astype(np.int64), coarse.face_matrix().astype(np.int64)
+    with atomic_path(path) as tmp:
+        np.savez(tmp, index=index, faces=faces)
+    return index, faces
+
+
 class AnnyBody(BodyModel):
     """anny as a :class:`BodyModel`. float32 by default; ``dtype=torch.float64`` for tests."""
 
@@ -217,6 +259,9 @@ class AnnyBody(BodyModel):
         self._build_keypoint_regressors(anny, model)
         #: set name -> the rest moments of :meth:`posed_keypoints` (made on first use)
         self._moments: dict[str, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
+        #: vertex subsets of :meth:`posed_points` (made on first use)
+        self._subsets: dict[tuple[int, int], tuple[torch.Tensor, ...]] = {}
+        self._coarse: tuple[torch.Tensor, torch.Tensor] | None = None
 
     # ------------------------------------------------------------------------------
     def _build_keypoint_regressors(self, anny, model) -> None:
@@ -292,11 +337,35 @@ class AnnyBody(BodyModel):
         is another kind, this falls back to the full forward.
         """
         self._check(params)
-        m = self._anny
         if not self._rest_frames_without_vertices():
             return self.keypoints(self(params), set_name)
+        coeffs, transforms = self._posed_transforms(params)
+        return self._keypoints_from(coeffs, transforms, set_name)
+
+    def posed_points(self, params: BodyParams, set_name: str, vertex_index: torch.Tensor
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The keypoints of :meth:`posed_keypoints` and the vertices ``vertex_index`` (S,)
+        of the posed body, from one pass of anny's kinematics: each vertex is ``sum_j W_vj
+        T_j [r_v; 1]`` with its rest position ``r_v = t_v + sum_c c_c B_cv`` (template and
+        blend shapes of those vertices alone), anny's linear blend skinning of them. The
+        fit's silhouette steps pose the :meth:`coarse_mesh` this way (3,508 vertices
+        instead of 13,718)."""
+        self._check(params)
+        if not self._rest_frames_without_vertices():
+            return super().posed_points(params, set_name, vertex_index)
+        coeffs, transforms = self._posed_transforms(params)
+        template, shapes, weights = self._vertex_subset(vertex_index)
+        rest = template[None] + torch.einsum("bc,cvd->bvd", coeffs, shapes)
+        vertices = lbs(rest, weights, transforms)
+        return self._keypoints_from(coeffs, transforms, set_name), vertices
+
+    def _posed_transforms(self, params: BodyParams) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, C) anny's blend-shape coefficients and (B, J, 4, 4) its bones' rest-to-posed
+        transforms ``bone_pose @ inverse(rest_pose)``, from its rest bone frames without
+        the vertices (see :meth:`_rest_frames_without_vertices`) and its kinematics."""
         import roma  # lazy: as in _pose_matrices
 
+        m = self._anny
         pose, phenotype, local, facial = m.get_tensor_inputs(
             self._pose_matrices(params), params.shape, None, None)
         coeffs = m._get_phenotype_blendshape_coefficients(phenotype, local, facial)
@@ -309,11 +378,34 @@ class AnnyBody(BodyModel):
         if m.root_identity_orientation:
             rest[:, 0, :3, :3] = torch.eye(3, dtype=rest.dtype, device=rest.device)
         _, bone_poses = m.get_bone_transforms(pose, rest)
-        transforms = bone_poses @ torch.linalg.inv(rest).expand_as(bone_poses)
+        return coeffs, bone_poses @ torch.linalg.inv(rest).expand_as(bone_poses)
+
+    def _keypoints_from(self, coeffs: torch.Tensor, transforms: torch.Tensor,
+                        set_name: str) -> torch.Tensor:
         m0, mc, a = self._keypoint_moments(set_name)
         moments = m0[None] + torch.einsum("bc,ckjd->bkjd", coeffs, mc)
         return (torch.einsum("bjxy,bkjy->bkx", transforms[..., :3, :3], moments)
                 + torch.einsum("bjx,kj->bkx", transforms[..., :3, 3], a))
+
+    def _vertex_subset(self, vertex_index: torch.Tensor):
+        """(S, 3) template, (C, S, 3) blend shapes and (S, J) skinning weights of the
+        vertices ``vertex_index``, gathered once per index set."""
+        key = (vertex_index.numel(), hash(vertex_index.cpu().numpy().tobytes()))
+        if key not in self._subsets:
+            m, idx = self._anny, vertex_index.to(self.device)
+            self._subsets[key] = (m.template_vertices[idx].to(self.dtype),
+                                  m.blendshapes[:, idx].to(self.dtype).contiguous(),
+                                  self.skinning_weights[idx].contiguous())
+        return self._subsets[key]
+
+    def coarse_mesh(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """anny's mesh decimated to :data:`COARSE_FACES` triangles on a subset of its own
+        vertices (:func:`coarse_anny_mesh`, cached with anny's model data)."""
+        if self._coarse is None:
+            index, faces = coarse_anny_mesh(self)
+            self._coarse = (torch.from_numpy(index).to(self.faces.device),
+                            torch.from_numpy(faces).to(self.faces.device))
+        return self._coarse
 
     def _rest_frames_without_vertices(self) -> bool:
         """Whether anny's rest bone frames come without the rest vertices (its

@@ -237,6 +237,22 @@ class BodyModel(torch.nn.Module, ABC):
         need the keypoints alone (a backend may get them without posing every vertex)."""
         return self.keypoints(self(params), set_name)
 
+    def posed_points(self, params: BodyParams, set_name: str, vertex_index: torch.Tensor
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, K, 3) keypoints of ``set_name`` and (B, S, 3) the vertices ``vertex_index``
+        (S,) of the posed body, differentiably: ``keypoints(out, set_name),
+        out.vertices[:, vertex_index]`` with ``out = self(params)`` (a backend may pose
+        only those vertices)."""
+        out = self(params)
+        return self.keypoints(out, set_name), out.vertices[:, vertex_index]
+
+    def coarse_mesh(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """A coarser closed mesh on a subset of the body's vertices, for silhouettes:
+        (S,) int64 vertex indices and (F', 3) int64 faces indexing that subset
+        (counter-clockwise seen from outside). Here the body's own mesh; backends with a
+        fine mesh override it."""
+        return torch.arange(self.num_vertices, device=self.faces.device), self.faces
+
     # parts ---------------------------------------------------------------------------
     @property
     def part_names(self) -> tuple[str, ...]:

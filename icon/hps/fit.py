@@ -152,6 +152,11 @@ class FitSettings:
     #: bones term and the initial orientation (:mod:`icon.hps.lifter`): None (MediaPipe's
     #: world landmarks as they are), "packaged" or a checkpoint path
     lifter: str | None = None
+    #: the silhouette term renders the body's :meth:`~icon.body.model.BodyModel.
+    #: coarse_mesh` (anny: 7,000 of its 27,420 triangles, on its own vertices, posed
+    #: with the keypoints by :meth:`~icon.body.model.BodyModel.posed_points`) instead of
+    #: the whole mesh. Not in the workflow's config (as ``silhouette_inside_weight``).
+    coarse_silhouette: bool = True
 
 
 @dataclasses.dataclass
@@ -273,7 +278,11 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
     pose_lo = lower[sl["body_pose"]].reshape(body.num_joints, 3)
     pose_hi = upper[sl["body_pose"]].reshape(body.num_joints, 3)
     opt = torch.optim.Adam([shape, orient, pose, log_scale, offset], lr=s.lr)
-    renderer = DiffRenderer(body.faces, size=s.silhouette_size)
+    if s.coarse_silhouette:
+        sil_index, sil_faces = body.coarse_mesh()
+    else:
+        sil_index, sil_faces = None, body.faces
+    renderer = DiffRenderer(sil_faces, size=s.silhouette_size)
     iters = max(int(s.iterations), 1)
     bones_end = int(iters * s.bones_phase)
     sil_start = int(iters * s.silhouette_phase)
@@ -283,9 +292,11 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
         p = BodyParams(shape=shape.expand(n, -1), global_orient=orient, body_pose=pose,
                        transl=torch.zeros(n, 3, dtype=dt))
         silhouette = it >= sil_start and s.w_silhouette > 0
-        if silhouette:  # the whole mesh
+        if silhouette and sil_index is not None:  # the coarse mesh's vertices alone
+            kp, sil_vertices = body.posed_points(p, "mediapipe33", sil_index)
+        elif silhouette:  # the whole mesh
             out = body(p)
-            kp = body.keypoints(out, "mediapipe33")
+            kp, sil_vertices = body.keypoints(out, "mediapipe33"), out.vertices
         else:  # the keypoints alone: the same function, about half the cost
             kp = body.posed_keypoints(p, "mediapipe33")
         kp_cam = kp @ rotation.T
@@ -303,7 +314,7 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
             charb = torch.sqrt(acc.square().sum(-1) + SMOOTH_EPS_M**2) - SMOOTH_EPS_M
             losses["smooth"] = s.w_smooth * charb.mean()
         if silhouette:
-            ndc = _project(out.vertices, log_scale, offset, rotation)
+            ndc = _project(sil_vertices, log_scale, offset, rotation)
             sil = torch.stack([renderer.silhouette(ndc[i]) for i in range(n)])
             # normalised by the mask's area: about 1 - IoU, whatever the image size
             area = masks.sum((1, 2)).clamp(min=1.0)

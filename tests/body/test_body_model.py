@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 import torch
 
 from icon.body import COCO17, MEDIAPIPE33, PART_NAMES, BodyParams, lbs, load_body_model
 from icon.body.keypoints import correspondence, mirror_name
+from icon.geometry.mesh import mesh_edges
+from icon.render.camera import OrthoCamera
+from icon.render.diff import coverage
 
 
 def test_shapes_and_units(body):
@@ -233,6 +237,47 @@ def test_posed_keypoints_equal_the_keypoints_of_the_posed_mesh(body64, set_name)
     (g_fast,) = torch.autograd.grad((fast * weights).sum(), x)
     torch.testing.assert_close(g_fast, g_full, atol=1e-8, rtol=1e-8)
     assert torch.count_nonzero(g_fast[:, body64.param_slices()["shape"]]) == 2 * body64.num_shape
+
+
+def test_posed_points_equal_the_posed_mesh(body64):
+    """Keypoints and a vertex subset from one kinematic pass: values and gradients agree
+    with the full forward's to float64 rounding (the coarse mesh's vertices, shuffled)."""
+    p = _posed_batch(body64)
+    index = body64.coarse_mesh()[0].flip(0)
+    x = body64.pack(p).clone().requires_grad_(True)
+    out = body64(body64.unpack(x))
+    full = (body64.keypoints(out, "mediapipe33"), out.vertices[:, index])
+    fast = body64.posed_points(body64.unpack(x), "mediapipe33", index)
+    w = [torch.linspace(-1.0, 2.0, t.numel(), dtype=torch.float64).reshape(t.shape)
+         for t in full]
+    for a, b in zip(fast, full, strict=True):
+        torch.testing.assert_close(a, b, atol=1e-10, rtol=0)
+    (g_full,) = torch.autograd.grad(sum((t * wt).sum() for t, wt in zip(full, w)), x)
+    (g_fast,) = torch.autograd.grad(sum((t * wt).sum() for t, wt in zip(fast, w)), x)
+    torch.testing.assert_close(g_fast, g_full, atol=1e-8, rtol=1e-8)
+
+
+def test_coarse_mesh_is_closed_on_the_bodys_own_vertices(body):
+    """A quarter of the triangles, every edge shared by two of them, on a subset of the
+    body's vertices; its silhouette in a posed view stays within a pixel of the full
+    mesh's at the fit's 256^2."""
+    index, faces = body.coarse_mesh()
+    assert 0.2 < len(faces) / len(body.faces) < 0.3
+    assert len(torch.unique(index)) == len(index) and int(index.max()) < body.num_vertices
+    assert int(faces.max()) == len(index) - 1
+    _, edge_faces = mesh_edges(faces.numpy())
+    assert (edge_faces[:, 1] >= 0).all()  # closed
+    p = _posed_batch(body)
+    with torch.no_grad():
+        v = body(p).vertices[0]
+    cam = OrthoCamera.fit(v.double().numpy(), image_size=256)
+    ndc = cam.to_ndc(v.double()).float()
+    full = coverage(ndc, body.faces, 256).reshape(256, 256).numpy()
+    coarse = coverage(ndc[index], faces, 256).reshape(256, 256).numpy()
+    ring = np.ones((3, 3), np.uint8)
+    assert (full ^ coarse).sum() < 0.05 * full.sum()
+    assert not (coarse & ~cv2.dilate(full.astype(np.uint8), ring).astype(bool)).any()
+    assert not (full & ~cv2.dilate(coarse.astype(np.uint8), ring).astype(bool)).any()
 
 
 def test_posed_keypoints_fall_back_to_the_mesh_for_other_rest_models(body64, monkeypatch):
