@@ -252,8 +252,8 @@ def test_posed_points_equal_the_posed_mesh(body64):
          for t in full]
     for a, b in zip(fast, full, strict=True):
         torch.testing.assert_close(a, b, atol=1e-10, rtol=0)
-    (g_full,) = torch.autograd.grad(sum((t * wt).sum() for t, wt in zip(full, w)), x)
-    (g_fast,) = torch.autograd.grad(sum((t * wt).sum() for t, wt in zip(fast, w)), x)
+    (g_full,) = torch.autograd.grad((full[0] * w[0]).sum() + (full[1] * w[1]).sum(), x)
+    (g_fast,) = torch.autograd.grad((fast[0] * w[0]).sum() + (fast[1] * w[1]).sum(), x)
     torch.testing.assert_close(g_fast, g_full, atol=1e-8, rtol=1e-8)
 
 
