@@ -17,6 +17,25 @@ def test_architecture():
     assert occ.shape == (11,) and (occ >= 0).all() and (occ <= 1).all()
 
 
+def test_forward_is_the_concatenated_skip_mlp():
+    """The skip connections without concatenation: the same function and gradients as
+    ``layer(cat([h, x]))`` written out."""
+    model = ImplicitMLP(in_dim=9).double()
+    x = torch.randn(37, 9, dtype=torch.float64, requires_grad=True)
+
+    def reference(f):
+        h = f
+        for i, layer in enumerate(model.layers):
+            h = model.act(layer(h if i == 0 else torch.cat([h, f], -1)))
+        return torch.sigmoid(model.out(torch.cat([h, f], -1))).squeeze(-1)
+
+    torch.testing.assert_close(model(x), reference(x), atol=1e-12, rtol=0)
+    w = torch.linspace(-1, 1, 37, dtype=torch.float64)
+    (g,) = torch.autograd.grad((model(x) * w).sum(), x)
+    (g_ref,) = torch.autograd.grad((reference(x) * w).sum(), x)
+    torch.testing.assert_close(g, g_ref, atol=1e-12, rtol=0)
+
+
 def test_training_resumes_and_loads(body, tmp_path):
     from icon.implicit.train import TrainSettings, load_implicit, train_implicit
     from icon.synth.generate import SynthSettings, generate_shard
