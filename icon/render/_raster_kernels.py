@@ -72,3 +72,63 @@ def raster_pass(uv: wp.array2d(dtype=wp.float32), z: wp.array(dtype=wp.float32),
                         wp.atomic_max(zbuf, p, d)
                     elif d == zbuf[p]:
                         wp.atomic_max(out, p, wp.int32(f))
+
+
+@wp.kernel
+def nearest_four(queries: wp.array2d(dtype=wp.float32), points: wp.array2d(dtype=wp.float32),
+                 order: wp.array(dtype=wp.int64), cell_start: wp.array(dtype=wp.int64),
+                 cell: float, cells: int, out: wp.array2d(dtype=wp.int32)):
+    """The four ``points`` nearest to each query among those in the query's cell and
+    the eight around it (a uniform grid of ``cells`` x ``cells`` cells of side
+    ``cell``; ``order`` sorts the points by cell, row-major, and ``cell_start`` (cells^2
+    + 1) delimits each cell's run), nearest first. Every point beyond those nine cells is
+    farther than ``cell`` from the query, so the answer is exact when the fourth is
+    within ``cell``; otherwise (or with fewer than four found) the row starts with -1."""
+    q = wp.tid()
+    qx = queries[q, 0]
+    qy = queries[q, 1]
+    cx = wp.clamp(int(qx / cell), 0, cells - 1)
+    cy = wp.clamp(int(qy / cell), 0, cells - 1)
+    d0 = float(1.0e30)
+    d1 = float(1.0e30)
+    d2 = float(1.0e30)
+    d3 = float(1.0e30)
+    i0 = int(-1)
+    i1 = int(-1)
+    i2 = int(-1)
+    i3 = int(-1)
+    for gy in range(wp.max(cy - 1, 0), wp.min(cy + 2, cells)):
+        for gx in range(wp.max(cx - 1, 0), wp.min(cx + 2, cells)):
+            c = gy * cells + gx
+            for j in range(int(cell_start[c]), int(cell_start[c + 1])):
+                m = int(order[j])
+                dx = points[m, 0] - qx
+                dy = points[m, 1] - qy
+                d = dx * dx + dy * dy
+                if d < d3:
+                    if d < d2:
+                        d3 = d2
+                        i3 = i2
+                        if d < d1:
+                            d2 = d1
+                            i2 = i1
+                            if d < d0:
+                                d1 = d0
+                                i1 = i0
+                                d0 = d
+                                i0 = m
+                            else:
+                                d1 = d
+                                i1 = m
+                        else:
+                            d2 = d
+                            i2 = m
+                    else:
+                        d3 = d
+                        i3 = m
+    if d3 > cell * cell:  # the true fourth may lie beyond the nine cells: not answered
+        i0 = -1
+    out[q, 0] = wp.int32(i0)
+    out[q, 1] = wp.int32(i1)
+    out[q, 2] = wp.int32(i2)
+    out[q, 3] = wp.int32(i3)

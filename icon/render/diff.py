@@ -28,8 +28,9 @@ How it works, and why
    because only the boundary band is soft (unlike soft rasterisers that blend every
    triangle into every pixel). Pixels outside the band are exactly 0 or 1.
 
-Which contour edge is nearest is decided without gradients (a k-d tree over edge
-midpoints, ``knn`` candidates per pixel), which like visibility is piecewise constant.
+Which contour edge is nearest is decided without gradients (the four edges whose
+midpoints are nearest, :func:`icon.render.raster.nearest_four`), which like visibility is
+piecewise constant.
 """
 
 from __future__ import annotations
@@ -40,10 +41,9 @@ import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F
-from scipy.spatial import cKDTree
 
 from icon.geometry.mesh import mesh_edges, vertex_normals
-from icon.render.raster import coverage, rasterize, to_pixels
+from icon.render.raster import coverage, nearest_four, rasterize, to_pixels
 
 __all__ = ["DiffMaps", "DiffRenderer", "coverage", "front_facing", "rasterize", "to_pixels"]
 
@@ -114,16 +114,14 @@ class DiffRenderer:
         sigma_px: softness of the silhouette boundary, pixels.
         band_px: half-width of the soft band around the boundary, pixels; the sigmoid
             reaches 1 - 1e-2 at 4.6 sigma, so ``band_px >= 4 * sigma_px`` is sensible.
-        knn: contour-edge candidates examined per band pixel.
     """
 
     def __init__(self, faces: torch.Tensor, size: int = 512, sigma_px: float = 0.75,
-                 band_px: int = 3, knn: int = 4):
+                 band_px: int = 3):
         self.faces = torch.as_tensor(faces, dtype=torch.long)
         self.size = int(size)
         self.sigma_px = float(sigma_px)
         self.band_px = int(band_px)
-        self.knn = int(knn)
         edges, edge_faces = mesh_edges(self.faces.cpu().numpy())
         self.edges = torch.from_numpy(edges).to(self.faces.device)
         self.edge_faces = torch.from_numpy(edge_faces).to(self.faces.device)
@@ -184,11 +182,9 @@ class DiffRenderer:
             e, mid = e[keep], mid[keep]
         if len(e) == 0:
             return sil
-        k = min(self.knn, len(e))
         p = self._pixel_uv[band_pix].to(uv.dtype)
-        _, nearest = cKDTree(mid.detach().cpu().numpy()).query(p.detach().cpu().numpy(), k=k)
-        nearest = torch.from_numpy(np.asarray(nearest).reshape(len(band_pix), k)).to(e.device)
-        a, b = uv[e[nearest, 0]], uv[e[nearest, 1]]  # (N, k, 2)
+        nearest = nearest_four(p, mid, n)  # (N, 4)
+        a, b = uv[e[nearest, 0]], uv[e[nearest, 1]]  # (N, 4, 2)
         ab, ap = b - a, p[:, None, :] - a
         t = ((ap * ab).sum(-1) / (ab * ab).sum(-1).clamp(min=1e-12)).clamp(0.0, 1.0)
         closest = a + t[..., None] * ab

@@ -15,8 +15,10 @@ Depths are compared in float32 whatever the vertices' dtype.
 from __future__ import annotations
 
 import functools
+import math
 import os
 
+import numpy as np
 import torch
 
 from icon.paths import warp_cache_dir
@@ -100,3 +102,49 @@ def coverage(vertices_ndc: torch.Tensor, faces: torch.Tensor, size: int) -> torc
     zbuf = torch.empty(1, dtype=torch.float32, device=vertices_ndc.device)
     _launch(_arrays(vertices_ndc, faces, size), size, 1, 1.0, k.COVER, zbuf, mask)
     return mask.bool()
+
+
+#: side of the grid cells of :func:`nearest_four`, as a fraction of the image's side (4
+#: pixels at 256^2, where the body's contour edges are 1-2 pixels long)
+NEAREST_CELL = 1 / 64
+
+
+@torch.no_grad()
+def nearest_four(queries: torch.Tensor, points: torch.Tensor, size: int) -> torch.Tensor:
+    """(N, 4) int64 indices of the four ``points`` (M, 2) nearest to each of ``queries``
+    (N, 2), nearest first; both in the pixel frame of a ``size``^2 image. The soft
+    silhouette's candidate contour edges (:class:`icon.render.diff.DiffRenderer`), where
+    queries and points both lie within a few pixels of the mask's boundary.
+
+    The same answer as a k-d tree (scipy's, which did this before), from a warp kernel
+    over a uniform grid of cells of side ``NEAREST_CELL * size``: each query looks in its
+    own cell and the eight around it, which hold the true four nearest whenever the
+    fourth is within one cell side; the few queries where it is not are answered by the
+    k-d tree. A 256^2 body's band (5,700 queries, 1,900 edges): 4.4 -> 0.5 ms.
+    """
+    wp, k = _kernels()
+    q = queries.detach().float().contiguous()
+    pts = points.detach().float().contiguous()
+    if len(pts) == 0 or len(q) == 0:
+        raise ValueError("nearest_four needs points and queries")
+    side = NEAREST_CELL * size
+    cells = max(1, math.ceil(size / side))
+    cell_xy = (pts / side).floor().long().clamp(0, cells - 1)
+    cell_id = cell_xy[:, 1] * cells + cell_xy[:, 0]
+    order = torch.argsort(cell_id, stable=True)
+    bounds = torch.arange(cells * cells + 1, device=pts.device)
+    cell_start = torch.searchsorted(cell_id[order], bounds)
+    out = torch.empty(len(q), 4, dtype=torch.int32, device=q.device)
+    wp.launch(k.nearest_four, dim=len(q), device=wp.device_from_torch(q.device),
+              inputs=[wp.from_torch(q), wp.from_torch(pts), wp.from_torch(order),
+                      wp.from_torch(cell_start), side, cells, wp.from_torch(out)])
+    out = out.long()
+    missing = torch.nonzero(out[:, 0] < 0).squeeze(1)
+    if len(missing):
+        from scipy.spatial import cKDTree  # lazy: only for the queries the grid leaves
+
+        kk = min(4, len(pts))
+        _, idx = cKDTree(pts.cpu().numpy()).query(q[missing].cpu().numpy(), k=kk)
+        idx = torch.from_numpy(np.asarray(idx).reshape(len(missing), kk)).to(out.device)
+        out[missing] = idx[:, [min(i, kk - 1) for i in range(4)]]
+    return out

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 import trimesh
+from scipy.spatial import cKDTree
 
-from icon.render.raster import coverage, rasterize, to_pixels
+from icon.render.raster import NEAREST_CELL, coverage, nearest_four, rasterize, to_pixels
 
 
 def _reference(v: np.ndarray, f: np.ndarray, size: int):
@@ -67,3 +68,21 @@ def test_ties_go_to_the_larger_index_and_devices_dtypes_agree():
     assert (back < 0).all()  # both face the camera: nothing seen from behind
     f32 = rasterize(v.float(), f, 16)[0]
     assert torch.equal(front, f32)
+
+
+def test_nearest_four_matches_a_kd_tree():
+    """On a silhouette-like band (points on a curve, queries within a few pixels of it,
+    two far from it, which the grid leaves to the k-d tree): the same four nearest as
+    scipy's k-d tree, by distance."""
+    rng = np.random.default_rng(0)
+    t = rng.uniform(0, 2 * np.pi, 900)
+    points = np.stack([60 + 40 * np.cos(t), 64 + 50 * np.sin(t)], 1)
+    s = rng.uniform(0, 2 * np.pi, 3000)
+    r = rng.uniform(-3, 3, 3000)
+    queries = np.stack([60 + (40 + r) * np.cos(s), 64 + (50 + r) * np.sin(s)], 1)
+    queries = np.concatenate([queries, [[60.0, 64.0], [0.5, 0.5]]])  # two far from all
+    got = nearest_four(torch.from_numpy(queries), torch.from_numpy(points), 256).numpy()
+    dist, _ = cKDTree(points).query(queries, k=4)
+    got_dist = np.linalg.norm(points[got] - queries[:, None], axis=-1)
+    np.testing.assert_allclose(got_dist, dist, atol=1e-4)
+    assert (dist[:-2, 3] < NEAREST_CELL * 256).mean() > 0.99  # the grid answered those
