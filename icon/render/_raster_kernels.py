@@ -89,19 +89,19 @@ def nearest_four(queries: wp.array2d(dtype=wp.float32), points: wp.array2d(dtype
     qy = queries[q, 1]
     cx = wp.clamp(int(qx / cell), 0, cells - 1)
     cy = wp.clamp(int(qy / cell), 0, cells - 1)
-    d0 = float(1.0e30)
-    d1 = float(1.0e30)
-    d2 = float(1.0e30)
-    d3 = float(1.0e30)
-    i0 = int(-1)
-    i1 = int(-1)
-    i2 = int(-1)
-    i3 = int(-1)
+    d0 = wp.float32(1.0e30)
+    d1 = wp.float32(1.0e30)
+    d2 = wp.float32(1.0e30)
+    d3 = wp.float32(1.0e30)
+    i0 = wp.int32(-1)
+    i1 = wp.int32(-1)
+    i2 = wp.int32(-1)
+    i3 = wp.int32(-1)
     for gy in range(wp.max(cy - 1, 0), wp.min(cy + 2, cells)):
         for gx in range(wp.max(cx - 1, 0), wp.min(cx + 2, cells)):
             c = gy * cells + gx
             for j in range(int(cell_start[c]), int(cell_start[c + 1])):
-                m = int(order[j])
+                m = wp.int32(order[j])
                 dx = points[m, 0] - qx
                 dy = points[m, 1] - qy
                 d = dx * dx + dy * dy
@@ -127,8 +127,8 @@ def nearest_four(queries: wp.array2d(dtype=wp.float32), points: wp.array2d(dtype
                         d3 = d
                         i3 = m
     if d3 > cell * cell:  # the true fourth may lie beyond the nine cells: not answered
-        i0 = -1
-    out[q, 0] = wp.int32(i0)
-    out[q, 1] = wp.int32(i1)
-    out[q, 2] = wp.int32(i2)
-    out[q, 3] = wp.int32(i3)
+        i0 = wp.int32(-1)
+    out[q, 0] = i0
+    out[q, 1] = i1
+    out[q, 2] = i2
+    out[q, 3] = i3
