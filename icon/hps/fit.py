@@ -277,7 +277,7 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
     sl = body.param_slices()
     pose_lo = lower[sl["body_pose"]].reshape(body.num_joints, 3)
     pose_hi = upper[sl["body_pose"]].reshape(body.num_joints, 3)
-    opt = torch.optim.Adam([shape, orient, pose, log_scale, offset], lr=s.lr)
+    opt = torch.optim.Adam([shape, orient, pose, log_scale, offset], lr=s.lr, fused=True)
     if s.coarse_silhouette:
         sil_index, sil_faces = body.coarse_mesh()
     else:

@@ -120,7 +120,7 @@ def nearest_four(queries: torch.Tensor, points: torch.Tensor, size: int) -> torc
     over a uniform grid of cells of side ``NEAREST_CELL * size``: each query looks in its
     own cell and the eight around it, which hold the true four nearest whenever the
     fourth is within one cell side; the few queries where it is not are answered by the
-    k-d tree. A 256^2 body's band (5,700 queries, 1,900 edges): 4.4 -> 0.5 ms.
+    k-d tree. A 256^2 body's band (5,700 queries, 1,900 edges): 4.7 -> 3.5 ms.
     """
     wp, k = _kernels()
     q = queries.detach().float().contiguous()
