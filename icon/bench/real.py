@@ -49,8 +49,10 @@ its reason and left out of the means):
    where the scan is seen AND the pipeline's (MediaPipe's) person mask is on, both arms
    on the same pixels. ``mask_iou``: that mask against the scan's.
 6. **Ground-truth body** (the paper's "ground-truth body" rows): anny fitted to the scan
-   in 3D (:func:`icon.hps.scan_fit.fit_body_to_scan`; started from our fit of the first
-   front-facing view carried into the scan's frame through the cameras, guided by
+   in 3D (:func:`icon.hps.scan_fit.fit_body_to_scan`; started from our fits of the
+   :data:`SCAN_FIT_STARTS` views nearest the front, each carried into the scan's frame
+   through the cameras, keeping the result of lowest scan-fit loss (one start made the
+   figure as chaotic as that one image fit: 1.59 or 1.72 cm from float rounding), guided by
    MediaPipe's landmarks of the front-half views (yaw within 90 degrees of the front)
    triangulated with the exact cameras (:func:`icon.hps.scan_fit.triangulate`; with a
    single such view, that fit's own keypoints carried through the cameras); its
@@ -124,6 +126,8 @@ SCAN_SUBDIR = Path("real") / "scans" / "rp_dennis_posed_004"
 DEFAULT_OUT = Path("results") / "bench_real"
 #: views whose yaw is within this of the front feed the triangulated landmarks
 FRONT_HALF_DEG = 90.0
+#: starts of the scan fit (the front-half views nearest the front, each its own image fit)
+SCAN_FIT_STARTS = 3
 #: ICP settings: points per direction and steps
 ICP_POINTS = 5_000
 ICP_STEPS = 30
@@ -434,9 +438,8 @@ def _scan_body(body, scan, fronts: dict[int, _Front], iterations: int | None = N
     front_views = [f for f in fronts.values() if _yaw_offset(f.yaw) <= FRONT_HALF_DEG]
     if not front_views:
         raise RuntimeError("no front-facing view was fitted: cannot start the scan fit")
-    first = min(front_views, key=lambda f: _yaw_offset(f.yaw))
-    carry = _initial_alignment(body, first.fit, first.camera, scan)
-    init = _carry_params(body, first.fit.params, carry)
+    front_views.sort(key=lambda f: _yaw_offset(f.yaw))
+    first = front_views[0]
     if len(front_views) >= 2:
         px = np.stack([f.landmarks.keypoints_px for f in front_views])
         vis = np.stack([np.where(f.landmarks.visibility >= MIN_VISIBILITY,
@@ -446,12 +449,18 @@ def _scan_body(body, scan, fronts: dict[int, _Front], iterations: int | None = N
     else:  # one view: the fitted body's own keypoints, carried at the image's scale
         with torch.no_grad():
             kp = body.keypoints(body(first.fit.params), "mediapipe33")[0].double().numpy()
-        keypoints = carry.apply(kp)
+        keypoints = _initial_alignment(body, first.fit, first.camera, scan).apply(kp)
         weights = (first.landmarks.visibility >= MIN_VISIBILITY).astype(np.float64)
     settings = ScanFitSettings() if iterations is None else ScanFitSettings(
         iterations=int(iterations))
-    return fit_body_to_scan(body, scan.vertices, scan.faces, init, keypoints=keypoints,
-                            keypoint_weights=weights, settings=settings)
+    results = []
+    for start in front_views[:SCAN_FIT_STARTS]:
+        init = _carry_params(body, start.fit.params,
+                             _initial_alignment(body, start.fit, start.camera, scan))
+        results.append(fit_body_to_scan(body, scan.vertices, scan.faces, init,
+                                        keypoints=keypoints, keypoint_weights=weights,
+                                        settings=settings))
+    return min(results, key=lambda r: sum(r.losses.values()))
 
 
 def _carry_params(body, params, transform):
