@@ -175,6 +175,93 @@ def setup_cache(prune: bool = True) -> str:
     return str(folder)
 
 
+class PhenotypeWeights(torch.nn.Module):
+    """anny's blend-shape coefficients of its phenotypes, (B, 6) -> (B, C), as its own
+    ``_get_phenotype_blendshape_coefficients`` computes them (the same operations on the
+    same numbers: bit for bit, gradients too, which a test checks), in a dozen torch
+    operations instead of about a hundred: the six exposed phenotypes' linear-interpolation
+    weights at once (anchors padded to one length), the hidden ones (race, cup size,
+    firmness, at anny's default 0.5) computed once. Forward and backward 3.1 -> 0.7 ms,
+    120 times in an image's fit (:meth:`AnnyBody.posed_points` and
+    :meth:`AnnyBody.posed_keypoints`; the full forward is anny's own).
+
+    Only for anny's compact phenotype blend shapes without local changes or facial
+    actions (the model this project builds); :meth:`of` returns None otherwise.
+    """
+
+    def __init__(self, model, variations: dict[str, list[str]]):
+        super().__init__()
+        self.labels = tuple(model.phenotype_labels)
+        kw = {"dtype": model.dtype, "device": model.device}
+        anchors = [model.anchors[label] for label in self.labels]
+        width = max(len(a) for a in anchors)
+        padded = torch.stack([torch.cat([a, a[-1] + torch.arange(1, width - len(a) + 1, **kw)])
+                              for a in anchors])  # (P, width), increasing
+        self.register_buffer("anchors", padded, persistent=False)
+        self.register_buffer("lo", padded[:, 0].clone(), persistent=False)
+        self.register_buffer("hi", torch.stack([a[-1] for a in anchors]), persistent=False)
+        self.register_buffer("top", torch.tensor([len(a) - 1 for a in anchors],
+                                                 device=kw["device"]), persistent=False)
+        interpolate = _load_anny_module().utils.interpolation.linear_interpolation_coefficients
+        half = torch.full((1,), 0.5, **kw)
+        race = ("african", "asian", "caucasian")
+        race_values = torch.full((1, 3), 0.5, **kw)
+        race_weights = race_values / torch.sum(race_values, dim=1, keepdim=True)
+        columns = []  # per variation: (feature index, slot) or a constant
+        constants = []
+        for feature, names in variations.items():
+            for slot, name in enumerate(names):
+                if feature in self.labels:
+                    columns.append((self.labels.index(feature), slot))
+                    constants.append(torch.zeros((), **kw))
+                elif feature == "race":
+                    columns.append(None)
+                    constants.append(race_weights[0, race.index(name)])
+                else:
+                    columns.append(None)
+                    w = interpolate(half, model.anchors[feature],
+                                    extrapolate=model.extrapolate_phenotypes)
+                    constants.append(w[0, slot])
+        self.register_buffer("constant", torch.stack(constants), persistent=False)
+        self.register_buffer("variable", torch.tensor([c is not None for c in columns]),
+                             persistent=False)
+        self.register_buffer("source", torch.tensor(
+            [c[0] * width + c[1] for c in columns if c is not None]), persistent=False)
+        self.register_buffer("mask", model.stacked_phenotype_blend_shapes_mask,
+                             persistent=False)
+        self.register_buffer("projection", model.phenotype_blendshape_projection,
+                             persistent=False)
+
+    @classmethod
+    def of(cls, model) -> PhenotypeWeights | None:
+        from anny.models.model_data import PHENOTYPE_VARIATIONS  # lazy: anny is loaded
+
+        plain = (model.phenotype_blendshape_projection is not None
+                 and not model.facial_action_labels and not model.local_change_labels
+                 and not model.extrapolate_phenotypes
+                 and set(model.phenotype_labels) <= set(PHENOTYPE_VARIATIONS) - {"race"})
+        return cls(model, dict(PHENOTYPE_VARIATIONS)) if plain else None
+
+    def forward(self, phenotype: torch.Tensor) -> torch.Tensor:
+        """(B, P) phenotypes (anny's labels, in [0, 1]) -> (B, C) coefficients."""
+        b = phenotype.shape[0]
+        value = torch.where(phenotype < self.lo, self.lo, phenotype)
+        value = torch.where(value > self.hi, self.hi, value)
+        a = self.anchors.expand(b, -1, -1).contiguous()
+        idx = torch.searchsorted(a, value.contiguous()[..., None], side="left")[..., 0]
+        idx = torch.minimum(idx.clamp(min=1), self.top)
+        lower = torch.gather(a, 2, (idx - 1)[..., None])[..., 0]
+        upper = torch.gather(a, 2, idx[..., None])[..., 0]
+        alpha = (value - lower) / (upper - lower)
+        weights = torch.zeros(b, *self.anchors.shape, dtype=value.dtype, device=value.device)
+        weights = weights.scatter(2, (idx - 1)[..., None], (1.0 - alpha)[..., None])
+        weights = weights.scatter(2, idx[..., None], alpha[..., None])
+        phens = self.constant.expand(b, -1).clone()
+        phens[:, self.variable] = weights.reshape(b, -1)[:, self.source]
+        mask = self.mask.unsqueeze(0)
+        return torch.prod(phens.unsqueeze(1) * mask + (1 - mask), dim=-1) @ self.projection
+
+
 #: triangles of :func:`coarse_anny_mesh` (anny's own mesh has 27,420)
 COARSE_FACES = 7000
 
@@ -262,6 +349,7 @@ class AnnyBody(BodyModel):
         #: vertex subsets of :meth:`posed_points` (made on first use)
         self._subsets: dict[tuple[int, int], tuple[torch.Tensor, ...]] = {}
         self._coarse: tuple[torch.Tensor, torch.Tensor] | None = None
+        self._phenotype_weights = PhenotypeWeights.of(model)
 
     # ------------------------------------------------------------------------------
     def _build_keypoint_regressors(self, anny, model) -> None:
@@ -368,7 +456,10 @@ class AnnyBody(BodyModel):
         m = self._anny
         pose, phenotype, local, facial = m.get_tensor_inputs(
             self._pose_matrices(params), params.shape, None, None)
-        coeffs = m._get_phenotype_blendshape_coefficients(phenotype, local, facial)
+        if self._phenotype_weights is not None:
+            coeffs = self._phenotype_weights(phenotype)
+        else:
+            coeffs = m._get_phenotype_blendshape_coefficients(phenotype, local, facial)
         heads = m.template_bone_heads[None] + torch.einsum(
             "bc,cjd->bjd", coeffs, m.bone_heads_blendshapes)
         cross = m.bone_template_orientation_matrices[None] + torch.einsum(

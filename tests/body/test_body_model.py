@@ -257,6 +257,31 @@ def test_posed_points_equal_the_posed_mesh(body64):
     torch.testing.assert_close(g_fast, g_full, atol=1e-8, rtol=1e-8)
 
 
+def test_phenotype_weights_are_annys_bit_for_bit(body64):
+    """Our vectorised phenotype coefficients against anny's own: the same numbers and
+    gradients exactly, on the anchors, at the bounds, beyond them (clamped) and between."""
+    m = body64._anny
+    assert body64._phenotype_weights is not None
+    g = torch.Generator().manual_seed(0)
+    shape = torch.rand(5, 6, generator=g, dtype=torch.float64)
+    shape[0] = torch.tensor([0, 1, 0.5, 1 / 3, 2 / 3, 1.0], dtype=torch.float64)
+    shape[1] = torch.tensor([1, 0, 1, 0, 0.5, 0.25], dtype=torch.float64)
+    shape[2] = torch.tensor([-0.1, 1.2, 0.75, 0.999, 0.001, 0.5], dtype=torch.float64)
+    out = []
+    for _ in range(2):
+        x = shape.clone().requires_grad_(True)
+        _, phen, local, facial = m.get_tensor_inputs(
+            body64._pose_matrices(body64.default_params(5)), x, None, None)
+        out.append((x, phen, local, facial))
+    ref = m._get_phenotype_blendshape_coefficients(*out[0][1:])
+    got = body64._phenotype_weights(out[1][1])
+    assert torch.equal(got, ref)
+    w = torch.linspace(-1.0, 1.0, ref.numel(), dtype=torch.float64).reshape(ref.shape)
+    (g_ref,) = torch.autograd.grad((ref * w).sum(), out[0][0])
+    (g_got,) = torch.autograd.grad((got * w).sum(), out[1][0])
+    assert torch.equal(g_got, g_ref) and g_got.abs().sum() > 0
+
+
 def test_coarse_mesh_is_closed_on_the_bodys_own_vertices(body):
     """A quarter of the triangles, every edge shared by two of them, on a subset of the
     body's vertices; its silhouette in a posed view stays within a pixel of the full
