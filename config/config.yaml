@@ -25,7 +25,7 @@ segment:
 hps:
   params_dir: null     # or a folder of user body parameters ({subject}/{frame}.json)
   video: null          # one shared shape over a subject's frames (null: when > 1 frame)
-  iterations: 120      # gradient steps (the last 75 with the silhouette; chosen on val)
+  iterations: 150      # gradient steps (the last half with the silhouette)
   silhouette_size: 256 # side of the silhouettes of the mask term (pixels)
   w_keypoints: 1.0     # 2D landmark reprojection
   w_bones: 32.0        # 3D bone directions (the 3D landmarks of `lifter`; chosen on val)

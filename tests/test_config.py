@@ -16,7 +16,7 @@ EXPECTED_DEFAULTS = {
     "memo": True,
     "frames": {"stride": 1, "fps": None, "max_frames": 100, "max_side": 1024},
     "segment": {"size": 512, "margin": 0.1, "threshold": 0.5, "min_area": 0.005},
-    "hps": {"params_dir": None, "video": None, "iterations": 120, "silhouette_size": 256,
+    "hps": {"params_dir": None, "video": None, "iterations": 150, "silhouette_size": 256,
             "w_keypoints": 1.0, "w_bones": 32.0, "w_silhouette": 1.0, "w_pose_prior": 0.005,
             "w_shape_prior": 0.01, "w_smooth": 0.1, "lifter": None},
     "synth": {"seed": 0, "shards": {"train": 2, "val": 1, "test-fp": 1, "test-nfp": 1},

@@ -323,6 +323,9 @@ class AnnyBody(BodyModel):
         self.all_joint_names = tuple(model.bone_labels)
         self.register_buffer("faces", model.faces.long().clone(), persistent=False)
         self._joint_index = torch.tensor([self.all_joint_names.index(j) for j in POSABLE_JOINTS])
+        if 0 in self._joint_index:
+            raise RuntimeError("anny's root bone is among the posable joints")
+        self._root_and_joints = torch.cat([torch.zeros(1, dtype=torch.long), self._joint_index])
 
         kw = {"dtype": dtype, "device": device}
         weights = anny.skinning.skinning.dense_bone_weights(
@@ -396,15 +399,15 @@ class AnnyBody(BodyModel):
 
         b = params.batch_size
         kw = {"dtype": params.body_pose.dtype, "device": params.body_pose.device}
-        rot = torch.eye(3, **kw).expand(b, len(self.all_joint_names), 3, 3)
-        rot = rot.index_copy(1, self._joint_index.to(kw["device"]),
-                             roma.rotvec_to_rotmat(params.body_pose))
-        rot = torch.cat([roma.rotvec_to_rotmat(params.global_orient)[:, None], rot[:, 1:]], 1)
-        trans = torch.zeros(b, len(self.all_joint_names), 3, 1, **kw)
-        trans = torch.cat([params.transl[:, None, :, None], trans[:, 1:]], 1)
-        top = torch.cat([rot, trans], dim=-1)
-        bottom = torch.tensor([0.0, 0.0, 0.0, 1.0], **kw).expand(b, top.shape[1], 1, 4)
-        return torch.cat([top, bottom], dim=-2)
+        # the root's rotation and translation and the posable joints' rotations, written
+        # into identities (one rotation conversion, one scatter)
+        rot = roma.rotvec_to_rotmat(torch.cat([params.global_orient[:, None],
+                                               params.body_pose], 1))  # (B, 1 + J, 3, 3)
+        shift = torch.cat([params.transl[:, None, :, None],
+                           torch.zeros(b, rot.shape[1] - 1, 3, 1, **kw)], 1)
+        out = torch.eye(4, **kw).expand(b, len(self.all_joint_names), 4, 4).clone()
+        out[:, self._root_and_joints.to(kw["device"]), :3, :] = torch.cat([rot, shift], -1)
+        return out
 
     # ------------------------------------------------------------------------------
     def posed_keypoints(self, params: BodyParams, set_name: str = "coco17") -> torch.Tensor:
@@ -529,8 +532,16 @@ class AnnyBody(BodyModel):
         return cache[set_name]
 
     def _forward(self, params: BodyParams) -> BodyOutput:
-        out = self._anny(pose_parameters=self._pose_matrices(params),
-                         phenotype_kwargs=params.shape)
+        m = self._anny
+        if self._phenotype_weights is None:
+            out = m(pose_parameters=self._pose_matrices(params), phenotype_kwargs=params.shape)
+        else:  # anny's own forward with our phenotype coefficients (bit for bit its own)
+            from anny.models.rigged_model import RiggedModelWithLinearBlendShapes  # lazy: anny
+
+            pose, phenotype, _, _ = m.get_tensor_inputs(self._pose_matrices(params),
+                                                        params.shape, None, None)
+            out = RiggedModelWithLinearBlendShapes.forward(m, pose,
+                                                           self._phenotype_weights(phenotype))
         bone_poses, rest_poses = out["bone_poses"], out["rest_bone_poses"]
         rest_inv = torch.linalg.inv(rest_poses)
         transforms = bone_poses @ rest_inv.expand_as(bone_poses)

@@ -116,11 +116,11 @@ properties:
         default: null
       iterations:
         description: >
-          Gradient steps of the fit (the first 12.5 % on the 3D bones alone, the last
-          62.5 % with the silhouette).
+          Gradient steps of the fit (the first 20 % on the 3D bones alone, the last half
+          with the silhouette).
         type: integer
         minimum: 1
-        default: 120
+        default: 150
       silhouette_size:
         description: Side of the silhouettes compared in the mask term, pixels.
         type: integer

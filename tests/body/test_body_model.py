@@ -282,6 +282,21 @@ def test_phenotype_weights_are_annys_bit_for_bit(body64):
     assert torch.equal(g_got, g_ref) and g_got.abs().sum() > 0
 
 
+def test_forward_is_annys_own_bit_for_bit(body64):
+    """The body's forward (anny's, with our phenotype coefficients and pose matrices)
+    gives anny's own public forward's vertices and gradients exactly."""
+    p = _posed_batch(body64)
+    x = body64.pack(p).clone().requires_grad_(True)
+    ours = body64(body64.unpack(x)).vertices
+    q = body64.unpack(x)
+    ref = body64._anny(pose_parameters=body64._pose_matrices(q), phenotype_kwargs=q.shape)
+    assert torch.equal(ours, ref["vertices"])
+    w = torch.linspace(-1.0, 1.0, ours.numel(), dtype=torch.float64).reshape(ours.shape)
+    (g_ours,) = torch.autograd.grad((ours * w).sum(), x)
+    (g_ref,) = torch.autograd.grad((ref["vertices"] * w).sum(), x)
+    assert torch.equal(g_ours, g_ref)
+
+
 def test_coarse_mesh_is_closed_on_the_bodys_own_vertices(body):
     """A quarter of the triangles, every edge shared by two of them, on a subset of the
     body's vertices; its silhouette in a posed view stays within a pixel of the full
