@@ -1,10 +1,13 @@
-"""Which triangle a pixel sees: the visibility pass of :mod:`icon.render.diff`, in warp.
+"""Which triangle a pixel sees, and which contour edges a pixel is near: the passes of
+:mod:`icon.render.diff` that need no gradient, in warp.
 
-Not differentiable (which triangle covers a pixel is piecewise constant in the vertex
-positions), so it runs as a compiled kernel, one thread per triangle enumerating the pixel
-centres of its bounding box (:mod:`icon.render._raster_kernels`), on the device of the
-vertices (the CPU, or CUDA). In torch the same enumeration cost 6 ms of a 256^2 body
-mask, mostly in gathers of the per-(triangle, pixel) lists; here 1 ms.
+Which triangle covers a pixel is piecewise constant in the vertex positions, so it runs
+as a compiled kernel, one thread per triangle enumerating the pixel centres of its
+bounding box (:mod:`icon.render._raster_kernels`), on the device of the vertices (the
+pipeline's are on the CPU; the CUDA path has not been run). In torch the same
+enumeration cost 6.6 ms of a 256^2 body mask, mostly in gathers of the per-(triangle,
+pixel) lists; here 1.2 ms. :func:`nearest_four` finds the soft silhouette's candidate
+contour edges.
 
 For a closed mesh (anny's is) the nearest surface along a ray faces the camera and the
 farthest faces away, so the front map's depth test sees only the front-facing triangles,
