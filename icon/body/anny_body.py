@@ -182,8 +182,8 @@ class PhenotypeWeights(torch.nn.Module):
     operations instead of about a hundred: the six exposed phenotypes' linear-interpolation
     weights at once (anchors padded to one length), the hidden ones (race, cup size,
     firmness, at anny's default 0.5) computed once. Forward and backward 3.1 -> 0.7 ms,
-    120 times in an image's fit (:meth:`AnnyBody.posed_points` and
-    :meth:`AnnyBody.posed_keypoints`; the full forward is anny's own).
+    150 times in an image's fit (:meth:`AnnyBody.posed_points`,
+    :meth:`AnnyBody.posed_keypoints` and the full forward, which is otherwise anny's).
 
     Only for anny's compact phenotype blend shapes without local changes or facial
     actions (the model this project builds); :meth:`of` returns None otherwise.
