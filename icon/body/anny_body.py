@@ -457,12 +457,7 @@ class AnnyBody(BodyModel):
         import roma  # lazy: as in _pose_matrices
 
         m = self._anny
-        pose, phenotype, local, facial = m.get_tensor_inputs(
-            self._pose_matrices(params), params.shape, None, None)
-        if self._phenotype_weights is not None:
-            coeffs = self._phenotype_weights(phenotype)
-        else:
-            coeffs = m._get_phenotype_blendshape_coefficients(phenotype, local, facial)
+        pose, coeffs = self._inputs(params)
         heads = m.template_bone_heads[None] + torch.einsum(
             "bc,cjd->bjd", coeffs, m.bone_heads_blendshapes)
         cross = m.bone_template_orientation_matrices[None] + torch.einsum(
@@ -473,6 +468,17 @@ class AnnyBody(BodyModel):
             rest[:, 0, :3, :3] = torch.eye(3, dtype=rest.dtype, device=rest.device)
         _, bone_poses = m.get_bone_transforms(pose, rest)
         return coeffs, bone_poses @ torch.linalg.inv(rest).expand_as(bone_poses)
+
+    def _inputs(self, params: BodyParams) -> tuple[torch.Tensor, torch.Tensor]:
+        """anny's pose input and (B, C) blend-shape coefficients for our parameters, as
+        its own forward makes them (the coefficients from :class:`PhenotypeWeights` where
+        it applies)."""
+        m = self._anny
+        pose, phenotype, local, facial = m.get_tensor_inputs(
+            self._pose_matrices(params), params.shape, None, None)
+        if self._phenotype_weights is not None:
+            return pose, self._phenotype_weights(phenotype)
+        return pose, m._get_phenotype_blendshape_coefficients(phenotype, local, facial)
 
     def _keypoints_from(self, coeffs: torch.Tensor, transforms: torch.Tensor,
                         set_name: str) -> torch.Tensor:
@@ -532,16 +538,11 @@ class AnnyBody(BodyModel):
         return cache[set_name]
 
     def _forward(self, params: BodyParams) -> BodyOutput:
-        m = self._anny
-        if self._phenotype_weights is None:
-            out = m(pose_parameters=self._pose_matrices(params), phenotype_kwargs=params.shape)
-        else:  # anny's own forward with our phenotype coefficients (bit for bit its own)
-            from anny.models.rigged_model import RiggedModelWithLinearBlendShapes  # lazy: anny
+        # anny's own forward (its inputs, coefficients, then its parent's forward) with
+        # the coefficients of _inputs: bit for bit anny's (a test checks it)
+        from anny.models.rigged_model import RiggedModelWithLinearBlendShapes  # lazy: anny
 
-            pose, phenotype, _, _ = m.get_tensor_inputs(self._pose_matrices(params),
-                                                        params.shape, None, None)
-            out = RiggedModelWithLinearBlendShapes.forward(m, pose,
-                                                           self._phenotype_weights(phenotype))
+        out = RiggedModelWithLinearBlendShapes.forward(self._anny, *self._inputs(params))
         bone_poses, rest_poses = out["bone_poses"], out["rest_bone_poses"]
         rest_inv = torch.linalg.inv(rest_poses)
         transforms = bone_poses @ rest_inv.expand_as(bone_poses)

@@ -25,11 +25,12 @@ def _edge(ax: float, ay: float, bx: float, by: float, px: float, py: float):
 
 @wp.kernel
 def raster_pass(uv: wp.array2d(dtype=wp.float32), z: wp.array(dtype=wp.float32),
-                faces: wp.array2d(dtype=wp.int64), size: int, side: int, sign: float,
-                mode: int, zbuf: wp.array(dtype=wp.float32), out: wp.array(dtype=wp.int32)):
-    """For the triangles of ``side`` (0 all non-degenerate ones, 1 those facing the camera:
-    negative pixel-space area, as the pixel frame's v axis points down; -1 those facing
-    away), at each pixel ``p`` they cover, with ``d = sign * depth``: ``mode`` COVER
+                faces: wp.array2d(dtype=wp.int64), size: int, side: int, mode: int,
+                zbuf: wp.array(dtype=wp.float32), out: wp.array(dtype=wp.int32)):
+    """For the triangles of ``side`` (1 those facing the camera: negative pixel-space
+    area, as the pixel frame's v axis points down; -1 those facing away), at each pixel
+    ``p`` they cover, with ``d = side * depth`` (the front map keeps the nearest, the back
+    map the farthest): ``mode`` COVER
     ``out[p] = 1``; DEPTH ``zbuf[p] = max(zbuf[p], d)``; WINNER, after a DEPTH pass with
     the same arguments (the same arithmetic), ``out[p] = max(out[p], f)`` where
     ``d == zbuf[p]``."""
@@ -44,11 +45,8 @@ def raster_pass(uv: wp.array2d(dtype=wp.float32), z: wp.array(dtype=wp.float32),
     cx = uv[i2, 0]
     cy = uv[i2, 1]
     area = _edge(ax, ay, bx, by, cx, cy)
-    if side == 0 and wp.abs(area) <= 1.0e-12:
-        return
-    if side == 1 and area >= -1.0e-12:
-        return
-    if side == -1 and area <= 1.0e-12:
+    sign = float(side)
+    if sign * area >= -1.0e-12:  # the other side, or degenerate
         return
     inv = 1.0 / area
     x0 = wp.max(int(wp.ceil(wp.min(wp.min(ax, bx), cx) - 0.5)), 0)

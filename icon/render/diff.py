@@ -153,10 +153,8 @@ class DiffRenderer:
         out = torch.zeros(self.size * self.size, 3, dtype=vertices.dtype, device=vertices.device)
         return out.index_put((pix,), n)
 
-    def _silhouette(self, vertices: torch.Tensor, mask: torch.Tensor,
-                    facing: torch.Tensor | None = None) -> torch.Tensor:
-        """(H*W,) soft silhouette; see the module docstring. ``facing``: (F,) bool
-        :func:`front_facing` of ``vertices``, when the caller has it."""
+    def _silhouette(self, vertices: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """(H*W,) soft silhouette; see the module docstring."""
         n, r = self.size, self.band_px
         m = mask.reshape(n, n)
         band = (_dilate(m, r) & ~_erode(m, r)).reshape(-1)
@@ -167,8 +165,7 @@ class DiffRenderer:
         # contour edges on the outer silhouette
         uv = to_pixels(vertices[:, :2], n)
         with torch.no_grad():
-            if facing is None:
-                facing = front_facing(vertices, self.faces)
+            facing = front_facing(vertices, self.faces)
             f0, f1 = self.edge_faces[:, 0], self.edge_faces[:, 1]
             boundary = f1 < 0
             contour = boundary | (facing[f0] != facing[f1.clamp(min=0)])

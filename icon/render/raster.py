@@ -60,11 +60,11 @@ def _arrays(vertices_ndc: torch.Tensor, faces: torch.Tensor, size: int):
             wp.from_torch(faces.to(device=v.device, dtype=torch.long).contiguous()))
 
 
-def _launch(arrays, size: int, side: int, sign: float, mode: int, zbuf, out) -> None:
+def _launch(arrays, size: int, side: int, mode: int, zbuf, out) -> None:
     wp, k = _kernels()
     uv, z, faces = arrays
     wp.launch(k.raster_pass, dim=faces.shape[0], device=uv.device,
-              inputs=[uv, z, faces, size, side, sign, mode, wp.from_torch(zbuf),
+              inputs=[uv, z, faces, size, side, mode, wp.from_torch(zbuf),
                       wp.from_torch(out)])
 
 
@@ -86,11 +86,11 @@ def rasterize(vertices_ndc: torch.Tensor, faces: torch.Tensor,
     arrays = _arrays(vertices_ndc, faces, size)
     device = vertices_ndc.device
     out = []
-    for side, sign in ((1, 1.0), (-1, -1.0)):
+    for side in (1, -1):
         zbuf = torch.full((size * size,), -torch.inf, dtype=torch.float32, device=device)
         ids = torch.full((size * size,), -1, dtype=torch.int32, device=device)
-        _launch(arrays, size, side, sign, k.DEPTH, zbuf, ids)
-        _launch(arrays, size, side, sign, k.WINNER, zbuf, ids)
+        _launch(arrays, size, side, k.DEPTH, zbuf, ids)
+        _launch(arrays, size, side, k.WINNER, zbuf, ids)
         out.append(ids.long())
     return out[0], out[1]
 
@@ -103,7 +103,7 @@ def coverage(vertices_ndc: torch.Tensor, faces: torch.Tensor, size: int) -> torc
     _, k = _kernels()
     mask = torch.zeros(size * size, dtype=torch.int32, device=vertices_ndc.device)
     zbuf = torch.empty(1, dtype=torch.float32, device=vertices_ndc.device)
-    _launch(_arrays(vertices_ndc, faces, size), size, 1, 1.0, k.COVER, zbuf, mask)
+    _launch(_arrays(vertices_ndc, faces, size), size, 1, k.COVER, zbuf, mask)
     return mask.bool()
 
 
