@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from icon.body.keypoints import COCO17, MEDIAPIPE33
+from icon.body.kinematics import ancestor_jumps, forward_kinematics, special_procrustes
 from icon.body.model import BodyModel, BodyOutput, BodyParams, lbs
 from icon.body.parts import PART_NAMES, labels_from_weights
 from icon.io import atomic_path
@@ -348,11 +349,20 @@ class AnnyBody(BodyModel):
                              persistent=False)
         self._build_keypoint_regressors(anny, model)
         #: set name -> the rest moments of :meth:`posed_keypoints` (made on first use)
-        self._moments: dict[str, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
+        self._moments: dict[str, tuple[torch.Tensor, ...]] = {}
         #: vertex subsets of :meth:`posed_points` (made on first use)
         self._subsets: dict[tuple[int, int], tuple[torch.Tensor, ...]] = {}
         self._coarse: tuple[torch.Tensor, torch.Tensor] | None = None
         self._phenotype_weights = PhenotypeWeights.of(model)
+        # the rest bone frames' blend shapes as one (C, J * 3 + J * 9) matrix (heads, then
+        # the cross-covariance matrices), and the skeleton of icon.body.kinematics
+        self._heads_width = model.template_bone_heads.numel()
+        self.register_buffer("_rest_blend", torch.cat(
+            [model.bone_heads_blendshapes.flatten(1),
+             model.bone_orientation_blendshapes.flatten(1)], 1), persistent=False)
+        self.register_buffer("_parents", model.kinematic_chain_indices[3].clone(),
+                             persistent=False)
+        self._jumps = ancestor_jumps(self._parents.cpu())
 
     # ------------------------------------------------------------------------------
     def _build_keypoint_regressors(self, anny, model) -> None:
@@ -413,24 +423,25 @@ class AnnyBody(BodyModel):
     def posed_keypoints(self, params: BodyParams, set_name: str = "coco17") -> torch.Tensor:
         """(B, K, 3) the keypoints of ``set_name`` on the posed body (metres, body frame)
         without the mesh: the same function as ``keypoints(self(params), set_name)``, to
-        float rounding, at about half its cost (forward and backward 10.6 against 19.0 ms:
-        no blend shapes or skinning of the 13,718 vertices; the fit's landmark-only steps
-        need nothing else).
+        float rounding, at a third of its cost (forward and backward about 4 against 12
+        ms: no blend shapes or skinning of the 13,718 vertices; the fit's landmark-only
+        steps need nothing else).
 
         Each keypoint is a fixed combination of vertices, ``k = sum_v R_kv v_v``, and each
         posed vertex ``v_v = sum_j W_vj T_j [r_v; 1]`` with rest vertex ``r_v = t_v +
         sum_c c_c B_cv`` (template, blend shapes, coefficients). So ``k = sum_j (A_j
         M_kj + b_j a_kj)``, ``T_j = [A_j | b_j]``, with ``a_kj = sum_v R_kv W_vj`` and the
         rest moments ``M_kj = sum_v R_kv W_vj r_v``, linear in the coefficients:
-        ``M0_kj + sum_c c_c Mc_ckj``, precomputed once per set (:meth:`_keypoint_moments`).
-        The bones' rest and posed frames are anny's own (its cached-orientation rest
-        model without the vertices, and its forward kinematics); where anny's rest model
-        is another kind, this falls back to the full forward.
+        ``M0_kj + sum_c c_c Mc_ckj``, precomputed once per set for the pairs (k, j) that
+        are not zero (:meth:`_keypoint_moments`). The bones' rest and posed frames are
+        anny's (its cached-orientation rest model without the vertices, and its
+        kinematics, as :meth:`_kinematics` computes them); where anny's rest model is
+        another kind, this falls back to the full forward.
         """
         self._check(params)
         if not self._rest_frames_without_vertices():
             return self.keypoints(self(params), set_name)
-        coeffs, transforms = self._posed_transforms(params)
+        coeffs, transforms, _ = self._kinematics(params)
         return self._keypoints_from(coeffs, transforms, set_name)
 
     def posed_points(self, params: BodyParams, set_name: str, vertex_index: torch.Tensor
@@ -444,30 +455,58 @@ class AnnyBody(BodyModel):
         self._check(params)
         if not self._rest_frames_without_vertices():
             return super().posed_points(params, set_name, vertex_index)
-        coeffs, transforms = self._posed_transforms(params)
+        coeffs, transforms, _ = self._kinematics(params)
         template, shapes, weights = self._vertex_subset(vertex_index)
         rest = template[None] + torch.einsum("bc,cvd->bvd", coeffs, shapes)
         vertices = lbs(rest, weights, transforms)
         return self._keypoints_from(coeffs, transforms, set_name), vertices
 
-    def _posed_transforms(self, params: BodyParams) -> tuple[torch.Tensor, torch.Tensor]:
-        """(B, C) anny's blend-shape coefficients and (B, J, 4, 4) its bones' rest-to-posed
-        transforms ``bone_pose @ inverse(rest_pose)``, from its rest bone frames without
-        the vertices (see :meth:`_rest_frames_without_vertices`) and its kinematics."""
+    def _kinematics(self, params: BodyParams
+                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(B, C) anny's blend-shape coefficients, (B, J, 4, 4) its bones' rest-to-posed
+        transforms ``bone_pose @ inverse(rest_pose)`` and (B, J, 4, 4) the posed bone
+        frames, from its rest bone frames without the vertices (see
+        :meth:`_rest_frames_without_vertices`) and its kinematics, both in fewer
+        operations than anny's (:mod:`icon.body.kinematics`; the same to float
+        rounding, which the tests check)."""
+        m = self._anny
+        coeffs = self._coefficients(params)
+        blend = coeffs @ self._rest_blend
+        heads = m.template_bone_heads[None] + blend[:, :self._heads_width].unflatten(
+            1, m.template_bone_heads.shape)
+        cross = m.bone_template_orientation_matrices[None] + blend[
+            :, self._heads_width:].unflatten(1, m.bone_template_orientation_matrices.shape)
+        rest = special_procrustes(cross)
+        if m.root_identity_orientation:
+            rest = torch.cat([torch.eye(3, dtype=rest.dtype, device=rest.device).expand_as(
+                rest[:, :1]), rest[:, 1:]], 1)
+        transforms, poses = forward_kinematics(
+            rest, heads, m.reference_bone_orientations, self._parents, self._jumps,
+            self._joint_rotations(params), params.transl)
+        return coeffs, transforms, poses
+
+    def _joint_rotations(self, params: BodyParams) -> torch.Tensor:
+        """(B, 104, 3, 3) anny's local-ref delta rotations: the root's and the posable
+        joints' from our axis-angles, identities elsewhere (one conversion, one
+        scatter)."""
         import roma  # lazy: as in _pose_matrices
 
+        rot = roma.rotvec_to_rotmat(torch.cat([params.global_orient[:, None],
+                                               params.body_pose], 1))
+        out = torch.eye(3, dtype=rot.dtype, device=rot.device).expand(
+            params.batch_size, len(self.all_joint_names), 3, 3).clone()
+        out[:, self._root_and_joints.to(rot.device)] = rot
+        return out
+
+    def _coefficients(self, params: BodyParams) -> torch.Tensor:
+        """(B, C) anny's blend-shape coefficients for our shape parameters, as its own
+        forward makes them (from :class:`PhenotypeWeights` where it applies)."""
         m = self._anny
-        pose, coeffs = self._inputs(params)
-        heads = m.template_bone_heads[None] + torch.einsum(
-            "bc,cjd->bjd", coeffs, m.bone_heads_blendshapes)
-        cross = m.bone_template_orientation_matrices[None] + torch.einsum(
-            "bc,cjxy->bjxy", coeffs, m.bone_orientation_blendshapes)
-        rest = roma.Rigid(linear=roma.special_procrustes(cross), translation=heads
-                          ).to_homogeneous()
-        if m.root_identity_orientation:
-            rest[:, 0, :3, :3] = torch.eye(3, dtype=rest.dtype, device=rest.device)
-        _, bone_poses = m.get_bone_transforms(pose, rest)
-        return coeffs, bone_poses @ torch.linalg.inv(rest).expand_as(bone_poses)
+        phenotype = m._parse_parameter_kwargs(params.shape, m.phenotype_labels, 0.5,
+                                              "phenotype_kwargs")
+        if self._phenotype_weights is not None:
+            return self._phenotype_weights(phenotype)
+        return self._inputs(params)[1]
 
     def _inputs(self, params: BodyParams) -> tuple[torch.Tensor, torch.Tensor]:
         """anny's pose input and (B, C) blend-shape coefficients for our parameters, as
@@ -482,10 +521,12 @@ class AnnyBody(BodyModel):
 
     def _keypoints_from(self, coeffs: torch.Tensor, transforms: torch.Tensor,
                         set_name: str) -> torch.Tensor:
-        m0, mc, a = self._keypoint_moments(set_name)
-        moments = m0[None] + torch.einsum("bc,ckjd->bkjd", coeffs, mc)
-        return (torch.einsum("bjxy,bkjy->bkx", transforms[..., :3, :3], moments)
-                + torch.einsum("bjx,kj->bkx", transforms[..., :3, 3], a))
+        kp, bone, m0, mc, a = self._keypoint_moments(set_name)
+        moments = (m0[None] + coeffs @ mc).unflatten(1, (-1, 3))  # (B, P, 3)
+        t = transforms[:, bone]
+        points = (t[..., :3, :3] @ moments[..., None])[..., 0] + t[..., :3, 3] * a[:, None]
+        out = points.new_zeros(points.shape[0], len(self.keypoint_regressor(set_name)), 3)
+        return out.index_add(1, kp, points)
 
     def _vertex_subset(self, vertex_index: torch.Tensor):
         """(S, 3) template, (C, S, 3) blend shapes and (S, J) skinning weights of the
@@ -509,14 +550,19 @@ class AnnyBody(BodyModel):
 
     def _rest_frames_without_vertices(self) -> bool:
         """Whether anny's rest bone frames come without the rest vertices (its
-        cached-orientation rest model without a refiner), as :meth:`posed_keypoints`
-        builds them."""
+        cached-orientation rest model without a refiner) and its pose is the
+        ``local-ref`` parameterisation with reference orientations, as
+        :meth:`posed_keypoints` builds them."""
         m = self._anny
-        return m.bone_orientation == "cached" and m.rest_orientation_refiner is None
+        return (m.bone_orientation == "cached" and m.rest_orientation_refiner is None
+                and m.pose_parameterization == "local-ref"
+                and m.reference_bone_orientations is not None)
 
     def _keypoint_moments(self, set_name: str):
-        """(K, J, 3) ``M0``, (C, K, J, 3) ``Mc`` and (K, J) ``a`` of
-        :meth:`posed_keypoints` for ``set_name``, computed (in float64) on first use."""
+        """The non-zero (keypoint, bone) pairs of :meth:`posed_keypoints` for
+        ``set_name`` (anny's MediaPipe keypoints: 265 of 33 x 104), computed in float64
+        on first use: (P,) keypoint and (P,) bone indices, (P * 3,) ``M0``, (C, P * 3)
+        ``Mc`` and (P,) ``a``."""
         cache = self._moments
         if set_name not in cache:
             m = self._anny
@@ -533,20 +579,30 @@ class AnnyBody(BodyModel):
                 m0[row] = rw.T @ template[used]
                 mc[:, row] = torch.einsum("vj,cvd->cjd", rw, shapes[:, used])
             a = regressor @ weights
+            pairs = (a != 0) | (m0 != 0).any(-1) | (mc != 0).any(-1).any(0)
+            kp, bone = torch.nonzero(pairs, as_tuple=True)
             kw = {"dtype": self.dtype, "device": self.device}
-            cache[set_name] = (m0.to(**kw), mc.to(**kw), a.to(**kw))
+            cache[set_name] = (kp.to(self.device), bone.to(self.device),
+                               m0[kp, bone].flatten().to(**kw),
+                               mc[:, kp, bone].flatten(1).to(**kw), a[kp, bone].to(**kw))
         return cache[set_name]
 
     def _forward(self, params: BodyParams) -> BodyOutput:
-        # anny's own forward (its inputs, coefficients, then its parent's forward) with
-        # the coefficients of _inputs: bit for bit anny's (a test checks it)
+        # anny's rest vertices and skinning, with the coefficients and the kinematics of
+        # _kinematics: anny's own forward to float rounding (a test checks it); anny's
+        # forward itself for rest models that _kinematics does not cover
+        m, b = self._anny, params.batch_size
+        if self._rest_frames_without_vertices():
+            coeffs, transforms, poses = self._kinematics(params)
+            rest = m.get_rest_vertices(coeffs)
+            vertices = m.get_skinned_vertices(rest.expand(b, -1, -1), transforms)
+            return BodyOutput(vertices=vertices, rest_vertices=rest.expand(b, -1, -1),
+                              joints=poses[..., :3, 3], joint_transforms=transforms)
         from anny.models.rigged_model import RiggedModelWithLinearBlendShapes  # lazy: anny
 
-        out = RiggedModelWithLinearBlendShapes.forward(self._anny, *self._inputs(params))
+        out = RiggedModelWithLinearBlendShapes.forward(m, *self._inputs(params))
         bone_poses, rest_poses = out["bone_poses"], out["rest_bone_poses"]
-        rest_inv = torch.linalg.inv(rest_poses)
-        transforms = bone_poses @ rest_inv.expand_as(bone_poses)
-        b = params.batch_size
+        transforms = bone_poses @ torch.linalg.inv(rest_poses).expand_as(bone_poses)
         return BodyOutput(vertices=out["vertices"],
                           rest_vertices=out["rest_vertices"].expand(b, -1, -1),
                           joints=bone_poses[..., :3, 3], joint_transforms=transforms)

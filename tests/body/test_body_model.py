@@ -282,19 +282,30 @@ def test_phenotype_weights_are_annys_bit_for_bit(body64):
     assert torch.equal(g_got, g_ref) and g_got.abs().sum() > 0
 
 
-def test_forward_is_annys_own_bit_for_bit(body64):
-    """The body's forward (anny's, with our phenotype coefficients and pose matrices)
-    gives anny's own public forward's vertices and gradients exactly."""
+def test_forward_is_annys_own(body64, body, monkeypatch):
+    """The body's forward (anny's rest vertices and skinning with our kinematics and
+    phenotype coefficients) gives anny's own public forward's vertices, joints and
+    gradients to float64 rounding, and to float32's in float32; for rest models that our
+    kinematics does not cover, anny's forward itself, bit for bit."""
     p = _posed_batch(body64)
     x = body64.pack(p).clone().requires_grad_(True)
-    ours = body64(body64.unpack(x)).vertices
+    out = body64(body64.unpack(x))
     q = body64.unpack(x)
     ref = body64._anny(pose_parameters=body64._pose_matrices(q), phenotype_kwargs=q.shape)
-    assert torch.equal(ours, ref["vertices"])
-    w = torch.linspace(-1.0, 1.0, ours.numel(), dtype=torch.float64).reshape(ours.shape)
-    (g_ours,) = torch.autograd.grad((ours * w).sum(), x)
+    torch.testing.assert_close(out.vertices, ref["vertices"], atol=1e-12, rtol=0)
+    torch.testing.assert_close(out.joints, ref["bone_poses"][..., :3, 3], atol=1e-12, rtol=0)
+    w = torch.linspace(-1.0, 1.0, out.vertices.numel(), dtype=torch.float64).reshape(
+        out.vertices.shape)
+    (g_ours,) = torch.autograd.grad((out.vertices * w).sum(), x)
     (g_ref,) = torch.autograd.grad((ref["vertices"] * w).sum(), x)
-    assert torch.equal(g_ours, g_ref)
+    torch.testing.assert_close(g_ours, g_ref, atol=1e-8, rtol=1e-8)
+
+    p32 = _posed_batch(body)
+    ref32 = body._anny(pose_parameters=body._pose_matrices(p32), phenotype_kwargs=p32.shape)
+    torch.testing.assert_close(body(p32).vertices, ref32["vertices"], atol=2e-6, rtol=0)
+
+    monkeypatch.setattr(body64, "_rest_frames_without_vertices", lambda: False)
+    assert torch.equal(body64(q).vertices, ref["vertices"])
 
 
 def test_coarse_mesh_is_closed_on_the_bodys_own_vertices(body):
