@@ -3,8 +3,12 @@
 import pytest
 import torch
 
-from icon.body.kinematics import (ancestor_jumps, chain_product, forward_kinematics,
-                                  special_procrustes)
+from icon.body.kinematics import (
+    ancestor_jumps,
+    chain_product,
+    forward_kinematics,
+    special_procrustes,
+)
 
 roma = pytest.importorskip("roma")
 kinematics = pytest.importorskip("anny.utils.kinematics")
