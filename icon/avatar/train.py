@@ -282,6 +282,7 @@ def consensus_support(points: list[np.ndarray], valid: list[np.ndarray],
     frames = len(points)
     if frames < 2:
         return [np.ones(len(p)) for p in points]
+    workers = torch.get_num_threads()  # the job's threads (Snakemake sets OMP_NUM_THREADS)
     trees = [cKDTree(p[v]) if v.any() else None for p, v in zip(points, valid, strict=True)]
     out = []
     for k, p in enumerate(points):
@@ -289,7 +290,7 @@ def consensus_support(points: list[np.ndarray], valid: list[np.ndarray],
         for j, tree in enumerate(trees):
             if j == k or tree is None:
                 continue
-            dist, _ = tree.query(p, k=1, distance_upper_bound=radius_m)
+            dist, _ = tree.query(p, k=1, distance_upper_bound=radius_m, workers=workers)
             count += np.isfinite(dist)
         out.append(count / (frames - 1))
     return out

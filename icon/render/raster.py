@@ -107,9 +107,13 @@ def coverage(vertices_ndc: torch.Tensor, faces: torch.Tensor, size: int) -> torc
     return mask.bool()
 
 
-#: side of the grid cells of :func:`nearest_four`, as a fraction of the image's side (4
-#: pixels at 256^2, where the body's contour edges are 1-2 pixels long)
-NEAREST_CELL = 1 / 64
+#: side of the grid cells of :func:`nearest_four`, as a fraction of the image's side (8
+#: pixels at 256^2). The answer does not depend on it; the time does. At 256^2 the full
+#: body's contour has about 1,400 edges, the fit's coarse body's about 700, 2-5 pixels
+#: apart, so with 4-pixel cells (1 / 64) the fourth nearest was beyond the nine cells for
+#: two thirds of the coarse body's queries (all sent to the k-d tree): per call 4.4 ->
+#: 3.4 ms (coarse) and 3.9 -> 3.3 ms (full) with 1 / 32, 3.1 and 3.8 with 1 / 24
+NEAREST_CELL = 1 / 32
 
 
 @torch.no_grad()
@@ -123,7 +127,7 @@ def nearest_four(queries: torch.Tensor, points: torch.Tensor, size: int) -> torc
     over a uniform grid of cells of side ``NEAREST_CELL * size``: each query looks in its
     own cell and the eight around it, which hold the true four nearest whenever the
     fourth is within one cell side; the few queries where it is not are answered by the
-    k-d tree. A 256^2 body's band (5,700 queries, 1,900 edges): 4.7 -> 3.5 ms.
+    k-d tree (scipy's). A 256^2 body's band (about 5,000-7,000 queries): 3.3 ms.
     """
     wp, k = _kernels()
     q = queries.detach().float().contiguous()
