@@ -15,9 +15,13 @@ The other vertices (rule)
 -------------------------
 ``unseen="ray"`` (default; what the paper's pixel-aligned texture does): a hidden vertex
 that projects onto the person takes the colour of the front pixel on its viewing ray, so
-the back of the person repeats the front's colours (right for most clothes; the back of
-the head gets the face's colour). ``unseen="diffuse"``: every hidden vertex takes the
-colours of the seen ones diffused over the mesh graph instead.
+the back of the person repeats the front's colours (right for most clothes, whose backs
+are cut from the same cloth). ``unseen="diffuse"``: every hidden vertex takes the
+colours of the seen ones diffused over the mesh graph instead (on a real robe this
+smears the sides' shading and a hand's colour over the back). ``diffuse_where`` picks
+the diffused colours for some hidden vertices whatever the rule: the colour stage passes
+the head's (:func:`head_vertices`), whose back would otherwise wear the face; it gets
+the colours of the hair and skin seen around it.
 
 Either way, the vertices that are left without a colour (the ones that project off the
 person or off the image, e.g. the far side of an arm seen edge-on) are filled by
@@ -153,7 +157,7 @@ def diffuse_colours(colours: np.ndarray, known: np.ndarray, faces: np.ndarray, *
 
 def vertex_colours(vertices: np.ndarray, faces: np.ndarray, image_rgb: np.ndarray,
                    camera: OrthoCamera, mask: np.ndarray | None = None, *,
-                   unseen: str = "ray",
+                   unseen: str = "ray", diffuse_where: np.ndarray | None = None,
                    depth_tolerance: float = DEPTH_TOLERANCE_NDC
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Per-vertex colours from one image (see the module docstring for the rule).
@@ -165,6 +169,8 @@ def vertex_colours(vertices: np.ndarray, faces: np.ndarray, image_rgb: np.ndarra
         camera: body frame -> NDC of the image.
         mask: (S, S) bool (or uint8 > 127 / float > 0.5) person mask; None = every pixel.
         unseen: "ray" or "diffuse", the rule for hidden vertices.
+        diffuse_where: optional (V,) bool: hidden vertices there take diffused colours
+            whatever ``unseen`` says (e.g. :func:`head_vertices`).
         depth_tolerance: NDC; see :func:`visible_vertices`.
 
     Returns:
@@ -181,5 +187,26 @@ def vertex_colours(vertices: np.ndarray, faces: np.ndarray, image_rgb: np.ndarra
     on_person = on_person >= _MIN_MASK_WEIGHT
     seen = visible_vertices(v, f, cam, depth_tolerance=depth_tolerance) & on_person
     known = on_person if unseen == "ray" else seen
+    if diffuse_where is not None:
+        diffuse_where = np.asarray(diffuse_where, dtype=bool)
+        if diffuse_where.shape != (len(v),):
+            raise ValueError(f"diffuse_where must be ({len(v)},) bool, got shape "
+                             f"{diffuse_where.shape}")
+        known = known & (seen | ~diffuse_where)
     colours = diffuse_colours(sampled, known, f)
     return np.clip(np.rint(colours), 0, 255).astype(np.uint8), seen
+
+
+def head_vertices(vertices: np.ndarray, body_vertices: np.ndarray,
+                  body_parts: np.ndarray, head_part: int) -> np.ndarray:
+    """(V,) bool: the mesh vertices whose nearest vertex of the posed body (B, 3) (same
+    frame, metres) has the part label ``head_part`` (``body_parts``: (B,) int, e.g.
+    :attr:`~icon.body.model.BodyModel.part_labels`)."""
+    from scipy.spatial import cKDTree  # lazy: only the colour stage needs it
+
+    body_vertices = np.asarray(body_vertices, dtype=np.float64)
+    body_parts = np.asarray(body_parts)
+    if body_parts.shape != (len(body_vertices),):
+        raise ValueError(f"body_parts must be ({len(body_vertices)},), got {body_parts.shape}")
+    _, nearest = cKDTree(body_vertices).query(np.asarray(vertices, dtype=np.float64))
+    return body_parts[nearest] == head_part

@@ -46,6 +46,7 @@ from icon.stages.hps import (
 from icon.stages.joblog import LOG_FORMAT
 from icon.stages.memo import Memo
 from icon.stages.per_frame import (
+    BODY_MESH,
     MESH_OVERLAY,
     MESH_PLY,
     NORMAL_BACK,
@@ -209,10 +210,10 @@ def _mesh_frames(root: Path, frames: list[str], settings: dict[str, Any],
               compute=lambda raw=raw, cleaned=cleaned: clean_frame(raw, cleaned,
                                                                    settings=clean))
         m.run("colour", frame, settings=None,
-              inputs=[cleaned / MESH_PLY, crop, refined / REFINED_BODY],
+              inputs=[cleaned / MESH_PLY, crop, refined / REFINED_BODY, refined / BODY_MESH],
               outputs=[coloured],
               compute=lambda c=cleaned, crop=crop, r=refined, o=coloured: colour_frame(
-                  c, crop, r, o))
+                  c, crop, r, o, body=models.get("body")))
     return m.runs
 
 

@@ -18,6 +18,7 @@ from typing import Any
 
 from icon.io import atomic_directory, write_json
 from icon.stages.per_frame import (
+    BODY_MESH,
     COLOUR_RECORD,
     MESH_GLB,
     MESH_OVERLAY,
@@ -36,7 +37,8 @@ TURNTABLE_VIEWS = 4
 
 def colour_frame(clean_dir: str | os.PathLike, crop_path: str | os.PathLike,
                  refine_dir: str | os.PathLike, out_dir: str | os.PathLike, *,
-                 unseen: str = "ray", views: int = TURNTABLE_VIEWS) -> dict[str, Any]:
+                 unseen: str = "ray", views: int = TURNTABLE_VIEWS,
+                 body=None) -> dict[str, Any]:
     """Vertex colours of a cleaned mesh from its crop, and pictures to judge it.
 
     Args:
@@ -47,14 +49,18 @@ def colour_frame(clean_dir: str | os.PathLike, crop_path: str | os.PathLike,
             with vertex colours, ``overlay.png`` (the mesh, grey and shaded, over the
             crop), ``turntable.png`` (``views`` yaw views, coloured) and ``colour.json``.
         unseen: rule for vertices the camera does not see
-            (:func:`~icon.post.colour.vertex_colours`).
+            (:func:`~icon.post.colour.vertex_colours`); the hidden vertices of the head
+            (nearest to the refined body's head, ``refine_dir``'s ``body.ply``) take
+            diffused colours whatever the rule.
+        body: the body model of the refined body (default: ``load_body_model("anny")``),
+            for its part labels.
 
     Returns:
         What was written to ``colour.json``.
     """
     # lazy: torch (icon.post imports icon.render.camera), which a rerun whose stages are
     # all restored does not load (icon.stages.chain)
-    from icon.post.colour import vertex_colours
+    from icon.post.colour import head_vertices, vertex_colours
     from icon.post.export import write_glb, write_ply
     from icon.post.views import overlay_png, turntable_png
 
@@ -62,10 +68,19 @@ def colour_frame(clean_dir: str | os.PathLike, crop_path: str | os.PathLike,
     vertices, faces = read_mesh(Path(clean_dir) / MESH_PLY)
     rgb, mask = read_crop(crop_path)
     camera = dataclasses.replace(read_refined_camera(refine_dir), image_size=rgb.shape[0])
-    colours, seen = vertex_colours(vertices, faces, rgb, camera, mask, unseen=unseen)
+    if body is None:
+        from icon.body import load_body_model  # lazy: as vertex_colours
+
+        body = load_body_model("anny")
+    body_vertices, _ = read_mesh(Path(refine_dir) / BODY_MESH)
+    head = head_vertices(vertices, body_vertices, body.part_labels.cpu().numpy(),
+                         body.part_names.index("head"))
+    colours, seen = vertex_colours(vertices, faces, rgb, camera, mask, unseen=unseen,
+                                   diffuse_where=head)
     record = {"clean_dir": str(clean_dir), "crop": str(crop_path), "unseen": unseen,
-              "vertices": len(vertices), "faces": len(faces),
-              "seen_fraction": round(float(seen.mean()), 4) if len(seen) else 0.0}
+              "unseen_head": "diffuse", "vertices": len(vertices), "faces": len(faces),
+              "seen_fraction": round(float(seen.mean()), 4) if len(seen) else 0.0,
+              "head_fraction": round(float(head.mean()), 4) if len(head) else 0.0}
     with atomic_directory(out_dir) as tmp:
         write_ply(tmp / MESH_PLY, vertices, faces, colours)
         write_glb(tmp / MESH_GLB, vertices, faces, colours)

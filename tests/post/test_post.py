@@ -25,7 +25,7 @@ from icon.post import (
     write_obj,
     write_ply,
 )
-from icon.post.colour import FALLBACK_COLOUR
+from icon.post.colour import FALLBACK_COLOUR, head_vertices
 from icon.post.views import TURNTABLE_BACKGROUND
 from icon.render.camera import GLTF_FROM_BODY, OrthoCamera
 
@@ -197,6 +197,50 @@ def test_unseen_vertices_diffuse_from_the_seen_ones() -> None:
     far_left, far_right = back & (v[:, 0] < -0.4), back & (v[:, 0] > 0.4)
     assert np.all(colours[far_left, 0] > colours[far_left, 2])
     assert np.all(colours[far_right, 2] > colours[far_right, 0])
+
+
+def test_diffuse_where_overrides_the_ray_rule_for_its_hidden_vertices() -> None:
+    """The colour stage's head rule: hidden vertices in ``diffuse_where`` take the
+    diffused colours (all of them: the "diffuse" rule's), the others keep their ray's."""
+    v, f = sphere(4, 0.5)
+    cam = _front_camera(v)
+    img = _two_colour_image()
+    ray, seen = vertex_colours(v, f, img, cam, unseen="ray")
+    diffused, _ = vertex_colours(v, f, img, cam, unseen="diffuse")
+    none, _ = vertex_colours(v, f, img, cam, diffuse_where=np.zeros(len(v), bool))
+    np.testing.assert_array_equal(none, ray)
+    every, _ = vertex_colours(v, f, img, cam, diffuse_where=np.ones(len(v), bool))
+    np.testing.assert_array_equal(every, diffused)
+    # a green "face" in the middle of a red cap, as a face is within hair: the ray rule
+    # puts it on the cap's back too
+    top = v[:, 2] > 0.2  # a cap of the sphere, as the head is of a person
+    uv = cam.to_pixels(v)
+    centre = uv[seen & top].mean(0)
+    rows, cols = np.mgrid[:256, :256]
+    face = np.full_like(img, RED)
+    face[(cols + 0.5 - centre[0]) ** 2 + (rows + 0.5 - centre[1]) ** 2 < 10 ** 2] = (40, 200, 40)
+    ray, seen = vertex_colours(v, f, face, cam, unseen="ray")
+    part, part_seen = vertex_colours(v, f, face, cam, diffuse_where=top)
+    np.testing.assert_array_equal(part_seen, seen)
+    np.testing.assert_array_equal(part[seen], ray[seen])
+    np.testing.assert_array_equal(part[~seen & ~top], ray[~seen & ~top])
+    behind_face = ~seen & top & (np.linalg.norm(uv - centre, axis=1) < 8)
+    assert behind_face.sum() >= 8
+    assert np.all(ray[behind_face] == (40, 200, 40))
+    # diffused from the cap's seen rim, which is red at its sides: not the face's green
+    assert (part[behind_face, 0] > part[behind_face, 1]).mean() > 0.5
+    with pytest.raises(ValueError, match="diffuse_where"):
+        vertex_colours(v, f, img, cam, diffuse_where=top[:-1])
+
+
+def test_head_vertices_follow_the_nearest_body_vertex() -> None:
+    body = np.array([[0.0, 0.0, 1.6], [0.0, 0.0, 1.0], [0.0, 0.0, 0.3]])
+    parts = np.array([1, 0, 9])
+    mesh = np.array([[0.05, 0.0, 1.55], [0.1, 0.0, 1.25], [0.0, 0.1, 1.35], [0.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(head_vertices(mesh, body, parts, head_part=1),
+                                  [True, False, True, False])
+    with pytest.raises(ValueError, match="body_parts"):
+        head_vertices(mesh, body, parts[:2], head_part=1)
 
 
 def test_mask_limits_the_seen_vertices_and_a_lost_piece_gets_the_fallback() -> None:

@@ -141,6 +141,7 @@ def refined(body, frame, normals_checkpoint, tmp_path_factory) -> tuple[Path, di
 def oracle_refine_dir(body, frame, tmp_path_factory) -> Path:
     """A refine folder whose 'clothed' normals are the body's own: the reconstruction
     should then hug the body."""
+    from icon.post.export import write_ply
     from icon.render.raycast import RayCaster
 
     root = tmp_path_factory.mktemp("oracle")
@@ -149,6 +150,7 @@ def oracle_refine_dir(body, frame, tmp_path_factory) -> Path:
     write_image(root / NORMAL_BACK, back.normal_rgb())
     with np.load(frame.fit) as npz:
         write_json(root / REFINED_BODY, {k: npz[k].tolist() for k in npz.files})
+    write_ply(root / BODY_MESH, frame.vertices, body.faces.numpy())
     return root
 
 
@@ -167,9 +169,9 @@ def cleaned(raw, tmp_path_factory) -> tuple[Path, dict]:
 
 
 @pytest.fixture(scope="module")
-def coloured(cleaned, frame, oracle_refine_dir, tmp_path_factory) -> tuple[Path, dict]:
+def coloured(body, cleaned, frame, oracle_refine_dir, tmp_path_factory) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("coloured") / "000000"
-    return out, colour_frame(cleaned[0], frame.crop, oracle_refine_dir, out)
+    return out, colour_frame(cleaned[0], frame.crop, oracle_refine_dir, out, body=body)
 
 
 def _dilate(mask: np.ndarray, px: int = 1) -> np.ndarray:
@@ -385,6 +387,7 @@ def test_colour_takes_the_crops_colours_the_right_way_up(coloured, cleaned) -> N
     assert (top[:, 0] > top[:, 2]).mean() > 0.9  # red above the waist
     assert (bottom[:, 2] > bottom[:, 0]).mean() > 0.9  # blue below
     assert 0.2 < record["seen_fraction"] < 0.8
+    assert 0.03 < record["head_fraction"] < 0.2 and record["unseen_head"] == "diffuse"
     glb = _mesh(out / MESH_GLB)
     assert len(glb.vertices) == len(mesh.vertices)
 
