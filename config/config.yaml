@@ -78,6 +78,10 @@ clean:
   smooth_iterations: 0
   smoother: taubin     # or laplacian
 
+# Colours of each cleaned mesh (stage colour; icon.stages.colour).
+colour:
+  texture: false       # also a textured OBJ and GLB (the crop's pixels; ~1.1 s a frame)
+
 # The animatable avatar of each video subject (stage avatar; icon.stages.avatar).
 avatar:
   subjects: videos   # or all, none, or a list of subject names

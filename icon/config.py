@@ -99,6 +99,7 @@ def validate_config(cfg: Mapping[str, Any],
 
     schema = load_schema(schema_path)
     filled = copy.deepcopy(dict(cfg))
+    _coerce_strings(filled, schema)
     _fill_defaults(filled, schema)
     validator_cls = jsonschema.validators.validator_for(schema)
     validator = validator_cls(schema)
@@ -111,6 +112,48 @@ def validate_config(cfg: Mapping[str, Any],
     if messages:
         raise ConfigError("\n".join(messages))
     return filled
+
+
+def _coerce_strings(instance: dict[str, Any], schema: Mapping[str, Any]) -> None:
+    """Turn strings into the booleans, numbers and nulls the schema asks for, in place.
+
+    Snakemake's ``--config key='{...}'`` reads nested values with YAML's base loader,
+    which gives every scalar as a string (``--config colour='{"texture": true}'`` holds
+    ``"true"``); a string that spells exactly one value of a type the key accepts
+    becomes that value, anything else stays and fails validation as before."""
+    for key, sub in schema.get("properties", {}).items():
+        if key not in instance:
+            continue
+        value = instance[key]
+        if isinstance(value, dict) and _is_object_schema(sub):
+            _coerce_strings(value, sub)
+        elif isinstance(value, str):
+            kinds = sub.get("type")
+            kinds = [kinds] if isinstance(kinds, str) else list(kinds or [])
+            if "string" not in kinds:
+                instance[key] = _parse_scalar(value, kinds)
+
+
+def _parse_scalar(text: str, kinds: list[str]) -> Any:
+    """``text`` as the first of ``kinds`` (JSON-schema type names) it spells, else itself."""
+    word = text.strip()
+    for kind in kinds:
+        if kind == "boolean" and word.lower() in ("true", "false"):
+            return word.lower() == "true"
+        if kind == "null" and word.lower() in ("null", "none", "~"):
+            return None
+        if kind == "integer":
+            try:
+                return int(word)
+            except ValueError:
+                pass
+        if kind == "number":
+            try:
+                number = float(word)
+            except ValueError:
+                continue
+            return int(word) if word.lstrip("+-").isdigit() else number
+    return text
 
 
 def _fill_defaults(instance: dict[str, Any], schema: Mapping[str, Any]) -> None:

@@ -48,6 +48,7 @@ EXPECTED_DEFAULTS = {
     "clean": {"repair": True, "keep_largest": True, "min_component_fraction": 0.0,
               "fill_holes": 100, "remesh_edge_m": None, "remesh_iterations": 10,
               "smooth_iterations": 0, "smoother": "taubin"},
+    "colour": {"texture": False},
     "avatar": {"subjects": "videos", "min_frames": 2, "max_frames": 48, "resolution": 160,
                "influences": 4, "texture_size": 1024,
                "motion": {"family": "dance", "keys": 4, "frames_per_key": 6, "seed": 0},
@@ -73,6 +74,22 @@ def error_of(cfg: dict[str, Any]) -> str:
 
 def test_defaults_filled() -> None:
     assert validate_config({}) == EXPECTED_DEFAULTS
+
+
+def test_command_line_strings_become_the_types_the_schema_asks_for() -> None:
+    """Snakemake's --config reads nested values with YAML's base loader: all strings."""
+    from snakemake.cli import parse_config
+
+    cfg = parse_config(['colour={"texture": true}', 'refine={"iterations": 30, '
+                        '"lambda_normal": 2.5, "loop_normals": "prior"}',
+                        'frames={"fps": null}'])
+    assert cfg["colour"]["texture"] == "true"  # what Snakemake hands the workflow
+    out = validate_config(cfg)
+    assert out["colour"]["texture"] is True
+    assert out["refine"]["iterations"] == 30 and out["refine"]["lambda_normal"] == 2.5
+    assert out["refine"]["loop_normals"] == "prior" and out["frames"]["fps"] is None
+    assert "colour.texture" in error_of({"colour": {"texture": "yes"}})
+    assert "refine.iterations" in error_of({"refine": {"iterations": "2.5"}})
 
 
 def test_partial_section_keeps_other_defaults_and_input_untouched() -> None:
@@ -109,7 +126,7 @@ def test_unknown_top_level_key() -> None:
     assert error_of({"threads": 4}).startswith(
         "config key 'threads' is not allowed "
         "(allowed keys: input_dir, memo, frames, segment, hps, normals, refine, reconstruct, "
-        "clean, avatar, animate, synth, train_implicit, train_normals, evaluate)")
+        "clean, colour, avatar, animate, synth, train_implicit, train_normals, evaluate)")
 
 
 def test_avatar_train_defaults_are_the_library_defaults() -> None:
@@ -134,7 +151,7 @@ def test_animate_defaults_are_the_stage_defaults() -> None:
     ({"segment": {"margin": -1}}, "config key 'segment.margin' = -1: must be >= 0"),
     ({"segment": {"threshold": 1}}, "config key 'segment.threshold' = 1: must be < 1"),
     ({"frames": {"fps": 0}}, "config key 'frames.fps' = 0: must be > 0"),
-    ({"frames": {"stride": "2"}}, "config key 'frames.stride' = '2': must be an integer"),
+    ({"frames": {"stride": "two"}}, "config key 'frames.stride' = 'two': must be an integer"),
     ({"frames": {"stride": True}}, "config key 'frames.stride' = true: must be an integer"),
     ({"frames": {"max_side": 100.5}},
      "config key 'frames.max_side' = 100.5: must be an integer or null"),

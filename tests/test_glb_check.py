@@ -61,6 +61,29 @@ def test_mesh_glb_passes_the_khronos_validator(posed_body, tmp_path, colours, co
     assert info["maxAttributes"] == (1 if colours is None else 2)  # POSITION [, COLOR_0]
 
 
+@needs_validator
+def test_textured_mesh_glb_passes_the_khronos_validator(posed_body, tmp_path):
+    """coloured/<frame>/textured.glb (``colour.texture``): the two-chart atlas of
+    icon.post.texture, TEXCOORD_0 and a PNG baseColorTexture."""
+    from icon.post.export import write_glb
+    from icon.post.texture import projective_texture
+    from icon.render.camera import OrthoCamera
+
+    v, f = posed_body
+    cam = OrthoCamera.fit(v, image_size=128)
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 256, (128, 128, 3), dtype=np.uint8)
+    colours = rng.integers(0, 256, (len(v), 3), dtype=np.uint8)
+    tex = projective_texture(v, f, colours, image, np.ones((128, 128), bool), cam)
+    path = write_glb(tmp_path / "textured.glb", v[tex.vertex_map], tex.faces, uv=tex.uv,
+                     texture=tex.texture)
+    report = assert_clean(path)
+    info = report["info"]
+    assert (info["drawCallCount"], info["totalVertexCount"], info["totalTriangleCount"]) \
+        == (1, len(tex.vertex_map), len(f))
+    assert info["maxAttributes"] == 2  # POSITION, TEXCOORD_0 (trimesh adds no normals)
+
+
 # ---- icon.avatar.export: rigged GLBs ---------------------------------------------------
 @needs_validator
 def test_rigged_bar_glb_passes_the_khronos_validator(tmp_path):

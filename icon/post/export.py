@@ -173,14 +173,19 @@ def _set_view_targets(tree: dict) -> None:
 
 def write_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
               colours: np.ndarray | None = None, *, gltf_axes: bool = True,
-              colour_space: str = "linear") -> Path:
-    """Binary glTF (GLB) with vertex colours (``COLOR_0``), via trimesh.
+              colour_space: str = "linear", uv: np.ndarray | None = None,
+              texture: np.ndarray | None = None) -> Path:
+    """Binary glTF (GLB) with vertex colours (``COLOR_0``) or a texture, via trimesh.
 
     Args: as :func:`write_obj` (colours sRGB-encoded; alpha kept, never converted), plus
         gltf_axes: turn the body frame into glTF's axes
             (:data:`~icon.render.camera.GLTF_FROM_BODY`); False writes the vertices as given.
         colour_space: "linear" (glTF's, converted from sRGB) or "srgb" (unconverted);
             see the module docstring.
+        uv: optional (V, 2) float in [0, 1] per vertex, glTF convention (``TEXCOORD_0``;
+            a textured mesh has its atlas's vertices, split at seams), with
+        texture: (H, W, 3) uint8 sRGB, the material's ``baseColorTexture`` (PNG). glTF
+            multiplies it by ``COLOR_0``, so it comes without ``colours``.
     """
     import trimesh  # lazy: trimesh takes 0.6 s to import; OBJ and PLY do without it
 
@@ -188,9 +193,28 @@ def write_glb(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
         raise ValueError(f"colour_space must be one of {GLB_COLOUR_SPACES}, "
                          f"got {colour_space!r}")
     v, f, c = _check(vertices, faces, colours)
+    if (uv is None) != (texture is None):
+        raise ValueError("uv and texture come together")
+    if texture is not None and c is not None:
+        raise ValueError("a textured GLB has no vertex colours (glTF multiplies them)")
     if gltf_axes:
         v = v @ GLTF_FROM_BODY.T
     mesh = trimesh.Trimesh(vertices=v, faces=f, process=False)
+    if texture is not None:
+        from PIL import Image  # lazy: as trimesh
+
+        uv = np.asarray(uv, dtype=np.float64)
+        texture = np.asarray(texture)
+        if uv.shape != (len(v), 2):
+            raise ValueError(f"uv must be ({len(v)}, 2), got {uv.shape}")
+        if texture.ndim != 3 or texture.shape[2] < 3 or texture.dtype != np.uint8:
+            raise ValueError(f"texture must be (H, W, 3) uint8, got {texture.shape} "
+                             f"{texture.dtype}")
+        material = trimesh.visual.material.PBRMaterial(
+            baseColorTexture=Image.fromarray(np.ascontiguousarray(texture[..., :3])),
+            metallicFactor=0.0, roughnessFactor=1.0)
+        # trimesh keeps OBJ's convention (v up) and flips v when it writes glTF
+        mesh.visual = trimesh.visual.TextureVisuals(uv=uv_to_obj(uv), material=material)
     if c is not None:
         if colour_space == "linear":
             c = c.copy()

@@ -422,6 +422,21 @@ properties:
         enum: [taubin, laplacian]
         default: taubin
 
+  colour:
+    description: >
+      Colours of each cleaned mesh from its crop (stage `colour`; icon.stages.colour):
+      vertex colours always, and optionally a texture map.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      texture:
+        description: >
+          Also write the mesh with the crop's pixels as a texture (textured.obj / .mtl /
+          .png and textured.glb; icon.post.texture): about 1.1 s and 12 MB more a frame.
+        type: boolean
+        default: false
+
   avatar:
     description: >
       The animatable avatar of a subject (stage `avatar`; icon.stages.avatar): trained on

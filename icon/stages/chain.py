@@ -34,7 +34,7 @@ from typing import Any
 
 from icon import weights
 from icon.stages.clean import clean_frame
-from icon.stages.colour import colour_frame
+from icon.stages.colour import colour_frame, colour_settings
 from icon.stages.frames import extract_frames
 from icon.stages.hps import (
     FitError,
@@ -209,11 +209,11 @@ def _mesh_frames(root: Path, frames: list[str], settings: dict[str, Any],
         m.run("clean", frame, settings=clean, inputs=[raw], outputs=[cleaned],
               compute=lambda raw=raw, cleaned=cleaned: clean_frame(raw, cleaned,
                                                                    settings=clean))
-        m.run("colour", frame, settings=None,
+        m.run("colour", frame, settings=settings["colour"],
               inputs=[cleaned / MESH_PLY, crop, refined / REFINED_BODY, refined / BODY_MESH],
               outputs=[coloured],
               compute=lambda c=cleaned, crop=crop, r=refined, o=coloured: colour_frame(
-                  c, crop, r, o, body=models.get("body")))
+                  c, crop, r, o, body=models.get("body"), **settings["colour"]))
     return m.runs
 
 
@@ -229,6 +229,7 @@ def mesh_subject(subject_dir: str | os.PathLike, *,
                  refine: Mapping[str, Any] | None = None,
                  reconstruct: Mapping[str, Any] | None = None,
                  clean: Mapping[str, Any] | None = None,
+                 colour: Mapping[str, Any] | None = None,
                  normals_checkpoint: str | os.PathLike | None = None,
                  loop_normals_checkpoint: str | os.PathLike | None = None,
                  implicit_checkpoint: str | os.PathLike | None = None,
@@ -240,8 +241,9 @@ def mesh_subject(subject_dir: str | os.PathLike, *,
     Args:
         subject_dir: the subject's results folder, with the outputs of
             :func:`observe_subject`.
-        refine, reconstruct, clean: the settings of those stages (the workflow's
-            sections; ``reconstruct`` without ``checkpoint``).
+        refine, reconstruct, clean, colour: the settings of those stages (the
+            workflow's sections; ``reconstruct`` without ``checkpoint``; ``colour``:
+            ``texture``, see :func:`~icon.stages.colour.colour_frame`).
         normals_checkpoint, loop_normals_checkpoint, implicit_checkpoint: the networks
             (None: the packaged ones); the loop's pair is read only when
             ``refine["loop_normals"]`` is "noprior".
@@ -260,7 +262,7 @@ def mesh_subject(subject_dir: str | os.PathLike, *,
     started = time.perf_counter()
     root = Path(subject_dir)
     settings = {"refine": dict(refine or {}), "reconstruct": dict(reconstruct or {}),
-                "clean": dict(clean or {})}
+                "clean": dict(clean or {}), "colour": colour_settings(colour)}
     uses_loop_net = refine_settings(settings["refine"])[0].loop_normals == "noprior"
 
     def text(path):

@@ -13,6 +13,7 @@ import dataclasses
 import logging
 import os
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,8 @@ from icon.stages.per_frame import (
     MESH_GLB,
     MESH_OVERLAY,
     MESH_PLY,
+    TEXTURED_GLB,
+    TEXTURED_OBJ,
     TURNTABLE,
     read_crop,
     read_mesh,
@@ -35,10 +38,31 @@ log = logging.getLogger(__name__)
 TURNTABLE_VIEWS = 4
 
 
+#: the settings of the workflow's ``colour`` section, with their defaults
+COLOUR_SETTINGS = {"texture": False}
+
+
+def colour_settings(settings: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The ``colour`` section's settings with defaults filled in (:data:`COLOUR_SETTINGS`).
+
+    Raises:
+        ValueError: an unknown key, or a ``texture`` that is not a boolean.
+    """
+    out = dict(COLOUR_SETTINGS)
+    for key, value in dict(settings or {}).items():
+        if key not in COLOUR_SETTINGS:
+            raise ValueError(f"unknown colour setting {key!r} (allowed: "
+                             f"{', '.join(COLOUR_SETTINGS)})")
+        if not isinstance(value, bool):
+            raise ValueError(f"colour setting {key!r} must be true or false, got {value!r}")
+        out[key] = value
+    return out
+
+
 def colour_frame(clean_dir: str | os.PathLike, crop_path: str | os.PathLike,
                  refine_dir: str | os.PathLike, out_dir: str | os.PathLike, *,
                  unseen: str = "ray", views: int = TURNTABLE_VIEWS,
-                 body=None) -> dict[str, Any]:
+                 texture: bool = False, body=None) -> dict[str, Any]:
     """Vertex colours of a cleaned mesh from its crop, and pictures to judge it.
 
     Args:
@@ -47,7 +71,10 @@ def colour_frame(clean_dir: str | os.PathLike, crop_path: str | os.PathLike,
         refine_dir: output folder of :func:`~icon.stages.refine.refine_frame` (its camera).
         out_dir: the folder to write (replaced; atomically): ``mesh.ply`` / ``mesh.glb``
             with vertex colours, ``overlay.png`` (the mesh, grey and shaded, over the
-            crop), ``turntable.png`` (``views`` yaw views, coloured) and ``colour.json``.
+            crop), ``turntable.png`` (``views`` yaw views, coloured) and ``colour.json``;
+            with ``texture``, also ``textured.obj`` (with ``textured.mtl`` and
+            ``textured.png``) and ``textured.glb``, the crop's pixels as a texture
+            (:func:`~icon.post.texture.projective_texture`).
         unseen: rule for vertices the camera does not see
             (:func:`~icon.post.colour.vertex_colours`); the hidden vertices of the head
             (nearest to the refined body's head, ``refine_dir``'s ``body.ply``) take
@@ -61,7 +88,8 @@ def colour_frame(clean_dir: str | os.PathLike, crop_path: str | os.PathLike,
     # lazy: torch (icon.post imports icon.render.camera), which a rerun whose stages are
     # all restored does not load (icon.stages.chain)
     from icon.post.colour import head_vertices, vertex_colours
-    from icon.post.export import write_glb, write_ply
+    from icon.post.export import write_glb, write_obj, write_ply
+    from icon.post.texture import FRONT, projective_texture
     from icon.post.views import overlay_png, turntable_png
 
     t_start = time.perf_counter()
@@ -77,13 +105,23 @@ def colour_frame(clean_dir: str | os.PathLike, crop_path: str | os.PathLike,
                          body.part_names.index("head"))
     colours, seen = vertex_colours(vertices, faces, rgb, camera, mask, unseen=unseen,
                                    diffuse_where=head)
+    textured = (projective_texture(vertices, faces, colours, rgb, mask, camera) if texture
+                else None)
     record = {"clean_dir": str(clean_dir), "crop": str(crop_path), "unseen": unseen,
               "unseen_head": "diffuse", "vertices": len(vertices), "faces": len(faces),
               "seen_fraction": round(float(seen.mean()), 4) if len(seen) else 0.0,
-              "head_fraction": round(float(head.mean()), 4) if len(head) else 0.0}
+              "head_fraction": round(float(head.mean()), 4) if len(head) else 0.0,
+              "texture": None if textured is None else list(textured.texture.shape[:2])}
+    if textured is not None:
+        record["texture_front_faces"] = round(float((textured.chart == FRONT).mean()), 4)
     with atomic_directory(out_dir) as tmp:
         write_ply(tmp / MESH_PLY, vertices, faces, colours)
         write_glb(tmp / MESH_GLB, vertices, faces, colours)
+        if textured is not None:
+            write_obj(tmp / TEXTURED_OBJ, vertices, faces, uv=textured.uv,
+                      uv_faces=textured.faces, texture=textured.texture)
+            write_glb(tmp / TEXTURED_GLB, vertices[textured.vertex_map], textured.faces,
+                      uv=textured.uv, texture=textured.texture)
         overlay_png(rgb, vertices, faces, camera, tmp / MESH_OVERLAY)
         turntable_png(vertices, faces, colours, tmp / TURNTABLE, views, size=rgb.shape[0])
         record["seconds"] = round(time.perf_counter() - t_start, 3)

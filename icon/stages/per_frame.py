@@ -60,11 +60,17 @@ LOSS_PNG, REFINE_OVERLAY, LOOP_GIF, REFINE_RECORD = (
     "loss.png", "overlay.png", "loop.gif", "refine.json")
 MESH_OBJ, MESH_PLY, MESH_GLB, CLEAN_RECORD = "mesh.obj", "mesh.ply", "mesh.glb", "clean.json"
 MESH_OVERLAY, TURNTABLE, COLOUR_RECORD = "overlay.png", "turntable.png", "colour.json"
+#: the coloured mesh with its texture (:mod:`icon.post.texture`): an OBJ with its
+#: material and image, and a GLB
+TEXTURED_OBJ, TEXTURED_MTL, TEXTURED_PNG, TEXTURED_GLB = (
+    "textured.obj", "textured.mtl", "textured.png", "textured.glb")
 #: the files each stage writes into its folder (the workflow's rules list the same)
 REFINE_FILES = (REFINED_BODY, BODY_MESH, NORMAL_FRONT, NORMAL_BACK, LOSS_PNG,
                 REFINE_OVERLAY, LOOP_GIF, REFINE_RECORD)
 CLEAN_FILES = (MESH_OBJ, MESH_PLY, MESH_GLB, CLEAN_RECORD)
 COLOUR_FILES = (MESH_PLY, MESH_GLB, MESH_OVERLAY, TURNTABLE, COLOUR_RECORD)
+#: ... and with ``colour.texture``
+TEXTURED_FILES = (TEXTURED_OBJ, TEXTURED_MTL, TEXTURED_PNG, TEXTURED_GLB)
 
 
 def settings_from(cls: type, settings: Mapping[str, Any] | Any | None, what: str) -> Any:

@@ -410,3 +410,66 @@ def test_textured_obj_writes_its_material_and_image(tmp_path):
     assert isinstance(mesh.visual, trimesh.visual.TextureVisuals)
     with pytest.raises(ValueError, match="come together"):
         write_obj(tmp_path / "n.obj", v, f, uv=uv, uv_faces=uv_faces)
+
+
+# ---------------------------------------------------------------- per-frame texture
+
+
+def test_projective_texture_keeps_the_image_on_the_front_and_the_colours_behind() -> None:
+    """Two charts: the faces towards the camera at their projection in the left half,
+    whose texels are the image on the person; the others in the right half, whose texels
+    are the vertex colours of the far side as a camera behind would see it."""
+    from icon.image import bilinear
+    from icon.post.texture import BACK, FRONT, projective_texture
+
+    v, f = sphere(4, 0.5)
+    cam = _front_camera(v)
+    img = _two_colour_image()
+    mask = np.zeros((256, 256), bool)
+    mask[np.linalg.norm(np.mgrid[:256, :256] + 0.5 - 128, axis=0) < 80] = True
+    # the far side (the body faces -Y) yellow, the near side cyan
+    colours = np.where((v[:, 1] > 0)[:, None], (250, 250, 0), (0, 250, 250)).astype(np.uint8)
+    tex = projective_texture(v, f, colours, img, mask, cam)
+    assert tex.texture.shape == (256, 512, 3) and tex.texture.dtype == np.uint8
+    np.testing.assert_array_equal(tex.vertex_map[tex.faces], f)
+    assert set(np.unique(tex.chart)) == {FRONT, BACK}
+    toward = cam.rotate_normals(v[f].mean(1) / 0.5)[:, 2] > 0.1
+    assert np.all(tex.chart[toward] == FRONT) and np.all(tex.chart[~toward & (cam.rotate_normals(
+        v[f].mean(1) / 0.5)[:, 2] < -0.1)] == BACK)
+    u = tex.uv[tex.faces][..., 0]  # (F, 3)
+    assert np.all(u[tex.chart == FRONT] <= 0.5) and np.all(u[tex.chart == BACK] >= 0.5)
+    np.testing.assert_array_equal(tex.texture[:, :256][mask], img[mask])
+    # a back face's centre, sampled through its uv, has its corners' colours' mean
+    back_faces = np.nonzero((tex.chart == BACK) & (v[f][:, :, 1].min(1) > 0.05))[0]
+    assert len(back_faces) > 100
+    centre_uv = tex.uv[tex.faces[back_faces]].mean(1) * [512, 256]
+    sampled = bilinear(tex.texture.astype(np.float64), centre_uv)
+    expected = colours[f[back_faces]].astype(np.float64).mean(1)
+    assert np.mean(np.abs(sampled - expected).max(1) < 20) > 0.95
+    with pytest.raises(ValueError, match="colours"):
+        projective_texture(v, f, colours[:-1], img, mask, cam)
+    with pytest.raises(ValueError, match="mask"):
+        projective_texture(v, f, colours, img, mask[:-1], cam)
+
+
+def test_textured_glb_holds_the_atlas_and_its_image(tmp_path) -> None:
+    import trimesh
+
+    from icon.post.texture import projective_texture
+
+    v, f = sphere(3, 0.5)
+    cam = _front_camera(v)
+    img = _two_colour_image()
+    colours = np.full((len(v), 3), 128, np.uint8)
+    tex = projective_texture(v, f, colours, img, np.ones((256, 256), bool), cam)
+    path = write_glb(tmp_path / "t.glb", v[tex.vertex_map], tex.faces, uv=tex.uv,
+                     texture=tex.texture)
+    mesh = trimesh.load(str(path), process=False, force="mesh")
+    assert len(mesh.vertices) == len(tex.vertex_map)
+    image = np.asarray(mesh.visual.material.baseColorTexture.convert("RGB"))
+    np.testing.assert_array_equal(image, tex.texture)
+    # trimesh reads uv back in OBJ's convention (v up)
+    np.testing.assert_allclose(mesh.visual.uv[:, 1], 1.0 - tex.uv[:, 1], atol=1e-6)
+    with pytest.raises(ValueError, match="vertex colours"):
+        write_glb(tmp_path / "u.glb", v[tex.vertex_map], tex.faces,
+                  colours[tex.vertex_map], uv=tex.uv, texture=tex.texture)

@@ -21,7 +21,7 @@ import yaml
 
 from icon.io import read_image, read_json, write_image, write_json
 from icon.stages.clean import clean_frame
-from icon.stages.colour import TURNTABLE_VIEWS, colour_frame
+from icon.stages.colour import TURNTABLE_VIEWS, colour_frame, colour_settings
 from icon.stages.per_frame import (
     BODY_MESH,
     CLEAN_FILES,
@@ -39,6 +39,11 @@ from icon.stages.per_frame import (
     REFINE_OVERLAY,
     REFINE_RECORD,
     REFINED_BODY,
+    TEXTURED_FILES,
+    TEXTURED_GLB,
+    TEXTURED_MTL,
+    TEXTURED_OBJ,
+    TEXTURED_PNG,
     TURNTABLE,
 )
 from icon.stages.preview import mesh_sheet
@@ -390,6 +395,33 @@ def test_colour_takes_the_crops_colours_the_right_way_up(coloured, cleaned) -> N
     assert 0.03 < record["head_fraction"] < 0.2 and record["unseen_head"] == "diffuse"
     glb = _mesh(out / MESH_GLB)
     assert len(glb.vertices) == len(mesh.vertices)
+
+
+def test_colour_with_a_texture_writes_the_textured_obj_and_glb(
+        body, cleaned, frame, oracle_refine_dir, coloured, tmp_path) -> None:
+    """``colour.texture``: the same vertex-coloured files, and the textured OBJ (with its
+    material and image) and GLB, whose front half is the crop on the person."""
+    out = tmp_path / "000000"
+    record = colour_frame(cleaned[0], frame.crop, oracle_refine_dir, out, body=body,
+                          texture=True)
+    assert sorted(p.name for p in out.iterdir()) == sorted(COLOUR_FILES + TEXTURED_FILES)
+    plain_out, plain = coloured
+    assert (out / MESH_PLY).read_bytes() == (plain_out / MESH_PLY).read_bytes()
+    assert record["texture"] == [SIZE, 2 * SIZE] and plain["texture"] is None
+    assert 0.3 < record["texture_front_faces"] < 0.7
+    image = read_image(out / TEXTURED_PNG)
+    crop = read_image(frame.crop)
+    np.testing.assert_array_equal(image[:, :SIZE][frame.mask], crop[frame.mask][:, :3])
+    glb = _mesh(out / TEXTURED_GLB)
+    assert len(glb.faces) == record["faces"]
+    obj = (out / TEXTURED_OBJ).read_text()
+    assert "mtllib textured.mtl" in obj and "map_Kd textured.png" in (
+        out / TEXTURED_MTL).read_text()
+    with pytest.raises(ValueError, match="texture"):
+        colour_settings({"texture": "yes"})
+    with pytest.raises(ValueError, match="unknown colour setting"):
+        colour_settings({"textures": True})
+    assert colour_settings(None) == {"texture": False}
 
 
 def test_colour_pictures(coloured, frame) -> None:

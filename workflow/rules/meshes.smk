@@ -30,6 +30,7 @@ rule meshes:
         refine=config["refine"],
         reconstruct=reconstruct_settings(),
         clean=config["clean"],
+        colour=config["colour"],
         memo=config["memo"],
     log:
         log="logs/meshes/{subject}.log",

@@ -16,6 +16,7 @@ if __name__ == "__main__":  # not in the worker processes, which import this fil
             refine=dict(snakemake.params.refine),
             reconstruct=dict(snakemake.params.reconstruct),
             clean=dict(snakemake.params.clean),
+            colour=dict(snakemake.params.colour),
             normals_checkpoint=snakemake.input.normals,
             loop_normals_checkpoint=snakemake.input.loop_normals,
             implicit_checkpoint=snakemake.input.implicit,
