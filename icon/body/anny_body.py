@@ -404,19 +404,12 @@ class AnnyBody(BodyModel):
         return params
 
     def _pose_matrices(self, params: BodyParams) -> torch.Tensor:
-        """(B, 104, 4, 4) anny local-ref deltas from our parameters."""
-        import roma  # lazy: roma takes 1.2 s (torch._dynamo); anny has loaded it by now
-
-        b = params.batch_size
-        kw = {"dtype": params.body_pose.dtype, "device": params.body_pose.device}
-        # the root's rotation and translation and the posable joints' rotations, written
-        # into identities (one rotation conversion, one scatter)
-        rot = roma.rotvec_to_rotmat(torch.cat([params.global_orient[:, None],
-                                               params.body_pose], 1))  # (B, 1 + J, 3, 3)
-        shift = torch.cat([params.transl[:, None, :, None],
-                           torch.zeros(b, rot.shape[1] - 1, 3, 1, **kw)], 1)
-        out = torch.eye(4, **kw).expand(b, len(self.all_joint_names), 4, 4).clone()
-        out[:, self._root_and_joints.to(kw["device"]), :3, :] = torch.cat([rot, shift], -1)
+        """(B, 104, 4, 4) anny local-ref deltas from our parameters: the rotations of
+        :meth:`_joint_rotations` and the root's translation."""
+        rot = self._joint_rotations(params)
+        out = torch.eye(4, dtype=rot.dtype, device=rot.device).repeat(*rot.shape[:2], 1, 1)
+        out[..., :3, :3] = rot
+        out[:, 0, :3, 3] = params.transl
         return out
 
     # ------------------------------------------------------------------------------
@@ -489,7 +482,7 @@ class AnnyBody(BodyModel):
         """(B, 104, 3, 3) anny's local-ref delta rotations: the root's and the posable
         joints' from our axis-angles, identities elsewhere (one conversion, one
         scatter)."""
-        import roma  # lazy: as in _pose_matrices
+        import roma  # lazy: roma takes 1.2 s (torch._dynamo); anny has loaded it by now
 
         rot = roma.rotvec_to_rotmat(torch.cat([params.global_orient[:, None],
                                                params.body_pose], 1))
@@ -506,18 +499,18 @@ class AnnyBody(BodyModel):
                                               "phenotype_kwargs")
         if self._phenotype_weights is not None:
             return self._phenotype_weights(phenotype)
-        return self._inputs(params)[1]
+        local = m._parse_parameter_kwargs(None, m.local_change_labels, 0.0,
+                                          "local_changes_kwargs")
+        facial = m._parse_parameter_kwargs(None, m.facial_action_labels, 0.0,
+                                           "facial_actions")
+        return m._get_phenotype_blendshape_coefficients(phenotype, local, facial)
 
     def _inputs(self, params: BodyParams) -> tuple[torch.Tensor, torch.Tensor]:
         """anny's pose input and (B, C) blend-shape coefficients for our parameters, as
-        its own forward makes them (the coefficients from :class:`PhenotypeWeights` where
-        it applies)."""
-        m = self._anny
-        pose, phenotype, local, facial = m.get_tensor_inputs(
-            self._pose_matrices(params), params.shape, None, None)
-        if self._phenotype_weights is not None:
-            return pose, self._phenotype_weights(phenotype)
-        return pose, m._get_phenotype_blendshape_coefficients(phenotype, local, facial)
+        its own forward makes them (its ``get_tensor_inputs``, with the coefficients of
+        :meth:`_coefficients`)."""
+        return (self._anny.parse_delta_transforms_dict(self._pose_matrices(params)),
+                self._coefficients(params))
 
     def _keypoints_from(self, coeffs: torch.Tensor, transforms: torch.Tensor,
                         set_name: str) -> torch.Tensor:

@@ -30,6 +30,7 @@ from icon.stages.per_frame import (
     read_crop,
     read_mesh,
     read_refined_camera,
+    settings_from,
 )
 
 log = logging.getLogger(__name__)
@@ -38,25 +39,27 @@ log = logging.getLogger(__name__)
 TURNTABLE_VIEWS = 4
 
 
-#: the settings of the workflow's ``colour`` section, with their defaults
-COLOUR_SETTINGS = {"texture": False}
+@dataclasses.dataclass(frozen=True)
+class ColourSettings:
+    """The workflow's ``colour`` section."""
+
+    #: also write the mesh with the crop's pixels as a texture (:func:`colour_frame`)
+    texture: bool = False
+
+    def __post_init__(self):
+        if not isinstance(self.texture, bool):
+            raise ValueError(f"colour setting 'texture' must be true or false, got "
+                             f"{self.texture!r}")
 
 
 def colour_settings(settings: Mapping[str, Any] | None) -> dict[str, Any]:
-    """The ``colour`` section's settings with defaults filled in (:data:`COLOUR_SETTINGS`).
+    """The ``colour`` section's settings with defaults filled in (:class:`ColourSettings`),
+    as keyword arguments of :func:`colour_frame`.
 
     Raises:
         ValueError: an unknown key, or a ``texture`` that is not a boolean.
     """
-    out = dict(COLOUR_SETTINGS)
-    for key, value in dict(settings or {}).items():
-        if key not in COLOUR_SETTINGS:
-            raise ValueError(f"unknown colour setting {key!r} (allowed: "
-                             f"{', '.join(COLOUR_SETTINGS)})")
-        if not isinstance(value, bool):
-            raise ValueError(f"colour setting {key!r} must be true or false, got {value!r}")
-        out[key] = value
-    return out
+    return dataclasses.asdict(settings_from(ColourSettings, settings, "colour"))
 
 
 def colour_frame(clean_dir: str | os.PathLike, crop_path: str | os.PathLike,

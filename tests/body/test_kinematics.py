@@ -35,7 +35,7 @@ def test_special_procrustes_matches_roma():
 def test_special_procrustes_gradient():
     m = _matrices(6, 1).requires_grad_(True)
     assert torch.autograd.gradcheck(special_procrustes, (m,))
-    g = torch.randn(6, 3, 3, dtype=torch.float64)
+    g = torch.randn(6, 3, 3, generator=torch.Generator().manual_seed(2), dtype=torch.float64)
     ours, = torch.autograd.grad((special_procrustes(m) * g).sum(), m)
     theirs, = torch.autograd.grad((roma.special_procrustes(m) * g).sum(), m)
     torch.testing.assert_close(ours, theirs, atol=1e-9, rtol=0)
