@@ -41,7 +41,9 @@ Figures (last line, JSON):
 - ``sec_per_frame``: segmentation, landmark detection and fitting, per frame;
 - ``detect_rate``: frames fitted / frames (over both splits); ``failures``: the list;
 - ``per_frame``: every fitted frame (split, subject, pose family, yaw), its PA-MPJPE and
-  where its 3D landmarks came from (``landmarks_3d``: lifted, mediapipe or none).
+  where its 3D landmarks came from (``landmarks_3d``: lifted, mediapipe or none), and the
+  fitted and true phenotypes (``shape``, ``shape_true``: anny's gender, age, muscle,
+  weight, height, proportions).
 """
 
 from __future__ import annotations
@@ -183,7 +185,9 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                                                   "mediapipe33") - torso_lean_deg(g3))
                 errors.append(np.linalg.norm(residual, axis=1).mean() * 1e3)
                 per_frame.append({**where, "pa_mpjpe_mm": round(float(errors[-1]), 1),
-                                  "landmarks_3d": res.losses.get("landmarks_3d")})
+                                  "landmarks_3d": res.losses.get("landmarks_3d"),
+                                  "shape": _rounded(res.params.shape[0]),
+                                  "shape_true": _rounded(gt.shape[0])})
                 depth.append(np.abs(residual[:, 2]).mean() * 1e3)
                 plane.append(np.linalg.norm(residual[:, :2], axis=1).mean() * 1e3)
                 gv = gt_out.vertices[0].numpy() @ camera.rotation.T
@@ -227,6 +231,11 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                     "sec_per_frame": 3},
     })
     return out
+
+
+def _rounded(shape: torch.Tensor) -> list[float]:
+    """(6,) phenotypes as a JSON list (3 decimals)."""
+    return [round(float(v), 3) for v in shape.detach().cpu().numpy()]
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:

@@ -73,7 +73,11 @@ before the loop), ``real_clothing_gain_cm`` (= real_body_chamfer_cm - real_chamf
 ``real_normal_front_deg`` / ``real_normal_back_deg`` and ``body_copy_front_deg`` /
 ``body_copy_back_deg``, ``loop_target_front_deg`` / ``loop_target_back_deg`` (the same
 error of the refinement loop's last targets, upsampled from the loop's resolution: with
-``refine.loop_normals`` noprior, the image-only networks), ``real_chamfer_cm_gtbody``,
+``refine.loop_normals`` noprior, the image-only networks), ``real_fit_chamfer_cm_gtshape``
+/ ``real_fit_chamfer_cm_gtpose`` (the fitted body with the phenotypes, or the joint
+angles, of the body fitted to the scan in 6, aligned and scored as the fitted body: what
+the fit's error is made of; per view also ``fit_shape`` and ``refined_shape``, the
+phenotypes), ``real_chamfer_cm_gtbody``,
 ``real_p2s_cm_gtbody``, ``real_normal_err_gtbody``, ``real_normal_front_deg_gtbody``,
 ``real_normal_back_deg_gtbody``, ``real_pattern_leak_front_deg`` /
 ``real_pattern_leak_back_deg`` (how far G's maps from the ground-truth body move when an
@@ -283,7 +287,8 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
               "mirror_normals": cfg["refine"]["mirror_normals"],
               "out_dir": str(out_dir)}
     keys = ("real_chamfer_cm", "real_p2s_cm", "real_body_chamfer_cm", "real_body_p2s_cm",
-            "real_fit_chamfer_cm", "real_fit_p2s_cm", "real_normal_front_deg",
+            "real_fit_chamfer_cm", "real_fit_p2s_cm", "real_fit_chamfer_cm_gtshape",
+            "real_fit_chamfer_cm_gtpose", "real_normal_front_deg",
             "real_normal_back_deg", "body_copy_front_deg", "body_copy_back_deg",
             "real_chamfer_cm_gtbody", "real_p2s_cm_gtbody", "real_normal_front_deg_gtbody",
             "real_normal_back_deg_gtbody", "body_copy_front_deg_gtbody",
@@ -489,6 +494,22 @@ def _initial_alignment(body, fit, exact_camera, scan):
     return _camera_alignment(v, body.faces.numpy(), fit.camera, exact_camera, scan)
 
 
+def _swapped_bodies(body, fit_params, gt_params) -> dict[str, np.ndarray]:
+    """The fitted body with one part of its parameters taken from the body fitted to the
+    scan: its phenotypes (``gtshape``) or its joint angles (``gtpose``: ``body_pose``;
+    the global orientation stays the fit's, the alignment takes it out). (V, 3) float64
+    vertices in the fit's frame, to be aligned and scored as the fitted body is: which of
+    shape and pose the fit's error is made of."""
+    out = {}
+    for name, field in (("gtshape", "shape"), ("gtpose", "body_pose")):
+        params = fit_params.detach().clone()
+        setattr(params, field, getattr(gt_params, field).detach().to(
+            getattr(params, field).dtype).clone())
+        with torch.no_grad():
+            out[name] = body(params).vertices[0].double().numpy()
+    return out
+
+
 def _camera_alignment(vertices, faces, fit_camera, exact_camera, scan):
     """``exact^-1 o fit`` with the depth offset matching area-weighted centroids."""
     # lazy: open3d (icon.geometry.query), as in _run
@@ -593,6 +614,8 @@ def _score_view(body, scan, front: _Front, gt_body, net, implicit, cfg, out_dir:
     row["icp_scale_oneway"] = _round(oneway.scale / init.scale, 4)
     refined_v, _ = aligned(refined.vertices, faces)
     fitted_aligned, _ = aligned(fitted_v, faces)
+    swapped = {name: aligned(v, faces)[0]
+               for name, v in _swapped_bodies(body, fit.params, gt_body.params).items()}
     seconds["align"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     for prefix, (v, f) in (("real", (ours_v, ours.faces)), ("real_body", (refined_v, faces)),
@@ -601,6 +624,10 @@ def _score_view(body, scan, front: _Front, gt_body, net, implicit, cfg, out_dir:
         row[f"{prefix}_chamfer_cm"] = _round(m.chamfer_cm)
         row[f"{prefix}_p2s_cm"] = _round(m.p2s_cm)
         row[f"{prefix}_normal_err"] = _round(normal_error(*gt, v, f), 4)
+    for name, v in swapped.items():
+        row[f"real_fit_chamfer_cm_{name}"] = _round(surface_metrics(gt, (v, faces)).chamfer_cm)
+    row["fit_shape"] = [_round(x, 3) for x in fit.params.shape[0].tolist()]
+    row["refined_shape"] = [_round(x, 3) for x in refined.result.params.shape[0].tolist()]
 
     # ---- normal maps against the scan's, in the crop's pixels
     scan_front, scan_back = RayCaster(*gt, size=rgb.shape[0]).render_pair(camera)

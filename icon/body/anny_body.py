@@ -31,6 +31,14 @@ from icon.paths import anny_cache_dir, warp_cache_dir
 
 DEG = math.pi / 180.0
 
+#: the mean phenotype (gender, age, muscle, weight, height, proportions) of the people the
+#: project synthesises (:func:`icon.synth.subjects.sample_subject`, 5,000 draws; a test
+#: checks it): adults (age 0.75, where anny's default 0.5 is a teenager's) of average
+#: stature (height 0.38), gender, build and proportions in the middle. The body fit can
+#: start from it and centre its shape prior on it (``shape_prior_mean: population`` of
+#: :class:`icon.hps.fit.FitSettings`; not the default, see there).
+POPULATION_SHAPE: tuple[float, ...] = (0.489, 0.746, 0.505, 0.456, 0.381, 0.498)
+
 #: anny bones that carry free rotations, in ``body_pose`` order.
 POSABLE_JOINTS: tuple[str, ...] = (
     "spine05", "spine03", "spine01", "neck01", "head",
@@ -334,6 +342,8 @@ class AnnyBody(BodyModel):
         self.register_buffer("skinning_weights", weights.to(**kw), persistent=False)
         # anny's own default: every phenotype 0.5 (a 1.63 m tall, gender-neutral body)
         self.register_buffer("default_shape", torch.full((6,), 0.5, **kw), persistent=False)
+        self.register_buffer("population_shape", torch.tensor(POPULATION_SHAPE, **kw),
+                             persistent=False)
         self.register_buffer("shape_lower", torch.zeros(6, **kw), persistent=False)
         self.register_buffer("shape_upper", torch.ones(6, **kw), persistent=False)
         rom = torch.tensor([_rom_for(j) for j in POSABLE_JOINTS], **kw) * DEG  # (J, 3, 2)

@@ -104,6 +104,8 @@ class BodyModel(torch.nn.Module, ABC):
     - ``shape_names``: names of the shape coefficients;
     - buffers ``shape_lower/upper`` (S,), ``pose_lower/upper`` (J, 3),
       ``default_shape`` (S,);
+    - optionally a buffer ``population_shape`` (S,): the mean shape of the people the
+      project synthesises (the body fit's ``shape_prior_mean: population``);
     - ``_keypoint_regressors``: dict set name -> (K, V) buffer name;
     - ``bone_part``: (J_all,) int64 part index per joint.
     """

@@ -13,7 +13,8 @@ weak-perspective camera, by gradient descent on
                   mask is the CLOTHED person's: clothes widen it beyond the body)
   + w_pose_prior* |body_pose|^2 (towards anny's rest pose) + joint limits (projection
                   onto the range-of-motion box after each step)
-  + w_shape_prior*|shape - default|^2 (+ projection onto the phenotype box)
+  + w_shape_prior*|shape - mean|^2 (+ projection onto the phenotype box; the fit starts
+                  from ``mean``: the body's default shape, or ``shape_prior_mean``)
   + w_smooth    * robust (Charbonnier) acceleration of the 3D keypoints over time (video)
 
 The "3D landmarks" are MediaPipe's world landmarks, or, with ``FitSettings.lifter`` set,
@@ -142,6 +143,20 @@ class FitSettings:
     silhouette_inside_weight: float = 1.0
     w_pose_prior: float = 0.005
     w_shape_prior: float = 0.01
+    #: the fit's initial shape and its shape prior's centre (the body's shape
+    #: coefficients): None, the body model's ``default_shape`` (anny: 0.5 each, whose age
+    #: is a teenager's); "population", its ``population_shape`` (anny: the synthetic
+    #: people's mean, :data:`icon.body.anny_body.POPULATION_SHAPE`, an adult); or the
+    #: values. "population" fits the bodies better (``python -m icon.bench hps``, PA-MPJPE /
+    #: PA-V2V / shape V2V in mm: val 57.8 / 89.5 / 14.1 -> 56.4 / 86.2 / 13.7, test-fp
+    #: 52.6 / 73.6 / 13.5 -> 51.4 / 71.2 / 12.5, test-nfp 85.0 / 103.9 / 22.9 -> 85.3 /
+    #: 104.1 / 21.2) but not the clothed meshes made from them (12 val frames, our fit +
+    #: the loop + the implicit function, Chamfer after ICP: 3.64 -> 3.71 cm on the 11
+    #: frames other than a chaotic bad fit; the real scan's chain 2.22 -> 2.36 cm, worse on
+    #: 7 of its 8 views): the normal networks were trained on the bodies this fit gives
+    #: at the default (rule ``fitted_bodies``), so the change waits for their retraining.
+    #: Not in the workflow's config; benches set it with ``--fit``.
+    shape_prior_mean: str | tuple[float, ...] | None = None
     w_smooth: float = 0.1
     lr: float = 0.03
     #: fractions of the iterations: 3D-bones-only phase, then silhouette phase start
@@ -196,6 +211,27 @@ def initial_orientation(obs: Observation) -> np.ndarray:
     y = np.cross(z, x)
     r_obs = np.stack([x, y, z], axis=1)  # body axes in camera coordinates
     return _rotvec_from_matrix(FRONT_VIEW.T @ r_obs)
+
+
+def _shape_prior_mean(body, s: FitSettings) -> torch.Tensor:
+    """(S,) the fit's initial shape and its prior's centre (see :class:`FitSettings`)."""
+    if s.shape_prior_mean is None:
+        return body.default_shape.detach().clone()
+    if isinstance(s.shape_prior_mean, str):
+        if s.shape_prior_mean != "population" or not hasattr(body, "population_shape"):
+            raise ValueError(f"shape_prior_mean {s.shape_prior_mean!r}: the names known are "
+                             f"'population' (for a body model with a population_shape), "
+                             f"else give {body.num_shape} values or null")
+        return body.population_shape.detach().clone()
+    mean = torch.as_tensor(s.shape_prior_mean, dtype=body.dtype, device=body.default_shape.device)
+    if mean.shape != (body.num_shape,):
+        raise ValueError(f"shape_prior_mean must have {body.num_shape} values (the body's "
+                         f"{', '.join(body.shape_names)}), got {tuple(mean.shape)}")
+    lo, hi = body.shape_lower, body.shape_upper
+    if bool(((mean < lo) | (mean > hi)).any()):
+        raise ValueError(f"shape_prior_mean {mean.tolist()} is outside the body's shape "
+                         f"bounds [{lo.tolist()}, {hi.tolist()}]")
+    return mean
 
 
 def _project(points: torch.Tensor, log_scale: torch.Tensor, offset: torch.Tensor,
@@ -260,7 +296,8 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
 
     # ---- initial values -------------------------------------------------------------
     params = body.default_params(1 if video else n)
-    shape = params.shape.clone().requires_grad_(True)
+    prior_mean = _shape_prior_mean(body, s)
+    shape = prior_mean.expand_as(params.shape).clone().requires_grad_(True)
     orient = torch.tensor(np.stack([initial_orientation(o) for o in observations]), dtype=dt)
     orient.requires_grad_(True)
     pose = torch.zeros(n, body.num_joints, 3, dtype=dt, requires_grad=True)
@@ -301,7 +338,7 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
         kp_cam = kp @ rotation.T
         losses = {"bones": s.w_bones * _bone_loss(kp_cam, world_cam, vis, has_world),
                   "pose_prior": s.w_pose_prior * pose.square().sum() / n,
-                  "shape_prior": s.w_shape_prior * (shape - body.default_shape).square().sum()}
+                  "shape_prior": s.w_shape_prior * (shape - prior_mean).square().sum()}
         if it >= bones_end:
             px = _to_px(_project(kp, log_scale, offset, rotation)[..., :2], size)
             r2 = ((px - kp_obs) / size).square().sum(-1)

@@ -41,6 +41,9 @@ def test_one_view_end_to_end(tmp_path) -> None:
     assert 0.8 < view["icp_scale"] < 1.25  # the cameras' start is close
     assert 0 < view["real_normal_front_deg"] < 60 and 0 < view["real_normal_back_deg"] < 60
     assert 0 < view["real_fit_pa_mpjpe_mm"] < 200 and 0 < view["real_landmarks_pa_mpjpe_mm"] < 200
+    for key in ("real_fit_chamfer_cm_gtpose", "real_fit_chamfer_cm_gtshape"):
+        assert 0 < view[key] < 6.0, key
+    assert len(view["fit_shape"]) == len(view["refined_shape"]) == 6
     assert r["real_clothing_gain_cm"] == pytest.approx(
         r["real_body_chamfer_cm"] - r["real_chamfer_cm"], abs=2e-3)
     assert r["scan_fit_chamfer_cm"] < 4.0
@@ -85,3 +88,31 @@ def test_joint_errors_against_the_scan_body(body) -> None:
     bent.body_pose[0, list(body.joint_names).index("upperleg01.L"), 0] = -1.2  # thigh up
     moved = joint_errors(body, front, bent, None)
     assert moved["real_fit_pa_mpjpe_mm"] > 20 and moved["real_landmarks_pa_mpjpe_mm"] > 20
+
+
+def test_swapped_bodies_take_one_part_from_the_scan_body(body) -> None:
+    """``gtshape`` is the fit with the scan body's phenotypes, ``gtpose`` with its joint
+    angles; swapping in the fit's own parameters changes nothing."""
+    import numpy as np
+    import torch
+
+    from icon.bench.real import _swapped_bodies
+
+    fit = body.default_params(1)
+    fit.global_orient[0, 2] = 0.4
+    other = body.default_params(1)
+    other.shape = torch.tensor([[0.1, 0.9, 0.7, 0.2, 0.8, 0.3]])
+    other.body_pose[0, list(body.joint_names).index("upperleg01.L"), 0] = -1.0
+    other.global_orient[0, 0] = 1.0  # never taken
+    with torch.no_grad():
+        own = body(fit).vertices[0].double().numpy()
+    same = _swapped_bodies(body, fit, fit)
+    for v in same.values():
+        np.testing.assert_array_equal(v, own)
+    swapped = _swapped_bodies(body, fit, other)
+    for name, field in (("gtshape", "shape"), ("gtpose", "body_pose")):
+        expected = fit.detach().clone()
+        setattr(expected, field, getattr(other, field).clone())
+        with torch.no_grad():
+            np.testing.assert_allclose(swapped[name], body(expected).vertices[0].double().numpy())
+        assert np.abs(swapped[name] - own).max() > 0.05  # metres: it moved

@@ -73,6 +73,19 @@ def test_bounds_contain_defaults_and_clamp(body):
     assert lower[knee_x] == 0 and upper[knee_x] > math.radians(120), "knee flexes one way"
 
 
+def test_population_shape_is_the_synthetic_population_mean(body):
+    """anny's ``population_shape`` is the mean phenotype of the people the project
+    synthesises; refresh ``POPULATION_SHAPE`` when the sampler changes."""
+    from icon.body.anny_body import POPULATION_SHAPE
+    from icon.synth.subjects import PHENOTYPE_NAMES, sample_subject
+
+    assert tuple(body.shape_names) == PHENOTYPE_NAMES
+    rng = np.random.default_rng(0)
+    mean = np.mean([sample_subject(rng).phenotype for _ in range(5000)], axis=0)
+    np.testing.assert_allclose(mean, POPULATION_SHAPE, atol=6e-4)
+    assert torch.equal(body.population_shape, torch.tensor(POPULATION_SHAPE, dtype=body.dtype))
+
+
 def test_rom_is_mirror_symmetric(body):
     for j, name in enumerate(body.joint_names):
         if name.endswith(".L"):

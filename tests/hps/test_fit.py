@@ -131,6 +131,25 @@ def test_a_lower_inside_weight_swells_the_body_less_into_the_clothes(body):
     assert true_area < area[0.25] < area[1.0] - 0.05 * true_area < obs.mask.sum(), area
 
 
+def test_fit_starts_from_the_prior_mean(body):
+    """The shape starts at (and the prior pulls towards) the body's default shape, its
+    population's mean or given values; a wrong one is refused by name."""
+    truth = _pose(body)
+    obs, _ = _observe(body, truth, _camera_for(body, truth))
+    still = dict(iterations=1, lr=1e-12, silhouette_size=64, lifter=None)
+    for mean, expected in ((None, body.default_shape), ("population", body.population_shape),
+                           ((0.2, 0.9, 0.3, 0.6, 0.5, 0.4), None)):
+        (res,) = fit_frames(body, [obs], video=False,
+                            settings=FitSettings(**still, shape_prior_mean=mean))
+        expected = torch.tensor(mean) if expected is None else expected
+        torch.testing.assert_close(res.params.shape[0], expected, atol=1e-6, rtol=0)
+    for bad, what in (((0.5,) * 5, "6 values"), ((0.5,) * 5 + (1.5,), "outside"),
+                      ("adults", "names known")):
+        with pytest.raises(ValueError, match=what):
+            fit_frames(body, [obs], video=False,
+                       settings=FitSettings(**still, shape_prior_mean=bad))
+
+
 def test_fit_overrides_read_key_value_pairs():
     from icon.hps.observe import fit_overrides, fit_settings
 
