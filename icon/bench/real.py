@@ -161,6 +161,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="KEY=VALUE",
                         help="reconstruction settings in place of the workflow's (keys of "
                              "its reconstruct section, e.g. thin_radius_m=0.016)")
+    parser.add_argument("--refine", dest="refine", nargs="+", default=None,
+                        metavar="KEY=VALUE",
+                        help="refinement-loop settings in place of the workflow's (keys of "
+                             "its refine section, e.g. lambda_normal=12)")
     parser.add_argument("--no-mirror", dest="mirror", action="store_false",
                         help="predict the normal maps without the mirror average "
                              "(refine.mirror_normals false)")
@@ -196,7 +200,8 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
         shared: str | Path | None = None, *, resolution: int | None = None,
         scan_fit_iterations: int | None = None, lifter: str | None = None,
         mirror: bool = True, fit: list[str] | dict | None = None,
-        reconstruct: list[str] | dict | None = None) -> dict:
+        reconstruct: list[str] | dict | None = None,
+        refine: list[str] | dict | None = None) -> dict:
     """Run the bench (see the module docstring); returns the JSON dict.
 
     Args:
@@ -214,8 +219,8 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
             workflow's default; False: the networks' single answer).
         fit: settings of the workflow's ``hps`` section in place of its defaults
             (``["KEY=VALUE", ...]`` or a dict: :func:`icon.hps.observe.fit_overrides`).
-        reconstruct: the same for the ``reconstruct`` section (an unknown key is a
-            ValueError).
+        reconstruct, refine: the same for the ``reconstruct`` and ``refine`` sections (an
+            unknown key is a ValueError).
     """
     started = time.perf_counter()
     folder = (Path(shared) if shared is not None else shared_dir()) / SCAN_SUBDIR
@@ -225,14 +230,15 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
         print(reason, file=sys.stderr, flush=True)
         return {"bench": "real", "skipped": True, "reason": reason}
     return _run(folder, views, normals_checkpoint, implicit_checkpoint, Path(out_dir), started,
-                resolution, scan_fit_iterations, lifter, mirror, fit, reconstruct)
+                resolution, scan_fit_iterations, lifter, mirror, fit, reconstruct, refine)
 
 
 def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: Path,
          started: float, resolution: int | None, scan_fit_iterations: int | None,
          lifter: str | None = None, mirror: bool = True,
          fit: list[str] | dict | None = None,
-         reconstruct: list[str] | dict | None = None) -> dict:
+         reconstruct: list[str] | dict | None = None,
+         refine: list[str] | dict | None = None) -> dict:
     # lazy: open3d, MediaPipe and the networks, which the skip path and --help do without
     # (see the module docstring)
     from icon.eval.scan import read_scan
@@ -254,6 +260,9 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
     rec_overrides = fit_overrides(reconstruct)
     settings_of(ReconstructSettings, rec_overrides)  # unknown keys and bad values fail here
     cfg["reconstruct"].update(rec_overrides)
+    refine_overrides = fit_overrides(refine)
+    cfg["refine"].update(refine_overrides)
+    refine_settings(cfg["refine"])  # unknown keys and bad values fail here
     out_dir.mkdir(parents=True, exist_ok=True)
     gt = (scan.vertices, scan.faces)
 
@@ -283,6 +292,7 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
               "loop_normals": cfg["refine"]["loop_normals"], "lifter": cfg["hps"]["lifter"],
               "w_bones": cfg["hps"]["w_bones"],
               "fit_overrides": overrides, "reconstruct_overrides": rec_overrides,
+              "refine_overrides": refine_overrides,
               "lambda_normal": cfg["refine"]["lambda_normal"],
               "mirror_normals": cfg["refine"]["mirror_normals"],
               "out_dir": str(out_dir)}
