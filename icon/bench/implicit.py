@@ -20,7 +20,9 @@ synthetic analogue of ``python -m icon.bench real``'s ``real_clothing_gain_cm``)
 the fit fails on are counted in ``fit_failures`` and left out of these means.
 
 ``--splits val`` measures on the validation split (where choices are made); ``--implicit``
-scores another checkpoint than the packaged one.
+scores another checkpoint than the packaged one; ``--reconstruct KEY=VALUE ...`` replaces
+settings of the workflow's ``reconstruct`` section (:class:`~icon.stages.reconstruct.
+ReconstructSettings`) for every mesh.
 
 The ``_loose`` / ``_tight`` figures split the subjects by their clothes: loose ones wear a
 garment with a leg-bridging volume (skirt, dress or coat: :func:`wears_flared`), whose
@@ -30,16 +32,20 @@ least about it.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import torch
 
 from icon.body import load_body_model
+from icon.hps.observe import fit_overrides, settings_of
 from icon.implicit.features import View
 from icon.implicit.reconstruct import reconstruct
 from icon.implicit.train import load_implicit, predicted_view
 from icon.metrics.surface import surface_metrics
 from icon.normals.fitted import fit_views
 from icon.normals.predict import load_normals
+from icon.stages.reconstruct import ReconstructSettings
 from icon.synth.generate import (
     SynthSettings,
     data_settings,
@@ -58,6 +64,10 @@ def add_arguments(parser) -> None:
                         help="comma-separated synth splits (default test-fp,test-nfp)")
     parser.add_argument("--implicit", default=None,
                         help="an implicit.pt to score (default: the packaged one)")
+    parser.add_argument("--reconstruct", dest="reconstruct_settings", nargs="+", default=None,
+                        metavar="KEY=VALUE",
+                        help="reconstruction settings in place of the workflow's (keys of "
+                             "its reconstruct section, e.g. depth_carve_m=0.04)")
 
 
 def wears_flared(garments: list[dict]) -> bool:
@@ -72,7 +82,10 @@ def _mean(values) -> float | None:
 
 def run(subjects: int = 5, seed: int = 0, cloth: str | None = None,
         look: str | None = None, splits: tuple[str, ...] = SPLITS,
-        implicit: str | None = None) -> dict:
+        implicit: str | None = None,
+        reconstruct_settings: list[str] | dict | None = None) -> dict:
+    overrides = fit_overrides(reconstruct_settings)
+    rec_kw = dataclasses.asdict(settings_of(ReconstructSettings, overrides))
     body = load_body_model("anny")
     faces = body.faces.numpy()
     settings = SynthSettings(views=1, **data_settings(cloth, look))
@@ -90,12 +103,12 @@ def run(subjects: int = 5, seed: int = 0, cloth: str | None = None,
                 verts = body(subject.params).vertices[0].numpy()
             view = View.from_encoded(synthetic.camera, images["normal_front"],
                                      images["normal_back"])
-            rec = reconstruct(model, verts, faces, view)
+            rec = reconstruct(model, verts, faces, view, **rec_kw)
             gt = (subject.mesh_vertices, subject.mesh_faces)
             m = surface_metrics(gt, (rec.vertices, rec.faces))
             pview = predicted_view(normals, images["rgb"], images["mask"] > 127, verts, faces,
                                    view.camera)
-            prec = reconstruct(model, verts, faces, pview)
+            prec = reconstruct(model, verts, faces, pview, **rec_kw)
             rows["pred_chamfer"].append(surface_metrics(gt, (prec.vertices, prec.faces)).chamfer_cm)
             b = surface_metrics(gt, (verts, faces))
             rows["chamfer"].append(m.chamfer_cm)
@@ -115,7 +128,7 @@ def run(subjects: int = 5, seed: int = 0, cloth: str | None = None,
         if fit is None:
             continue
         fview = predicted_view(normals, rgb, mask, fit, faces, camera)
-        frec = reconstruct(model, fit, faces, fview)
+        frec = reconstruct(model, fit, faces, fview, **rec_kw)
         fitted["chamfer"].append(surface_metrics(gt, (frec.vertices, frec.faces)).chamfer_cm)
         fitted["body"].append(surface_metrics(gt, (fit, faces)).chamfer_cm)
         fitted["loose"].append(is_loose)
@@ -127,7 +140,7 @@ def run(subjects: int = 5, seed: int = 0, cloth: str | None = None,
     fit_gain = np.asarray(fitted["body"]) - np.asarray(fitted["chamfer"])
     return {
         "bench": "implicit", "subjects_per_split": subjects, "splits": list(splits),
-        "implicit_checkpoint": implicit or "packaged",
+        "implicit_checkpoint": implicit or "packaged", "reconstruct_overrides": overrides,
         "chamfer_cm_gtnormals": round(float(np.mean(rows["chamfer"])), 3),
         "p2s_cm_gtnormals": round(float(np.mean(rows["p2s"])), 3),
         **({"chamfer_cm_gtnormals_fp": per_split["test-fp"],

@@ -10,7 +10,9 @@ a point that projects outside the person's mask in the view is outside the perso
 visual hull of one view; the mask is the clothed normal map's foreground), and a point
 further than ``margin_m`` from the body is outside (clothes do not reach further):
 :func:`in_domain` (training samples this region too). Only the largest connected
-piece of the surface is kept.
+piece of the surface is kept. Optionally (``depth_carve_m``, off by default) a third
+bound: a point far beyond the clothed surfaces that the normal maps integrate to is
+outside (:func:`depth_bounds`).
 """
 
 from __future__ import annotations
@@ -19,12 +21,16 @@ import dataclasses
 
 import numpy as np
 import torch
+from scipy import ndimage
 
 from icon.geometry import topology
+from icon.geometry.integrate import integrate_normals
 from icon.geometry.query import MeshQuery
 from icon.geometry.surface import SurfaceResult, extract_surface, thin_parts
 from icon.image import bilinear
 from icon.implicit.features import BodyFeatures, View
+from icon.render.camera import ndc_to_pixel
+from icon.render.raycast import RayCaster
 
 #: how far clothes may reach from the body (metres): the extraction box margin
 DEFAULT_MARGIN_M = 0.15
@@ -35,13 +41,27 @@ DEFAULT_MARGIN_M = 0.15
 THIN_RADIUS_M = 0.0
 THIN_BODY_M = 0.03
 THIN_AXIS: int | None = 2
+#: the depth carve (:func:`depth_bounds`): how far (metres) a point may lie in front of
+#: the front surface integrated from the front normal map, or behind the back one, before
+#: it is outside (0: off); the integration's image size divisor; the body prior's weight
+#: (:func:`icon.geometry.integrate.integrate_normals`); the body's depth steps (metres)
+#: across which the normals are not integrated; and the allowance for loose clothes: the
+#: tolerance grows by ``DEPTH_CARVE_REACH_GAIN`` times how far the clothed silhouette
+#: reaches beyond the body's within ``DEPTH_CARVE_REACH_RADIUS_M`` of the point's pixel
+DEPTH_CARVE_M = 0.0
+DEPTH_CARVE_DOWNSAMPLE = 2
+DEPTH_CARVE_PRIOR = 1e-2
+DEPTH_CARVE_JUMP_M = 0.02
+DEPTH_CARVE_REACH_RADIUS_M = 0.15
+DEPTH_CARVE_REACH_GAIN = 2.0
 
 
 def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: View, *,
                 resolution: int = 256, margin_m: float = DEFAULT_MARGIN_M,
                 use_body_normal: bool = True, batch_size: int = 2**18,
                 level: float = 0.5, thin_radius_m: float = THIN_RADIUS_M,
-                thin_body_m: float = THIN_BODY_M) -> SurfaceResult:
+                thin_body_m: float = THIN_BODY_M,
+                depth_carve_m: float = DEPTH_CARVE_M) -> SurfaceResult:
     """Mesh the clothed person of one view.
 
     Args:
@@ -53,10 +73,14 @@ def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: 
         level: the occupancy at the surface (the paper's 0.5).
         thin_radius_m, thin_body_m: the thin-plate removal (:func:`thin_sheet_filter`
             along the vertical; ``thin_radius_m`` 0, the default, turns it off).
+        depth_carve_m: the depth carve's tolerance (:func:`depth_bounds`; 0, the
+            default, turns it off).
     """
     features = BodyFeatures(body_vertices, body_faces)
     silhouette = bool(getattr(model, "silhouette", False))
     device = next(model.parameters()).device
+    carve = (depth_bounds(view, body_vertices, body_faces, depth_carve_m)
+             if depth_carve_m > 0 else None)
 
     def field(points: np.ndarray) -> np.ndarray:
         # outside the domain (in_domain) the person is absent: the features and the
@@ -65,6 +89,8 @@ def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: 
         # "near", so the rest of the features are made for the near points only
         out = np.zeros(len(points), dtype=np.float32)
         inside = np.flatnonzero(in_silhouette(points, view))
+        if carve is not None and len(inside):
+            inside = inside[carve(points[inside])]
         if len(inside):
             pts = points[inside].astype(np.float32)
             cp = features.query.closest(pts, sign=True)
@@ -83,6 +109,61 @@ def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: 
                              grid_filter=thin_sheet_filter(features.query, thin_radius_m,
                                                            thin_body_m))
     return largest_component(result)
+
+
+def depth_bounds(view: View, body_vertices: np.ndarray, body_faces: np.ndarray,
+                 tolerance_m: float, downsample: int = DEPTH_CARVE_DOWNSAMPLE):
+    """The depth carve: a test of whether points lie near or between the clothed surfaces
+    that the view's normal maps show.
+
+    The front and back maps are integrated into depth maps
+    (:func:`icon.geometry.integrate.integrate_normals`) anchored to the body's own front
+    and back depth at the same pixels (prior weight :data:`DEPTH_CARVE_PRIOR`, not
+    across the body's depth steps over :data:`DEPTH_CARVE_JUMP_M`), at ``1 / downsample``
+    of the image size. Such a surface has the body's offset and the normals' relief, so
+    it lies inside loose clothes; the tolerance at a pixel is therefore ``tolerance_m``
+    plus :data:`DEPTH_CARVE_REACH_GAIN` times the clothes' reach there: the largest
+    image-plane distance from the body's silhouette of any clothed pixel within
+    :data:`DEPTH_CARVE_REACH_RADIUS_M` (a skirt reaches far, a suit little). A point
+    further than that in front of the front surface or behind the back one is outside.
+    Why: the local features cannot see how deep a wide silhouette goes, and the
+    implicit function fills plates along the rays there (README, "The depth carve").
+
+    Returns:
+        A function of (N, 3) body-frame points -> (N,) bool, False where the point is
+        beyond the bounds (True at pixels without an integrated depth).
+    """
+    camera = view.camera
+    size = camera.image_size // downsample
+    small = dataclasses.replace(camera, image_size=size)
+    body_front, body_back = RayCaster(body_vertices, body_faces,
+                                      size=size).render_pair(small)
+    mask = view.foreground().reshape(size, downsample, size, downsample).all((1, 3))
+    jump = DEPTH_CARVE_JUMP_M * camera.scale
+    limits = []
+    for normal, body_map in ((view.normal_front, body_front), (view.normal_back, body_back)):
+        n = normal.reshape(size, downsample, size, downsample, 3).sum((1, 3))
+        n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+        limits.append(integrate_normals(n, mask, body_map.depth,
+                                        prior_weight=DEPTH_CARVE_PRIOR, prior_jump=jump))
+    front, back = limits
+    pixel_m = 2.0 / size / camera.scale
+    reach = ndimage.distance_transform_edt(~body_front.mask) * pixel_m
+    reach[~mask] = 0.0
+    r = int(round(DEPTH_CARVE_REACH_RADIUS_M / pixel_m))
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    reach = ndimage.maximum_filter(reach, footprint=xx**2 + yy**2 <= r * r)
+    tolerance = (tolerance_m + DEPTH_CARVE_REACH_GAIN * reach) * camera.scale
+
+    def may_be_inside(points: np.ndarray) -> np.ndarray:
+        ndc = camera.to_ndc(np.asarray(points, np.float64))
+        uv = np.clip(np.floor(ndc_to_pixel(ndc[:, :2], size)).astype(int), 0, size - 1)
+        rows, cols = uv[:, 1], uv[:, 0]
+        z, tol = ndc[:, 2], tolerance[rows, cols]
+        # NaN (no integrated depth) compares False: kept
+        return ~((z > front[rows, cols] + tol) | (z < back[rows, cols] - tol))
+
+    return may_be_inside
 
 
 def thin_sheet_filter(body: MeshQuery, radius_m: float = THIN_RADIUS_M,

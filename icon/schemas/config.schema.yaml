@@ -369,6 +369,16 @@ properties:
         type: number
         minimum: 0
         default: 0.03
+      depth_carve_m:
+        description: >
+          The depth carve: the front and back clothed normal maps are integrated into
+          depth maps anchored to the body's own depth (icon.geometry.integrate), and a
+          point further than this (metres) in front of the front surface or behind the
+          back one is outside (icon.implicit.reconstruct.depth_bounds). 0 = off, the
+          default (README, "The depth carve").
+        type: number
+        minimum: 0
+        default: 0.0
 
   clean:
     description: >

@@ -58,6 +58,9 @@ class ReconstructSettings:
             must match how the checkpoint was trained).
         thin_radius_m, thin_body_m: the removal of thin horizontal plates away from the
             body (:func:`icon.implicit.reconstruct.thin_sheet_filter`; 0: off).
+        depth_carve_m: how far a point may lie in front of the clothed surface integrated
+            from the front normal map, or behind the back one, before it is outside
+            (:func:`icon.implicit.reconstruct.depth_bounds`; metres; 0: off).
     """
 
     resolution: int = 256
@@ -65,6 +68,7 @@ class ReconstructSettings:
     use_body_normal: bool = True
     thin_radius_m: float = 0.0
     thin_body_m: float = 0.03
+    depth_carve_m: float = 0.0
 
     def __post_init__(self) -> None:
         if self.resolution < 16 or self.resolution % 8:
@@ -75,6 +79,9 @@ class ReconstructSettings:
         if self.thin_radius_m < 0 or self.thin_body_m < 0:
             raise ValueError(f"reconstruct thin_radius_m and thin_body_m must be >= 0, got "
                              f"{self.thin_radius_m} and {self.thin_body_m}")
+        if self.depth_carve_m < 0:
+            raise ValueError(f"reconstruct depth_carve_m must be >= 0 (0: off), got "
+                             f"{self.depth_carve_m}")
 
 
 def reconstruct_frame(refine_dir: str | os.PathLike, out_path: str | os.PathLike,
@@ -127,7 +134,8 @@ def reconstruct_frame(refine_dir: str | os.PathLike, out_path: str | os.PathLike
     surface = reconstruct(model, vertices, body.faces.cpu().numpy(), view,
                           resolution=s.resolution, margin_m=s.margin_m,
                           use_body_normal=s.use_body_normal,
-                          thin_radius_m=s.thin_radius_m, thin_body_m=s.thin_body_m)
+                          thin_radius_m=s.thin_radius_m, thin_body_m=s.thin_body_m,
+                          depth_carve_m=s.depth_carve_m)
     if len(surface.faces) == 0:
         raise ReconstructError(f"{refine_dir}: the implicit function found no surface "
                                "(check the normal maps and the refined body)")

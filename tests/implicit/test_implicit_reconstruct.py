@@ -10,9 +10,9 @@ import trimesh
 from icon.geometry.query import MeshQuery
 from icon.geometry.surface import extract_surface
 from icon.implicit.features import SDF_SCALE, View
-from icon.implicit.reconstruct import reconstruct, thin_sheet_filter
+from icon.implicit.reconstruct import depth_bounds, reconstruct, thin_sheet_filter
 from icon.metrics.surface import surface_metrics
-from icon.render.camera import OrthoCamera
+from icon.render.camera import OrthoCamera, pixel_to_ndc
 
 
 class SdfOnly(torch.nn.Module):
@@ -153,3 +153,46 @@ def test_thin_sheets_far_from_the_body_are_removed_and_the_rest_kept():
     assert thin_sheet_filter(body, 0.0, 0.03) is None
     with pytest.raises(ValueError):
         thin_sheet_filter(body, -0.01, 0.03)
+
+
+def test_the_depth_carve_keeps_the_clothes_and_cuts_what_lies_beyond_them(body):
+    """A function that fills everything within 12 cm of the body (a wide silhouette read
+    as deep clothes): with the depth carve the mesh ends near the clothed surfaces the
+    normal maps show (the body grown by 1.5 cm), in front and behind; points between them
+    are kept. The integrated surfaces keep the body's depth where the body is (the
+    normals give the relief, not the offset), so the tolerance covers the clothes' offset,
+    and grows with how far the clothed silhouette reaches beyond the body's."""
+    from icon.geometry.mesh import vertex_normals_np
+    from icon.render.raycast import RayCaster
+
+    size = 256
+    v, f, view = _grown_body_view(body, size=size)
+    cam = view.camera
+    front, back = RayCaster(v + 0.015 * vertex_normals_np(v, f), f,
+                            size=size).render_pair(cam)
+    tolerance = 0.03
+    may_be_inside = depth_bounds(view, v, f, tolerance)
+    # a column of pixels through the torso, and points along their rays
+    rows, cols = np.arange(80, 120), np.full(40, size // 2)
+    assert front.mask[rows, cols].all()
+    xy = pixel_to_ndc(np.stack([cols + 0.5, rows + 0.5], -1), size)
+
+    def at(depth_m):  # body-frame points at the pixels' centres, NDC z = depth (metres)
+        return cam.from_ndc(np.concatenate([xy, depth_m[:, None] * cam.scale], -1))
+
+    zf, zb = front.depth[rows, cols] / cam.scale, back.depth[rows, cols] / cam.scale
+    assert may_be_inside(at((zf + zb) / 2)).all()
+    assert may_be_inside(at(zf - 0.005)).all() and may_be_inside(at(zb + 0.005)).all()
+    assert may_be_inside(at(zf + 0.01)).all() and may_be_inside(at(zb - 0.01)).all()
+    assert not may_be_inside(at(zf + 0.12)).any()
+    assert not may_be_inside(at(zb - 0.12)).any()
+
+    deep = SdfOnly(0.12)
+    plain = reconstruct(deep, v, f, view, resolution=128, margin_m=0.15)
+    carved = reconstruct(deep, v, f, view, resolution=128, margin_m=0.15,
+                         depth_carve_m=tolerance)
+    plain_d = surface_metrics((v, f), (plain.vertices, plain.faces), n=5000).rec_to_gt_cm
+    carved_d = surface_metrics((v, f), (carved.vertices, carved.faces), n=5000).rec_to_gt_cm
+    assert plain_d > 7.0  # the 12 cm filled in depth (the silhouette bounds the sides)
+    assert carved_d < plain_d - 1.5  # cut to tolerance + 2 x reach (~1.5 cm + a pixel)
+    assert len(carved.faces) and trimesh.Trimesh(carved.vertices, carved.faces).is_watertight
