@@ -66,7 +66,7 @@ reconstruct:
   use_body_normal: true
   thin_radius_m: 0.0   # remove thin horizontal plates away from the body (0: off; README)
   thin_body_m: 0.03    # ... only where they are this far outside the body, metres
-  depth_carve_m: 0.0   # outside beyond the depth integrated from the normal maps, metres (0: off; README)
+  depth_carve_m: 0.03  # outside beyond the depth integrated from the normal maps, metres (0: off; README)
 
 # Mesh clean-up (stage clean; icon.post.clean.CleanSettings).
 clean:

@@ -45,7 +45,7 @@ EXPECTED_DEFAULTS = {
                "snapshot_every": 5, "loop_normals": "noprior", "mirror_normals": True},
     "reconstruct": {"checkpoint": None, "resolution": 256, "margin_m": 0.15,
                     "use_body_normal": True, "thin_radius_m": 0.0, "thin_body_m": 0.03,
-                    "depth_carve_m": 0.0},
+                    "depth_carve_m": 0.03},
     "clean": {"repair": True, "keep_largest": True, "min_component_fraction": 0.0,
               "fill_holes": 100, "remesh_edge_m": None, "remesh_iterations": 10,
               "smooth_iterations": 0, "smoother": "taubin"},

@@ -10,9 +10,9 @@ a point that projects outside the person's mask in the view is outside the perso
 visual hull of one view; the mask is the clothed normal map's foreground), and a point
 further than ``margin_m`` from the body is outside (clothes do not reach further):
 :func:`in_domain` (training samples this region too). Only the largest connected
-piece of the surface is kept. Optionally (``depth_carve_m``, off by default) a third
-bound: a point far beyond the clothed surfaces that the normal maps integrate to is
-outside (:func:`depth_bounds`).
+piece of the surface is kept. A third bound (``depth_carve_m``; 0 turns it off): a point
+far beyond the clothed surfaces that the normal maps integrate to is outside
+(:func:`depth_bounds`).
 """
 
 from __future__ import annotations
@@ -43,12 +43,13 @@ THIN_BODY_M = 0.03
 THIN_AXIS: int | None = 2
 #: the depth carve (:func:`depth_bounds`): how far (metres) a point may lie in front of
 #: the front surface integrated from the front normal map, or behind the back one, before
-#: it is outside (0: off); the integration's image size divisor; the body prior's weight
+#: it is outside (0: off; 0.03, the default, chosen on the val split: README, "The depth
+#: carve"); the integration's image size divisor; the body prior's weight
 #: (:func:`icon.geometry.integrate.integrate_normals`); the body's depth steps (metres)
 #: across which the normals are not integrated; and the allowance for loose clothes: the
 #: tolerance grows by ``DEPTH_CARVE_REACH_GAIN`` times how far the clothed silhouette
 #: reaches beyond the body's within ``DEPTH_CARVE_REACH_RADIUS_M`` of the point's pixel
-DEPTH_CARVE_M = 0.0
+DEPTH_CARVE_M = 0.03
 DEPTH_CARVE_DOWNSAMPLE = 2
 DEPTH_CARVE_PRIOR = 1e-2
 DEPTH_CARVE_JUMP_M = 0.02
@@ -73,8 +74,8 @@ def reconstruct(model, body_vertices: np.ndarray, body_faces: np.ndarray, view: 
         level: the occupancy at the surface (the paper's 0.5).
         thin_radius_m, thin_body_m: the thin-plate removal (:func:`thin_sheet_filter`
             along the vertical; ``thin_radius_m`` 0, the default, turns it off).
-        depth_carve_m: the depth carve's tolerance (:func:`depth_bounds`; 0, the
-            default, turns it off).
+        depth_carve_m: the depth carve's tolerance (:func:`depth_bounds`; 0 turns it
+            off).
     """
     features = BodyFeatures(body_vertices, body_faces)
     silhouette = bool(getattr(model, "silhouette", False))
@@ -139,7 +140,7 @@ def depth_bounds(view: View, body_vertices: np.ndarray, body_faces: np.ndarray,
     body_front, body_back = RayCaster(body_vertices, body_faces,
                                       size=size).render_pair(small)
     mask = view.foreground().reshape(size, downsample, size, downsample).all((1, 3))
-    jump = DEPTH_CARVE_JUMP_M * camera.scale
+    jump = DEPTH_CARVE_JUMP_M * camera.scale if DEPTH_CARVE_JUMP_M > 0 else None
     limits = []
     for normal, body_map in ((view.normal_front, body_front), (view.normal_back, body_back)):
         n = normal.reshape(size, downsample, size, downsample, 3).sum((1, 3))

@@ -374,11 +374,12 @@ properties:
           The depth carve: the front and back clothed normal maps are integrated into
           depth maps anchored to the body's own depth (icon.geometry.integrate), and a
           point further than this (metres) in front of the front surface or behind the
-          back one is outside (icon.implicit.reconstruct.depth_bounds). 0 = off, the
-          default (README, "The depth carve").
+          back one, beyond this plus twice how far the clothed silhouette reaches past the
+          body's nearby, is outside (icon.implicit.reconstruct.depth_bounds). 0 = off;
+          0.03, the default, was chosen on the val split (README, "The depth carve").
         type: number
         minimum: 0
-        default: 0.0
+        default: 0.03
 
   clean:
     description: >

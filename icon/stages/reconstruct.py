@@ -60,7 +60,8 @@ class ReconstructSettings:
             body (:func:`icon.implicit.reconstruct.thin_sheet_filter`; 0: off).
         depth_carve_m: how far a point may lie in front of the clothed surface integrated
             from the front normal map, or behind the back one, before it is outside
-            (:func:`icon.implicit.reconstruct.depth_bounds`; metres; 0: off).
+            (:func:`icon.implicit.reconstruct.depth_bounds`; metres; 0: off; the default
+            is :data:`icon.implicit.reconstruct.DEPTH_CARVE_M`'s).
     """
 
     resolution: int = 256
@@ -68,7 +69,7 @@ class ReconstructSettings:
     use_body_normal: bool = True
     thin_radius_m: float = 0.0
     thin_body_m: float = 0.03
-    depth_carve_m: float = 0.0
+    depth_carve_m: float = 0.03
 
     def __post_init__(self) -> None:
         if self.resolution < 16 or self.resolution % 8:

@@ -188,7 +188,7 @@ def test_the_depth_carve_keeps_the_clothes_and_cuts_what_lies_beyond_them(body):
     assert not may_be_inside(at(zb - 0.12)).any()
 
     deep = SdfOnly(0.12)
-    plain = reconstruct(deep, v, f, view, resolution=128, margin_m=0.15)
+    plain = reconstruct(deep, v, f, view, resolution=128, margin_m=0.15, depth_carve_m=0.0)
     carved = reconstruct(deep, v, f, view, resolution=128, margin_m=0.15,
                          depth_carve_m=tolerance)
     plain_d = surface_metrics((v, f), (plain.vertices, plain.faces), n=5000).rec_to_gt_cm
