@@ -26,8 +26,9 @@ across them.
 What the result does not know is how far the clothes stand off the body: the prior sets
 the offset, the normals only the relief on it. (Integrating the front and back maps
 together, with the two surfaces meeting at the silhouette as ECON's d-BiNI does, is what
-would say it; a version of that tried here made people far too thin wherever the rim's
-normals are not edge-on, so it is not in.)
+would say it. A version of that tried here recovers a sphere, but on our people, with the
+prior weak enough for the rims to set the thickness, the pieces that an occlusion
+separates float, 6.5-22 cm from the truth: README, "The depth carve".)
 
 The unknowns are one per mask pixel; each solve is one sparse symmetric system
 (``scipy.sparse.linalg.spsolve``).
@@ -86,14 +87,13 @@ def _slopes(normal: np.ndarray, mask: np.ndarray, index: np.ndarray, n_unknown: 
     return d, b
 
 
-def _prior(prior_depth: np.ndarray, mask: np.ndarray, weight: float,
-           anchor: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _prior(prior_depth: np.ndarray, mask: np.ndarray,
+           weight: float) -> tuple[np.ndarray, np.ndarray]:
     """Per-unknown prior weights and targets: ``weight`` towards the prior where it has a
-    depth, :data:`FLOAT_WEIGHT` towards ``anchor`` (default: the prior's mean) elsewhere."""
+    depth, :data:`FLOAT_WEIGHT` towards the prior's mean elsewhere."""
     prior = prior_depth[mask].astype(np.float64)
     has_prior = np.isfinite(prior)
-    if anchor is None:
-        anchor = float(np.nanmean(prior)) if has_prior.any() else 0.0
+    anchor = float(np.nanmean(prior)) if has_prior.any() else 0.0
     return (np.where(has_prior, weight, FLOAT_WEIGHT), np.where(has_prior, prior, anchor))
 
 
