@@ -20,11 +20,15 @@ Protocol
   the image): "camera". The fit has its own camera; its body is carried into the ground
   truth's frame through the image (``gt_camera.from_ndc(fit_camera.to_ndc(v))``: x, y and
   scale from the two cameras, the unobservable depth offset from nothing) and then
-  aligned by similarity ICP to the clothed ground truth (:func:`icon.metrics.align.icp_align`
-  started from there): reported as "image + similarity ICP", next to the ground-truth
-  body moved by the same ICP, and not comparable one-to-one with the camera rows (ICP
-  removes the depth, placement and scale error a camera-aligned row keeps, and may
-  inflate a naked body a little towards the clothes).
+  aligned by two-way similarity ICP to the clothed ground truth
+  (:func:`icon.metrics.align.icp_align` started from there, ``symmetric=True``: the
+  reconstruction's points paired with the truth's surface and the truth's points with the
+  reconstruction's, as ``python -m icon.bench real`` aligns; one-way, a badly fitted mesh
+  shrank onto the truth's inside, to 0.67-0.72 of its size on a val frame, and came out
+  further from it than without any alignment): reported as "image + similarity ICP", next
+  to the ground-truth body moved by the same ICP, and not comparable one-to-one with the
+  camera rows (ICP removes the depth, placement and scale error a camera-aligned row
+  keeps, and may inflate a naked body a little towards the clothes).
 - **Reconstructions** are the implicit surface as extracted (largest connected piece, at
   ``resolution``), not cleaned, for every method alike.
 
@@ -250,18 +254,19 @@ def body_fit(frame: TestFrame, models: Models):
     with torch.no_grad():
         v = models.body(fit.params).vertices[0].numpy().astype(np.float64)
     v = frame.camera.from_ndc(fit.camera.to_ndc(v))  # through the image
-    return _icp(frame, v), models.faces
+    return _icp(frame, v, models.faces), models.faces
 
 
-def _icp(frame: TestFrame, vertices: np.ndarray) -> np.ndarray:
-    """Similarity ICP onto the clothed ground truth, started where ``vertices`` are."""
+def _icp(frame: TestFrame, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Two-way similarity ICP of a mesh onto the clothed ground truth, started where
+    ``vertices`` are (see the module docstring)."""
     v, _ = icp_align(vertices, frame.gt_vertices, frame.gt_faces, with_scale=True,
-                     init=SimilarityTransform.identity())
+                     init=SimilarityTransform.identity(), symmetric=True, rec_f=faces)
     return v
 
 
 def body_gt_icp(frame: TestFrame, models: Models):
-    return _icp(frame, frame.body_vertices), models.faces
+    return _icp(frame, frame.body_vertices, models.faces), models.faces
 
 
 def ours_gt_body(frame: TestFrame, models: Models):
@@ -313,14 +318,15 @@ def _fit_refined(frame: TestFrame, models: Models):
 
 def body_fit_br(frame: TestFrame, models: Models):
     fit, refined = _fit_refined(frame, models)
-    return _icp(frame, frame.camera.from_ndc(fit.camera.to_ndc(refined.vertices))), models.faces
+    return _icp(frame, frame.camera.from_ndc(fit.camera.to_ndc(refined.vertices)),
+                models.faces), models.faces
 
 
 def ours_fit_br(frame: TestFrame, models: Models):
     fit, refined = _fit_refined(frame, models)
     v, f = _reconstruct(models, models.implicit, refined.vertices,
                         View(fit.camera, refined.cloth_front, refined.cloth_back))
-    return _icp(frame, frame.camera.from_ndc(fit.camera.to_ndc(v))), f
+    return _icp(frame, frame.camera.from_ndc(fit.camera.to_ndc(v)), f), f
 
 
 def global_encoder(frame: TestFrame, models: Models):

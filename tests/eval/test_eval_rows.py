@@ -89,3 +89,33 @@ def test_a_tiny_real_evaluation(body, tmp_path):
     assert (tmp_path / "test-nfp_0_ours_gt_body.npz").is_file()
     assert ev.summary(table)["body_only_chamfer_nfp"] == round(gt.value("test-nfp",
                                                                         "chamfer_cm"), 3)
+
+
+def test_the_icp_rows_align_both_ways_so_a_wrong_mesh_does_not_shrink_onto_the_truth():
+    """A mesh that is the truth (a sphere) plus a limb the truth does not have, shifted:
+    one-way similarity ICP would shrink it into the sphere to hide the limb; the rows'
+    two-way ICP keeps its size and ends nearer the truth than where it started."""
+    import trimesh
+
+    from icon.metrics.surface import surface_metrics
+
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.3)
+    limb = trimesh.creation.cylinder(radius=0.05, height=0.5)
+    limb.apply_translation((0.0, 0.0, 0.5))
+    wrong = trimesh.util.concatenate([sphere, limb])
+    start = np.asarray(wrong.vertices) + (0.05, 0.0, 0.0)
+    frame = ev.TestFrame("val", 0, None, None, None, np.asarray(sphere.vertices),
+                         np.asarray(sphere.faces), None, None, None, None)
+    aligned = ev._icp(frame, start, np.asarray(wrong.faces))
+    gt = (frame.gt_vertices, frame.gt_faces)
+    before = surface_metrics(gt, (start, wrong.faces)).chamfer_cm
+    after = surface_metrics(gt, (aligned, wrong.faces)).chamfer_cm
+    assert after < before
+    size = np.ptp(aligned[: len(sphere.vertices)], axis=0).mean() / 0.6
+    assert 0.9 < size < 1.1
+    # what the one-way fit does with it: shrinks it and ends further than it started
+    from icon.metrics.align import SimilarityTransform, icp_align
+
+    oneway, t = icp_align(start, *gt, with_scale=True, init=SimilarityTransform.identity())
+    assert t.scale < size - 0.03
+    assert surface_metrics(gt, (oneway, wrong.faces)).chamfer_cm > before
