@@ -97,26 +97,20 @@ def _prior(prior_depth: np.ndarray, mask: np.ndarray,
     return (np.where(has_prior, weight, FLOAT_WEIGHT), np.where(has_prior, prior, anchor))
 
 
-def _solve(diff: sp.csr_matrix, b: np.ndarray, extra: sp.spmatrix, rhs_extra: np.ndarray,
-           iterations: int, robust_scale: float, pitch: float) -> np.ndarray:
-    """Iteratively reweighted least squares: minimise ``sum w (D z - b)^2 + z' E z - 2 z'
-    r`` with Cauchy weights ``w`` on the slope residuals."""
+def _solve(diff: sp.csr_matrix, b: np.ndarray, prior_weight: np.ndarray,
+           prior_target: np.ndarray, iterations: int, robust_scale: float,
+           pitch: float) -> np.ndarray:
+    """Iteratively reweighted least squares: minimise ``sum w (D z - b)^2 + sum p (z -
+    t)^2`` (prior weights ``p``, targets ``t``) with Cauchy weights ``w`` on the slope
+    residuals, re-estimated after each of at least one solve."""
     weights = np.ones(diff.shape[0])
-    z = None
+    prior = sp.diags(prior_weight)
     for _ in range(max(int(iterations), 1)):
-        lhs = (diff.T @ sp.diags(weights) @ diff + extra).tocsc()
-        z = spla.spsolve(lhs, diff.T @ (weights * b) + rhs_extra)
+        lhs = (diff.T @ sp.diags(weights) @ diff + prior).tocsc()
+        z = spla.spsolve(lhs, diff.T @ (weights * b) + prior_weight * prior_target)
         residual = (diff @ z - b) / (robust_scale * pitch)
         weights = 1.0 / (1.0 + residual**2)
     return z
-
-
-def _check(mask: np.ndarray, *maps: np.ndarray) -> None:
-    h, w = mask.shape
-    for m in maps:
-        if m.shape[:2] != (h, w):
-            raise ValueError(f"the normal and prior maps {[x.shape for x in maps]} and the "
-                             f"mask {mask.shape} must share (H, W)")
 
 
 def integrate_normals(normal: np.ndarray, mask: np.ndarray, prior_depth: np.ndarray, *,
@@ -142,7 +136,9 @@ def integrate_normals(normal: np.ndarray, mask: np.ndarray, prior_depth: np.ndar
     """
     normal = np.asarray(normal, np.float64)
     mask = np.asarray(mask, bool)
-    _check(mask, normal, prior_depth)
+    if normal.shape[:2] != mask.shape or prior_depth.shape != mask.shape:
+        raise ValueError(f"the normal map {normal.shape}, the mask {mask.shape} and the "
+                         f"prior {prior_depth.shape} must share (H, W)")
     out = np.full(mask.shape, np.nan)
     n = int(mask.sum())
     if n == 0:
@@ -151,6 +147,6 @@ def integrate_normals(normal: np.ndarray, mask: np.ndarray, prior_depth: np.ndar
     index[mask] = np.arange(n)
     diff, b = _slopes(normal, mask, index, n, prior_depth, prior_jump)
     weight, target = _prior(prior_depth, mask, prior_weight)
-    out[mask] = _solve(diff, b, sp.diags(weight), weight * target, iterations,
-                       robust_scale, 2.0 / mask.shape[0])
+    out[mask] = _solve(diff, b, weight, target, iterations, robust_scale,
+                       2.0 / mask.shape[0])
     return out
