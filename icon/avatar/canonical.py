@@ -165,6 +165,45 @@ def body_weights_at(points: np.ndarray, body_vertices: np.ndarray, faces: np.nda
     return w / np.maximum(w.sum(1, keepdims=True), 1e-12)
 
 
+def carry_to_shape(body: BodyModel, vertices: np.ndarray, params: BodyParams,
+                   shape: torch.Tensor) -> np.ndarray:
+    """Carry a clothed mesh built around one body onto the same pose with another shape.
+
+    Each vertex moves as the body surface under it does: by the difference between the
+    body posed with ``shape`` and with its own ``params.shape`` (same pose, translation and
+    topology), barycentrically interpolated at the vertex's closest point on its own
+    body. A mesh equal to its own body becomes the other body exactly; clothes keep their
+    offsets from the body.
+
+    Why: a video's avatar is trained on every frame with one shared shape (the frames'
+    mean), while each frame's mesh was reconstructed around that frame's own refined
+    shape. The two posed bodies differ by 2-10 mm per vertex on a real video
+    (``mmhuman3d_single_person_demo``, including a shift of up to 2.4 px at 512^2), so
+    without this the frames disagree in canonical space by as much.
+
+    Args:
+        vertices: (V, 3) float, the mesh posed as ``params`` (body frame, metres).
+        params: the mesh's body, B = 1.
+        shape: (1, S) the other shape.
+
+    Returns:
+        (V, 3) float32 vertices.
+    """
+    if params.batch_size != 1:
+        raise ValueError(f"one body (B = 1), got B = {params.batch_size}")
+    vertices = np.asarray(vertices, dtype=np.float32)
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise ValueError(f"vertices must be (V, 3), got {vertices.shape}")
+    shape = torch.as_tensor(shape, dtype=params.shape.dtype).reshape(1, -1)
+    if torch.equal(shape, params.shape):
+        return vertices.copy()
+    with torch.no_grad():
+        own = body(params).vertices[0].cpu().numpy().astype(np.float32)
+        other = body(dataclasses.replace(params, shape=shape)).vertices[0].cpu().numpy()
+    cp = MeshQuery(own, body.faces.cpu().numpy()).closest(vertices, sign=False)
+    return (vertices + cp.interpolate(other.astype(np.float32) - own)).astype(np.float32)
+
+
 def repose_with_body_weights(body: BodyModel, vertices: np.ndarray, source: BodyParams,
                              targets: BodyParams) -> np.ndarray:
     """Re-pose a clothed mesh by the body's linear blend skinning alone (no learned shape

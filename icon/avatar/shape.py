@@ -166,6 +166,22 @@ class IGRLosses:
     surface: torch.Tensor  # weighted mean |f| on the surface, metres
     normal: torch.Tensor  # weighted mean |grad f - n| on the surface
     eikonal: torch.Tensor  # mean (|grad f| - 1)^2 on free and surface points
+    free_values: torch.Tensor | None = None  # (B, M) f at the free points
+
+
+
+def silhouette_loss(free_values: torch.Tensor, outside: torch.Tensor) -> torch.Tensor:
+    """Free space seen in the frames' person masks: the mean of ``relu(-f)`` (metres) over
+    the free points that a frame's camera sees outside that frame's mask (``outside``,
+    (B, M) bool, :func:`~icon.avatar.train.outside_masks`); 0 when there are none.
+
+    Why: the clothed meshes are fitted where their frames saw them and guessed elsewhere
+    (``unseen_weight``), and where no frame sees a side its guesses are the body's shape
+    (``d_body``). The mask says where the person is not, in every frame: on a real video the
+    avatar, trained without it, covered 2-3 times more pixels outside its training frames'
+    masks than it missed inside, where the frames' own meshes are inside them."""
+    inside = torch.relu(-free_values) * outside
+    return inside.sum() / outside.sum().clamp_min(1)
 
 
 def igr_losses(field, surface_points: torch.Tensor, surface_normals: torch.Tensor,
@@ -188,4 +204,4 @@ def igr_losses(field, surface_points: torch.Tensor, surface_normals: torch.Tenso
     grads = torch.cat([g_s, g_f], dim=1).norm(dim=-1)
     return IGRLosses(surface=(w * f_s.abs()).sum(),
                      normal=(w * (g_s - surface_normals).norm(dim=-1)).sum(),
-                     eikonal=(grads - 1.0).square().mean())
+                     eikonal=(grads - 1.0).square().mean(), free_values=f_f)

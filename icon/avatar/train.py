@@ -63,7 +63,13 @@ from icon.avatar.canonical import (
     pose_vector,
     unskin_normals,
 )
-from icon.avatar.shape import UNSEEN_WEIGHT, CanonicalShape, igr_losses, visibility_weights
+from icon.avatar.shape import (
+    UNSEEN_WEIGHT,
+    CanonicalShape,
+    igr_losses,
+    silhouette_loss,
+    visibility_weights,
+)
 from icon.body import load_body_model
 from icon.body.model import BodyModel, BodyParams
 from icon.determinism import deterministic
@@ -124,6 +130,11 @@ class AvatarSettings:
     unseen_weight: float = UNSEEN_WEIGHT
     free_sigma_m: tuple[float, float] = (0.01, 0.04)
     free_uniform_fraction: float = 0.125
+    # the frames' person masks (when given to train_avatar): free points a frame sees more
+    # than silhouette_margin_px outside its mask are pushed out of the shape (metres, as the
+    # surface term; 0: off)
+    silhouette_weight: float = 100.0
+    silhouette_margin_px: float = 0.0
     # bookkeeping
     log_every: int = 25
     checkpoint_every: int = 200
@@ -182,8 +193,12 @@ def _check_inputs(meshes, params, visibility) -> BodyParams:
                         for fld in dataclasses.fields(BodyParams)))
 
 
-def _fingerprint(meshes, params: BodyParams, visibility) -> str:
+def _fingerprint(meshes, params: BodyParams, visibility, silhouettes=None) -> str:
     h = hashlib.sha256()
+    if silhouettes is not None:  # the masks and cameras decide the avatar too
+        for camera, dist in zip(silhouettes.cameras, silhouettes.outside_px, strict=True):
+            h.update(np.ascontiguousarray(dist == 0).tobytes())
+            h.update(json.dumps(camera.as_dict(), sort_keys=True).encode())
     for (v, f), vis in zip(meshes, visibility, strict=True):
         h.update(np.ascontiguousarray(v, dtype=np.float32).tobytes())
         h.update(np.ascontiguousarray(f, dtype=np.int64).tobytes())
@@ -191,6 +206,51 @@ def _fingerprint(meshes, params: BodyParams, visibility) -> str:
     for t in dataclasses.astuple(params):
         h.update(t.numpy().astype(np.float32).tobytes())
     return h.hexdigest()[:16]
+
+
+@dataclasses.dataclass
+class Silhouettes:
+    """The frames' person masks as the shape stage reads them."""
+
+    cameras: list  # F cameras (``to_pixels``: body frame -> pixels) of the masks
+    outside_px: list[np.ndarray]  # F (H, W) float32 distance to the mask, pixels (0 inside)
+
+
+def silhouettes_from_masks(cameras, masks) -> Silhouettes:
+    """:class:`Silhouettes` of F (camera, (H, W) bool person mask) pairs; each mask must be
+    its camera's ``image_size`` square."""
+    import cv2  # lazy: only the masked training needs it
+
+    out = []
+    for k, (camera, mask) in enumerate(zip(cameras, masks, strict=True)):
+        mask = np.asarray(mask, dtype=bool)
+        size = int(camera.image_size)
+        if mask.shape != (size, size):
+            raise ValueError(f"frame {k}: mask {mask.shape}, its camera's image is {size}^2")
+        if not mask.any():
+            raise ValueError(f"frame {k}: the person mask is empty")
+        out.append(cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 5)
+                   .astype(np.float32))
+    return Silhouettes(list(cameras), out)
+
+
+def outside_masks(silhouettes: Silhouettes, frames: torch.Tensor, posed: torch.Tensor,
+                  margin_px: float) -> torch.Tensor:
+    """(B, M) bool: posed points (B, M, 3) (body frame) of frames ``frames`` (B,) that their
+    frame's camera sees more than ``margin_px`` outside its mask (outside the image counts
+    as outside)."""
+    out = torch.zeros(posed.shape[:2], dtype=torch.bool)
+    pts = posed.detach().cpu().double().numpy()
+    for b, k in enumerate(frames.tolist()):
+        dist = silhouettes.outside_px[k]
+        uv = np.asarray(silhouettes.cameras[k].to_pixels(pts[b]))
+        u, v = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
+        h, w = dist.shape
+        inside_image = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        d = np.full(len(u), np.inf, dtype=np.float32)
+        d[inside_image] = dist[v[inside_image], u[inside_image]]
+        out[b] = torch.from_numpy(d > margin_px)
+    return out.to(posed.device)
 
 
 def _generator(seed: int, stage: int, step: int) -> torch.Generator:
@@ -354,7 +414,8 @@ def free_points(surface: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor,
     return pts
 
 
-def _shape_step(run: _Run, canon: CanonicalSamples, poses) -> dict:
+def _shape_step(run: _Run, canon: CanonicalSamples, poses, transforms=None,
+                silhouettes: Silhouettes | None = None) -> dict:
     s = run.settings
     g = _generator(s.seed, 2, run.step)
     f, i = _batch_index(g, canon.points.shape[0], s.shape_frames_per_step,
@@ -371,13 +432,23 @@ def _shape_step(run: _Run, canon: CanonicalSamples, poses) -> dict:
                         surface_field=lambda x: shape.value_and_gradient(x, pose, base))
     loss = (s.surface_weight * losses.surface + s.normal_weight * losses.normal
             + s.eikonal_weight * losses.eikonal)
+    row = {}
+    if silhouettes is not None and s.silhouette_weight > 0:
+        with torch.no_grad():  # the skinning is fixed in this stage
+            w_fwd, _ = run.avatar.skinning.forward_weights(free)
+            posed = forward_lbs(free, w_fwd, transforms[f])
+        outside = outside_masks(silhouettes, f, posed, s.silhouette_margin_px)
+        sil = silhouette_loss(losses.free_values, outside)
+        loss = loss + s.silhouette_weight * sil
+        row = {"silhouette_mm": sil.item() * 1000.0,
+               "outside_fraction": float(outside.float().mean())}
     for group in run.opt_shape.param_groups:
         group["lr"] = s.shape_lr * _lr_factor(run.step, s.shape_steps)
     run.opt_shape.zero_grad(set_to_none=True)
     loss.backward()
     run.opt_shape.step()
     return {"loss": loss.item(), "surface_mm": losses.surface.item() * 1000.0,
-            "normal": losses.normal.item(), "eikonal": losses.eikonal.item()}
+            "normal": losses.normal.item(), "eikonal": losses.eikonal.item(), **row}
 
 
 # ---------------------------------------------------------------- entry point
@@ -423,7 +494,8 @@ def prepare_samples(body: BodyModel, meshes, params: BodyParams, visibility,
 @deterministic()
 def train_avatar(meshes, params, visibility, out_dir: str | Path,
                  settings: AvatarSettings | None = None, *, body: BodyModel | None = None,
-                 stop_after: int | None = None, restart_on_mismatch: bool = False):
+                 stop_after: int | None = None, restart_on_mismatch: bool = False,
+                 silhouettes: Silhouettes | None = None):
     """Train an avatar from F frames of one subject.
 
     Args:
@@ -439,6 +511,11 @@ def train_avatar(meshes, params, visibility, out_dir: str | Path,
         restart_on_mismatch: a checkpoint in ``out_dir`` written for other settings or
             data is discarded (logged) and training starts afresh; by default it is an
             error (the workflow restarts, since a changed input makes the old run stale).
+        silhouettes: the frames' person masks and their cameras
+            (:func:`silhouettes_from_masks`, same order as ``meshes``): the shape stage then
+            keeps the avatar out of what the frames saw as background
+            (``silhouette_weight``, :func:`~icon.avatar.shape.silhouette_loss`). None: the
+            meshes alone.
 
     Returns:
         The trained :class:`~icon.avatar.animate.Avatar` (None if stopped early).
@@ -449,7 +526,9 @@ def train_avatar(meshes, params, visibility, out_dir: str | Path,
     out_dir.mkdir(parents=True, exist_ok=True)
     device = pick_device(settings.device)
     params = _check_inputs(meshes, params, visibility)
-    fingerprint = _fingerprint(meshes, params, visibility)
+    if silhouettes is not None and len(silhouettes.outside_px) != len(meshes):
+        raise ValueError(f"{len(silhouettes.outside_px)} masks for {len(meshes)} frames")
+    fingerprint = _fingerprint(meshes, params, visibility, silhouettes)
     torch.manual_seed(settings.seed)
 
     t0 = time.perf_counter()
@@ -519,7 +598,7 @@ def train_avatar(meshes, params, visibility, out_dir: str | Path,
             save()
             return None
         tic = time.perf_counter()
-        row = _shape_step(run, canon, poses)
+        row = _shape_step(run, canon, poses, transforms, silhouettes)
         run.step += 1
         steps_this_call += 1
         run.seconds += time.perf_counter() - tic

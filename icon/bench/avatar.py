@@ -19,6 +19,10 @@ avatars are trained, each in its own folder (``train``, ``recon_vis``, ``recon_n
   camera saw it (weight 1 if seen, ``UNSEEN_WEIGHT`` = 0.1 if not, :mod:`icon.avatar.shape`);
 - recon_novis: on the same reconstructions with every vertex counted as seen (weight 1).
 
+Every avatar also gets its frames' person masks, as the ``avatar`` stage does
+(:func:`~icon.avatar.train.silhouettes_from_masks`): the gt meshes' silhouettes from their
+frame cameras for gt, the rendered images' masks for the recon avatars.
+
 The body the reconstructions start from is the ground-truth one, not a fit: the recon
 figures isolate what reconstruction and visibility weighting do, not body-fit error. The
 held-out evaluation is the same for all three (ground-truth held-out meshes).
@@ -55,7 +59,7 @@ import torch
 
 from icon.avatar.animate import pose_avatar, render_sequence, turntable_png
 from icon.avatar.canonical import repose_with_body_weights
-from icon.avatar.train import AvatarSettings, train_avatar
+from icon.avatar.train import AvatarSettings, silhouettes_from_masks, train_avatar
 from icon.bench.avatar_data import (
     RECON_RESOLUTION,
     AvatarDataSettings,
@@ -67,6 +71,7 @@ from icon.body.model import BodyParams
 from icon.io import write_image
 from icon.metrics.surface import surface_metrics
 from icon.post.export import write_ply
+from icon.render.raycast import RayCaster
 
 
 def body_lbs_reference(body, source, targets) -> list[float]:
@@ -129,9 +134,15 @@ def run(train_poses: int = 24, heldout: tuple[tuple[str, int], ...] = (("test-fp
     results: dict[str, dict] = {}
     with tempfile.TemporaryDirectory(prefix="avatar-bench-") as tmp:
         folder = Path(out_dir) if out_dir is not None else Path(tmp)
+        # the frames' person masks, as the avatar stage gives them: the gt meshes' own
+        # silhouettes from the frame cameras
+        gt_masks = [RayCaster(f.vertices, f.faces, size=f.camera.image_size)
+                    .render("front", f.camera).mask for f in data.train]
         avatar = train_avatar([(f.vertices, f.faces) for f in data.train],
                               [f.params for f in data.train], [f.visibility for f in data.train],
-                              folder / "train", settings, body=body)
+                              folder / "train", settings, body=body,
+                              silhouettes=silhouettes_from_masks(
+                                  [f.camera for f in data.train], gt_masks))
         t2 = time.perf_counter()
         cpu2 = time.process_time()
         rows, posed = evaluate(avatar, body, data.heldout, resolution)
@@ -169,7 +180,10 @@ def run(train_poses: int = 24, heldout: tuple[tuple[str, int], ...] = (("test-fp
                 t4 = time.perf_counter()
                 trained = train_avatar([(r.vertices, r.faces) for r in recs],
                                        [f.params for f in data.train], visibility,
-                                       folder / tag, settings, body=body)
+                                       folder / tag, settings, body=body,
+                                       silhouettes=silhouettes_from_masks(
+                                           [f.camera for f in data.train],
+                                           [r.mask for r in recs]))
                 t5 = time.perf_counter()
                 minutes[tag] = (t5 - t4) / 60.0
                 rows_t, posed_t = evaluate(trained, body, data.heldout, resolution)

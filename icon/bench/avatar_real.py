@@ -23,13 +23,16 @@ Protocol, per video:
    :func:`split_frames`, so that each has training frames on both sides) is held out; the
    rest train the avatar exactly as the ``avatar`` stage does
    (:func:`icon.stages.avatar.read_avatar_frames`: the coloured meshes, the refined
-   bodies with the training frames' mean shape, visibility from each frame's camera;
+   bodies with the training frames' mean shape, each mesh carried onto it, visibility from
+   each frame's camera, the person masks of the segment stage's crops;
    :func:`icon.avatar.train.train_avatar` at default
-   :class:`~icon.avatar.train.AvatarSettings`, trained afresh in
-   ``<out>/<video>/avatar_train``).
+   :class:`~icon.avatar.train.AvatarSettings` (``--avatar KEY=VALUE`` replaces some),
+   trained afresh in ``<out>/<video>/avatar_train``).
 3. **Held-out frames**: the avatar is posed with the frame's refined body
-   (:func:`icon.avatar.animate.pose_avatar`, the stage's grid 160; the avatar's own shape)
-   and ray-cast with the frame's crop camera, the refined body's
+   (:func:`icon.avatar.animate.pose_avatar`, the stage's grid 160, in the avatar's own
+   shape, then carried onto the refined body's shape by
+   :func:`icon.avatar.canonical.carry_to_shape`: the whole refined body, shape included,
+   is the frame's estimate) and ray-cast with the frame's crop camera, the refined body's
    (:func:`icon.render.raycast.render_normal_maps`, front and back, 512^2). Scored against
    what the pipeline itself saw of that frame: the silhouette's IoU with the segment
    stage's person mask (:func:`silhouette_iou`) and the mean angle, in degrees, between
@@ -40,7 +43,8 @@ Protocol, per video:
    the one whose ``body_pose`` is nearer, L2 on the axis-angles) gives its own cleaned,
    coloured mesh, re-posed to the held-out body by the body's skinning alone
    (:func:`icon.avatar.canonical.repose_with_body_weights`, as the ``body_lbs`` reference
-   of ``python -m icon.bench avatar``), rendered and scored the same way.
+   of ``python -m icon.bench avatar``) and carried onto its shape likewise, rendered and
+   scored the same way.
 
 Figures (last line, JSON): ``per_video`` (each with ``per_frame`` rows) and their means:
 ``heldout_iou``, ``nearest_frame_iou``, ``heldout_normal_deg`` / ``nearest_frame_normal_deg``
@@ -61,6 +65,7 @@ skip path and ``--help`` cost nothing.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import math
 import resource
@@ -74,7 +79,7 @@ import numpy as np
 import torch
 
 from icon.config import validate_config
-from icon.hps.observe import STAGE_KEYS
+from icon.hps.observe import STAGE_KEYS, fit_overrides, settings_of
 from icon.io import read_image, read_json, write_json
 from icon.normals.losses import angular_error_deg
 from icon.paths import shared_dir
@@ -121,6 +126,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run the chain again even where the output folder has it")
     parser.add_argument("--shared", dest="shared", default=None,
                         help="the shared data folder (default $ICON_SHARED_DIR or ../shared)")
+    parser.add_argument("--avatar", dest="avatar", nargs="+", default=None,
+                        metavar="KEY=VALUE",
+                        help="avatar training settings in place of the defaults (fields of "
+                             "icon.avatar.train.AvatarSettings, e.g. silhouette_weight=0)")
 
 
 # ---------------------------------------------------------------- scoring
@@ -318,7 +327,8 @@ def find_videos(folder: Path, names: list[str] | None = None) -> list[Path]:
 
 def run(frames: int = DEFAULT_FRAMES, out_dir: str | Path = DEFAULT_OUT,
         shared: str | Path | None = None, videos: list[str] | None = None, workers: int = 2,
-        rerun_chain: bool = False, *, settings=None) -> dict:
+        rerun_chain: bool = False, avatar: list[str] | dict | None = None, *,
+        settings=None) -> dict:
     """Run the bench (see the module docstring); returns the JSON dict.
 
     Args:
@@ -328,9 +338,18 @@ def run(frames: int = DEFAULT_FRAMES, out_dir: str | Path = DEFAULT_OUT,
         videos: file names or stems of the videos to use (default: all of them).
         workers: processes of the meshes job.
         rerun_chain: run the chain again even where ``out_dir`` has it for these settings.
+        avatar: ``["KEY=VALUE", ...]`` (or a dict) of
+            :class:`~icon.avatar.train.AvatarSettings` fields replacing the defaults (the
+            ``--avatar`` option); an unknown key is a ValueError.
         settings: the avatar's :class:`~icon.avatar.train.AvatarSettings` (default: the
             defaults, as the workflow's); for quick checks only.
     """
+    if avatar:
+        from icon.avatar.train import AvatarSettings  # lazy: torch-heavy, as below
+
+        base = dataclasses.asdict(settings or AvatarSettings())
+        settings = settings_of(AvatarSettings, {**base, **fit_overrides(avatar, "--avatar")},
+                               "avatar")
     folder = (Path(shared) if shared is not None else shared_dir()) / VIDEOS_SUBDIR
     found = find_videos(folder, videos) if folder.is_dir() else []
     if not found:
@@ -350,7 +369,8 @@ def run(frames: int = DEFAULT_FRAMES, out_dir: str | Path = DEFAULT_OUT,
                                        rerun_chain, settings)
     rows = list(per_video.values())
     result: dict = {"bench": "avatar_real", "skipped": False, "videos": list(per_video),
-                    "frames_requested": frames, "out_dir": str(out_dir)}
+                    "frames_requested": frames, "out_dir": str(out_dir),
+                    "avatar_overrides": fit_overrides(avatar, "--avatar")}
     for key in SCORES:
         result[key] = _mean(rows, key)
     for key in ("train_minutes", "train_cpu_minutes", "chain_minutes", "eval_minutes"):
@@ -371,10 +391,10 @@ def _video(body, video: Path, root: Path, frames: int, workers: int, rerun: bool
            settings) -> dict:
     # lazy: the avatar's modules (open3d, the training), which the skip path does without
     from icon.avatar.animate import pose_avatar
-    from icon.avatar.canonical import repose_with_body_weights
-    from icon.avatar.train import AvatarSettings, train_avatar
+    from icon.avatar.canonical import carry_to_shape, repose_with_body_weights
+    from icon.avatar.train import AvatarSettings, silhouettes_from_masks, train_avatar
     from icon.render.raycast import render_normal_maps
-    from icon.stages.avatar import AvatarStageSettings, read_avatar_frames
+    from icon.stages.avatar import AvatarStageSettings, read_avatar_frames, read_coloured_mesh
     from icon.stages.frames import read_frames_index
     from icon.stages.hps import read_fit_params
 
@@ -392,8 +412,10 @@ def _video(body, video: Path, root: Path, frames: int, workers: int, rerun: bool
     train_dir = root / "avatar_train"
     shutil.rmtree(train_dir, ignore_errors=True)  # trained afresh: the minutes are measured
     t0, c0 = time.perf_counter(), time.process_time()
+    silhouettes = silhouettes_from_masks(
+        train.cameras, [read_crop(root / SEGMENT / f"{fitted[i]}.png")[1] for i in train_pos])
     avatar = train_avatar(train.meshes, train.params, train.visibility, train_dir,
-                          settings or AvatarSettings(), body=body)
+                          settings or AvatarSettings(), body=body, silhouettes=silhouettes)
     t1, c1 = time.perf_counter(), time.process_time()
 
     times = [float(f) for f in fitted]  # frame ids are source indices
@@ -409,10 +431,14 @@ def _video(body, video: Path, root: Path, frames: int, workers: int, rerun: bool
         pred_front, _ = decode_normals(read_image(root / REFINE / frame / NORMAL_FRONT))
         pred_back, _ = decode_normals(read_image(root / REFINE / frame / NORMAL_BACK))
         posed = pose_avatar(avatar, body, params, resolution)
-        a_front, a_back = render_normal_maps(posed.vertices, posed.faces, camera)
+        posed_v = carry_to_shape(body, posed.vertices, dataclasses.replace(
+            params, shape=avatar.body_shape.to(params.shape.dtype)), params.shape)
+        a_front, a_back = render_normal_maps(posed_v, posed.faces, camera)
         j = nearest_frame(h, train_pos, times, poses)
-        src_v, src_f = train.meshes[train_pos.index(j)]
+        src_v, src_f, _ = read_coloured_mesh(mesh_paths[j])  # as reconstructed, own shape
         reposed = repose_with_body_weights(body, src_v, own[j][0], params)[0]
+        reposed = carry_to_shape(body, reposed, dataclasses.replace(params, shape=own[j][0].shape),
+                                 params.shape)
         b_front, b_back = render_normal_maps(reposed, src_f, camera)
         ours = score_render(a_front, a_back, person, pred_front, pred_back)
         base = score_render(b_front, b_back, person, pred_front, pred_back)

@@ -186,6 +186,9 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                 errors.append(np.linalg.norm(residual, axis=1).mean() * 1e3)
                 per_frame.append({**where, "pa_mpjpe_mm": round(float(errors[-1]), 1),
                                   "landmarks_3d": res.losses.get("landmarks_3d"),
+                                 "fit_losses": {k: round(float(v), 5) for k, v in res.losses.items()
+                                                if isinstance(v, (int, float))
+                                                and not isinstance(v, bool)},
                                   "shape": _rounded(res.params.shape[0]),
                                   "shape_true": _rounded(gt.shape[0])})
                 depth.append(np.abs(residual[:, 2]).mean() * 1e3)

@@ -89,10 +89,11 @@ def fit_settings(hps_section: Mapping[str, Any] | None) -> Any:
                                        if k not in STAGE_KEYS})
 
 
-def fit_overrides(items: list[str] | dict | None) -> dict:
-    """``["KEY=VALUE", ...]`` (a bench's ``--fit`` option) as a dict of the workflow's ``hps``
-    settings, each value read as YAML (``0.5`` a number, ``null`` None); a dict passes
-    through. The keys are checked where the settings are made
+def fit_overrides(items: list[str] | dict | None, option: str = "--fit") -> dict:
+    """``["KEY=VALUE", ...]`` (a bench's ``--fit`` option, or another named ``option``) as a
+    dict of settings (the workflow's ``hps`` section, for ``--fit``), each value read as
+    YAML (``0.5`` a number, ``null`` None); a dict passes through. The keys are checked
+    where the settings are made
     (:func:`icon.hps.observe.fit_settings`: an unknown key is a ValueError)."""
     if isinstance(items, dict) or items is None:
         return dict(items or {})
@@ -100,18 +101,19 @@ def fit_overrides(items: list[str] | dict | None) -> dict:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
-            raise ValueError(f"--fit wants KEY=VALUE, got {item!r}")
+            raise ValueError(f"{option} wants KEY=VALUE, got {item!r}")
         out[key.strip()] = yaml.safe_load(value)
     return out
 
 
-def settings_of(settings_cls: type, settings: Mapping[str, Any] | None) -> Any:
+def settings_of(settings_cls: type, settings: Mapping[str, Any] | None,
+                what: str = "fit") -> Any:
     """``settings_cls(**settings)`` for a dataclass of settings (e.g.
     :class:`icon.hps.fit.FitSettings`); None: its defaults; an unknown key is a
     ValueError naming the known ones."""
     known = [f.name for f in dataclasses.fields(settings_cls)]
     unknown = sorted(set(settings or {}) - set(known))
     if unknown:
-        raise ValueError(f"unknown fit setting(s) {', '.join(unknown)} "
+        raise ValueError(f"unknown {what} setting(s) {', '.join(unknown)} "
                          f"(known: {', '.join(known)})")
     return settings_cls(**dict(settings or {}))

@@ -49,10 +49,11 @@ import torch
 import trimesh
 
 from icon.avatar.animate import animate, canonical_mesh, load_avatar, turntable_png
+from icon.avatar.canonical import carry_to_shape
 from icon.avatar.colour import canonical_colours, canonical_texture
 from icon.avatar.export import read_rigged_glb, rigged_avatar_glb, validate_glb
 from icon.avatar.motion import builtin_motion
-from icon.avatar.train import AvatarSettings, train_avatar
+from icon.avatar.train import AvatarSettings, silhouettes_from_masks, train_avatar
 from icon.body import load_body_model
 from icon.errors import UserError
 from icon.geometry.texture import uv_atlas
@@ -201,6 +202,10 @@ def read_avatar_frames(mesh_paths: Sequence[str | os.PathLike],
         params.append(p)
         visible.append(vertex_visibility(v, f, camera))
     shape = torch.stack([p.shape[0] for p in params]).mean(0, keepdim=True)
+    # each mesh was reconstructed around its frame's own refined shape: carried onto the
+    # shared one, so that the frames agree in canonical space (carry_to_shape says why)
+    meshes = [(carry_to_shape(body, v, p, shape), f) for (v, f), p in zip(meshes, params,
+                                                                           strict=True)]
     params = [dataclasses.replace(p, shape=shape.clone()) for p in params]
     return AvatarFrames(meshes, colours, params, visible, cameras, shape)
 
@@ -251,8 +256,11 @@ def build_avatar(mesh_paths: Sequence[str | os.PathLike],
     visible, cameras, shape = frames.visibility, frames.cameras, frames.shape
     t_read = time.perf_counter() - t0
 
+    # the crops' person masks keep the avatar out of what the frames saw as background
+    silhouettes = None if crop_paths is None else silhouettes_from_masks(
+        cameras, [read_crop(crop_paths[i])[1] for i in chosen])
     avatar = train_avatar(meshes, params, visible, train_dir, train_settings, body=body,
-                          restart_on_mismatch=True)
+                          restart_on_mismatch=True, silhouettes=silhouettes)
     t_train = time.perf_counter() - t0 - t_read
 
     verts_c, faces_c, _ = canonical_mesh(avatar, resolution=s.resolution)
@@ -304,6 +312,7 @@ def build_avatar(mesh_paths: Sequence[str | os.PathLike],
             "frames_available": len(mesh_paths),
             "shape": shape[0].tolist(),
             "visible_fraction": [round(float(v.mean()), 4) for v in visible],
+            "masks": silhouettes is not None,  # the crops' person masks shaped the avatar
             "canonical_vertices": len(verts_c),
             "colour_seen_fraction": round(painted.seen_fraction, 4),
             "texture": None if texture is None else {

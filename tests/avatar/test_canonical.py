@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
+import trimesh
 
 from icon.avatar.canonical import (
     CanonicalSkinning,
@@ -16,6 +19,7 @@ from icon.avatar.canonical import (
     canonical_body,
     canonical_params_for,
     canonical_to_posed,
+    carry_to_shape,
     cycle_losses,
     forward_lbs,
     inverse_lbs,
@@ -114,6 +118,35 @@ def test_canonical_to_posed_reproduces_the_posed_body(body):
     # the canonical pose maps to itself
     a_c, _ = canonical_to_posed(body, canonical_params_for(body, params.shape), canon)
     assert torch.allclose(a_c, torch.eye(4).expand_as(a_c), atol=1e-4)
+
+
+def test_carry_to_shape_moves_a_mesh_with_the_body_under_it(body):
+    from icon.body.anny_body import example_params
+
+    params = example_params(body)
+    other = params.shape.clone()
+    other[0, 3] = 1.0 - other[0, 3]  # weight
+    other[0, 4] = min(1.0, float(other[0, 4]) + 0.2)  # height
+    with torch.no_grad():
+        own = body(params).vertices[0].numpy()
+        target = body(dataclasses.replace(params, shape=other)).vertices[0].numpy()
+    # the body itself becomes the other body exactly
+    assert np.abs(carry_to_shape(body, own, params, other) - target).max() < 1e-5
+    # a garment 2 cm out along the normals keeps its offset (to the curvature's change)
+    normals = trimesh.Trimesh(own, body.faces.numpy(), process=False).vertex_normals
+    cloth = own + 0.02 * normals
+    moved = carry_to_shape(body, cloth, params, other)
+    assert np.median(np.linalg.norm(moved - cloth - (target - own), axis=1)) < 2e-3
+    assert np.linalg.norm(target - own, axis=1).mean() > 0.01  # the change is not small
+    # the same shape: the mesh as it was
+    assert np.array_equal(carry_to_shape(body, cloth, params, params.shape),
+                          cloth.astype(np.float32))
+    two = dataclasses.replace(params, shape=params.shape.repeat(2, 1),
+                              global_orient=params.global_orient.repeat(2, 1),
+                              body_pose=params.body_pose.repeat(2, 1, 1),
+                              transl=params.transl.repeat(2, 1))
+    with pytest.raises(ValueError, match="B = 1"):
+        carry_to_shape(body, cloth, two, other)
 
 
 def _tetra():

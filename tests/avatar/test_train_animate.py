@@ -146,3 +146,89 @@ def test_consensus_support_counts_the_other_frames():
     # points that are not valid are no one's neighbours
     valid[1][:] = False
     assert np.allclose(consensus_support(frames, valid, 0.02)[0][:-1], 0.5)
+
+
+def _square_camera(size: int = 64):
+    from icon.render.camera import OrthoCamera
+
+    return OrthoCamera(rotation=np.eye(3), scale=1.0, translation=np.zeros(3), image_size=size)
+
+
+def test_outside_masks_reads_the_mask_beyond_a_margin():
+    from icon.avatar.train import outside_masks, silhouettes_from_masks
+
+    camera = _square_camera()
+    mask = np.zeros((64, 64), dtype=bool)
+    mask[16:48, 16:48] = True
+    sil = silhouettes_from_masks([camera], [mask])
+
+    def at(u: float, v: float) -> list[float]:  # the body-frame point seen at pixel (u, v)
+        return [u / 32.0 - 1.0, 1.0 - v / 32.0, 0.3]
+
+    pts = torch.tensor([[at(32.5, 32.5),    # inside
+                         at(48.5, 32.5),    # 1 px beside the mask: within the margin
+                         at(50.5, 32.5),    # 3 px beside it
+                         at(32.5, 5.5),     # 11 px above it
+                         at(80.0, 32.5)]])  # outside the image
+    got = outside_masks(sil, torch.tensor([0]), pts, margin_px=1.0)
+    assert got.tolist() == [[False, False, True, True, True]]
+    assert outside_masks(sil, torch.tensor([0]), pts, margin_px=0.0).tolist() == \
+        [[False, True, True, True, True]]
+    with pytest.raises(ValueError, match="its camera's image"):
+        silhouettes_from_masks([camera], [mask[:32]])
+    with pytest.raises(ValueError, match="empty"):
+        silhouettes_from_masks([camera], [np.zeros_like(mask)])
+
+
+def test_silhouette_loss_counts_the_inside_of_the_outside_points():
+    from icon.avatar.shape import silhouette_loss
+
+    f = torch.tensor([[-0.01, 0.02, -0.03, -0.05]], requires_grad=True)
+    outside = torch.tensor([[True, True, True, False]])
+    loss = silhouette_loss(f, outside)
+    assert loss.item() == pytest.approx((0.01 + 0.03) / 3)
+    loss.backward()
+    assert torch.allclose(f.grad, torch.tensor([[-1 / 3, 0.0, -1 / 3, 0.0]]))
+    assert float(silhouette_loss(f, torch.zeros_like(outside))) == 0.0
+
+
+def test_the_masks_keep_the_avatar_out_of_the_background(body, frames, tmp_path):
+    """Meshes whose unseen back is 4 cm fatter than the body (a frame's guess), masks of
+    the body itself: trained with the masks, the avatar spills less over them."""
+    import trimesh
+
+    from icon.avatar.train import outside_masks, silhouettes_from_masks
+    from icon.render.camera import OrthoCamera, yaw_view
+    from icon.render.raycast import RayCaster
+
+    _, params, vis = frames
+    faces = body.faces.numpy()
+    guessed, cameras, masks = [], [], []
+    for p, seen in zip(params, vis, strict=True):
+        with torch.no_grad():
+            v = body(p).vertices[0].numpy()
+        n = trimesh.Trimesh(v, faces, process=False).vertex_normals
+        guessed.append((v + 0.04 * n * (~seen)[:, None], faces))
+        camera = OrthoCamera.fit(v, rotation=yaw_view(0.0), image_size=128)
+        cameras.append(camera)
+        masks.append(RayCaster(v, faces, size=128).render("front", camera).mask)
+    sil = silhouettes_from_masks(cameras, masks)
+    settings = dataclasses.replace(TINY, shape_steps=60, shape_lr=1e-2, sdf_width=32,
+                                   shape_points_per_step=256, points_per_frame=2048,
+                                   checkpoint_every=1000)
+    spill, outside = {}, {}
+    for weight in (0.0, 1000.0):
+        avatar = train_avatar(guessed, params, vis, tmp_path / str(weight),
+                              dataclasses.replace(settings, silhouette_weight=weight),
+                              body=body, silhouettes=sil)
+        mesh = pose_avatar(avatar, body, params[1], resolution=80)
+        seen = RayCaster(mesh.vertices, mesh.faces, size=128).render("front", cameras[1]).mask
+        spill[weight] = int((seen & ~masks[1]).sum())
+        outside[weight] = float(outside_masks(sil, torch.tensor([1]),
+                                              torch.from_numpy(mesh.vertices[None]).float(),
+                                              0.0).float().mean())
+    assert spill[1000.0] < 0.5 * spill[0.0]  # measured 632 -> 29 pixels
+    assert outside[1000.0] < 0.5 * outside[0.0]  # 36 % -> 11 % of the vertices
+    with pytest.raises(ValueError, match="1 masks for 2 frames"):
+        train_avatar(guessed, params, vis, tmp_path / "x", settings, body=body,
+                     silhouettes=silhouettes_from_masks(cameras[:1], masks[:1]))

@@ -164,6 +164,16 @@ def test_skips_with_a_json_line_without_the_shared_folder(tmp_path, capsys) -> N
     assert not (tmp_path / "out").exists()
 
 
+def test_avatar_overrides_are_checked_before_anything_runs(tmp_path) -> None:
+    from icon.bench.avatar_real import run
+
+    with pytest.raises(ValueError, match="unknown avatar setting.*silhouette_wieght"):
+        run(shared=tmp_path / "absent", avatar=["silhouette_wieght=1"])
+    with pytest.raises(ValueError, match="--avatar wants KEY=VALUE"):
+        run(shared=tmp_path / "absent", avatar=["silhouette_weight"])
+    assert run(shared=tmp_path / "absent", avatar=["silhouette_weight=0"])["skipped"]
+
+
 @pytest.mark.skipif(not VIDEOS.is_dir(), reason=f"no real videos at {VIDEOS} (shared data "
                     "absent)")
 def test_the_shared_videos_are_found_and_strided_to_48_frames() -> None:

@@ -77,6 +77,7 @@ def test_writes_every_output_and_a_record(built, frames):
     assert {k: written[k] for k in ("frames", "seconds", "motion")} == \
         {k: record[k] for k in ("frames", "seconds", "motion")}
     assert record["frames"] == ["000000", "000001"]
+    assert record["masks"] is True  # the crops were given: their masks shaped the avatar
     assert record["motion"]["frames"] == 4 and record["motion"]["family"] == "dance"
     # one shape for the avatar: the mean of the frames' refined shapes
     shapes = [np.asarray(read_json(p)["shape"]) for p in frames[1]]
