@@ -77,7 +77,7 @@ def test_writes_every_output_and_a_record(built, frames):
     assert {k: written[k] for k in ("frames", "seconds", "motion")} == \
         {k: record[k] for k in ("frames", "seconds", "motion")}
     assert record["frames"] == ["000000", "000001"]
-    assert record["masks"] is True  # the crops were given: their masks shaped the avatar
+    assert record["masks"] is False  # no crops given: the meshes alone
     assert record["motion"]["frames"] == 4 and record["motion"]["family"] == "dance"
     # one shape for the avatar: the mean of the frames' refined shapes
     shapes = [np.asarray(read_json(p)["shape"]) for p in frames[1]]
@@ -179,6 +179,7 @@ def test_a_textured_avatar_writes_its_texture(frames, crops, tmp_path):
                                 crop_paths=crops)
     for name in stage.AVATAR_FILES + stage.TEXTURE_FILES:
         assert (tmp_path / "a" / name).is_file(), name
+    assert record["masks"] is True  # the crops' masks went into the training too
     tex = record["texture"]
     assert tex["size"] == 64 and tex["atlas_vertices"] > record["canonical_vertices"]
     assert 0.3 < tex["seen_fraction"] < 1.0 and 0.2 < tex["covered_fraction"] < 1.0
