@@ -189,7 +189,7 @@ def test_silhouette_loss_counts_the_inside_of_the_outside_points():
     assert loss.item() == pytest.approx((0.01 + 0.03) / 3)
     loss.backward()
     assert torch.allclose(f.grad, torch.tensor([[-1 / 3, 0.0, -1 / 3, 0.0]]))
-    assert float(silhouette_loss(f, torch.zeros_like(outside))) == 0.0
+    assert silhouette_loss(f, torch.zeros_like(outside)).item() == 0.0
 
 
 def test_the_masks_keep_the_avatar_out_of_the_background(body, frames, tmp_path):
