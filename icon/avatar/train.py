@@ -16,7 +16,12 @@ each frame, and per-vertex visibility (what the frame's camera saw). Two stages:
    flaps beside the hands) are where that one frame put them, and without this filter the
    shape learns the union of all frames' artefacts.
 2. **Shape** (:mod:`icon.avatar.shape`): ``shape_steps`` steps of IGR on the canonical
-   samples, each with its frame's pose codes and its visibility weight.
+   samples, each with its frame's pose codes and its visibility weight. With the frames'
+   person masks (``silhouettes``), the free points of each step are also skinned into
+   their frame (the forward field, fixed by then) and projected by its camera; those the
+   camera sees outside the frame's mask are pushed out of the shape
+   (:func:`~icon.avatar.shape.silhouette_loss`): a mask is an observation in every frame,
+   where a mesh's unseen side is a guess.
 
 What is learned: the residual logits of both skinning fields and the clothing offset
 ``g`` of the SDF. What is not: the canonical body (shape coefficients are given), the
@@ -132,7 +137,9 @@ class AvatarSettings:
     free_uniform_fraction: float = 0.125
     # the frames' person masks (when given to train_avatar): free points a frame sees more
     # than silhouette_margin_px outside its mask are pushed out of the shape (metres, as the
-    # surface term; 0: off)
+    # surface term; 0: off). On the real video mmhuman3d_single_person_demo (python -m
+    # icon.bench avatar_real) the held-out IoU goes 0.9024 (off) -> 0.9074 (margin 1 px) ->
+    # 0.9089 (margin 0); weight 1000 gives 0.9094 with the normals 0.6 / 2.2 degrees worse
     silhouette_weight: float = 100.0
     silhouette_margin_px: float = 0.0
     # bookkeeping
@@ -613,9 +620,11 @@ def train_avatar(meshes, params, visibility, out_dir: str | Path,
     # no timings in avatar.pt: the same inputs and settings give the same bytes
     avatar.meta = {"kept": canon.kept, "fingerprint": fingerprint}
     save_avatar(avatar, out_dir / "avatar.pt")
-    curve_png(run.history, {"cycle cm": "cycle_cm", "surface mm": "surface_mm",
-                            "normal": "normal", "eikonal": "eikonal"},
-              out_dir / "loss_curve.png", title="avatar losses")
+    series = {"cycle cm": "cycle_cm", "surface mm": "surface_mm", "normal": "normal",
+              "eikonal": "eikonal"}
+    if any("silhouette_mm" in r for r in run.history):  # trained with the frames' masks
+        series["silhouette mm"] = "silhouette_mm"
+    curve_png(run.history, series, out_dir / "loss_curve.png", title="avatar losses")
     write_text(out_dir / "summary.json", json.dumps(
         {"train_seconds": round(run.seconds, 1), "kept": canon.kept,
          "final": run.history[-1] if run.history else None}, indent=1) + "\n")

@@ -49,6 +49,10 @@ Protocol, per video:
 Figures (last line, JSON): ``per_video`` (each with ``per_frame`` rows) and their means:
 ``heldout_iou``, ``nearest_frame_iou``, ``heldout_normal_deg`` / ``nearest_frame_normal_deg``
 (front), ``heldout_normal_back_deg`` / ``nearest_frame_normal_back_deg``,
+``heldout_iou_no_hands`` / ``nearest_frame_iou_no_hands`` (the same IoUs with the pixels
+within :data:`HANDS_RADIUS_PX` of the held-out body's projected wrists left out of both
+silhouettes: the hands and what they hold, which a person mask includes; reported, not a
+target),
 ``train_minutes`` (wall clock of ``train_avatar``) and ``train_cpu_minutes`` (its CPU time:
 on a shared machine the wall clock includes waiting), ``chain_minutes``, ``frames`` (fitted
 frames used), ``eval_minutes``; ``targets`` and ``targets_met``.
@@ -78,6 +82,7 @@ import cv2
 import numpy as np
 import torch
 
+from icon.body.keypoints import COCO17
 from icon.config import validate_config
 from icon.hps.observe import STAGE_KEYS, fit_overrides, settings_of
 from icon.io import read_image, read_json, write_json
@@ -103,9 +108,15 @@ CHAIN_RECORD = "chain.json"
 HELDOUT_EVERY, HELDOUT_OFFSET = 4, 2
 #: held-out frames shown in the picture
 PICTURE_FRAMES = 4
+#: radius of the discs around the held-out body's wrists that the hands-free IoU leaves
+#: out, pixels of a 512^2 crop (scaled with the crop)
+HANDS_RADIUS_PX = 50
+#: the wrists among the COCO-17 keypoints
+WRISTS = [COCO17.index("left_wrist"), COCO17.index("right_wrist")]
 #: the held-out scores, per frame, per video and over the videos
 SCORES = ("heldout_iou", "nearest_frame_iou", "heldout_normal_deg", "nearest_frame_normal_deg",
-          "heldout_normal_back_deg", "nearest_frame_normal_back_deg")
+          "heldout_normal_back_deg", "nearest_frame_normal_back_deg",
+          "heldout_iou_no_hands", "nearest_frame_iou_no_hands")
 #: video file extensions the bench picks up
 VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm")
 #: the targets (heldout_iou also has to beat nearest_frame_iou)
@@ -142,6 +153,16 @@ def silhouette_iou(a: np.ndarray, b: np.ndarray) -> float:
         raise ValueError(f"masks of different sizes: {a.shape} and {b.shape}")
     union = int((a | b).sum())
     return 1.0 if union == 0 else float((a & b).sum() / union)
+
+
+def outside_discs(shape: tuple[int, int], centres: np.ndarray, radius: float) -> np.ndarray:
+    """(H, W) bool: the pixels farther than ``radius`` from every centre ((K, 2) pixel
+    coordinates u, v; pixel (u, v) covers [u, u+1) x [v, v+1), its centre at +0.5)."""
+    v, u = np.mgrid[:shape[0], :shape[1]] + 0.5
+    keep = np.ones(shape, dtype=bool)
+    for cu, cv in np.asarray(centres, dtype=np.float64).reshape(-1, 2):
+        keep &= (u - cu) ** 2 + (v - cv) ** 2 > radius ** 2
+    return keep
 
 
 def normal_difference_deg(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
@@ -442,13 +463,21 @@ def _video(body, video: Path, root: Path, frames: int, workers: int, rerun: bool
         b_front, b_back = render_normal_maps(reposed, src_f, camera)
         ours = score_render(a_front, a_back, person, pred_front, pred_back)
         base = score_render(b_front, b_back, person, pred_front, pred_back)
+        with torch.no_grad():  # the hands and what they hold (a ball) left out of both
+            wrists = body.keypoints(body(params), "coco17")[0, WRISTS].cpu().numpy()
+        keep = outside_discs(person.shape, camera.to_pixels(wrists),
+                             HANDS_RADIUS_PX * person.shape[0] / 512)
         rows.append({"frame": frame, "nearest": fitted[j],
                      "heldout_iou": _round(ours["iou"]),
                      "nearest_frame_iou": _round(base["iou"]),
                      "heldout_normal_deg": _round(ours["normal_deg"], 2),
                      "nearest_frame_normal_deg": _round(base["normal_deg"], 2),
                      "heldout_normal_back_deg": _round(ours["normal_back_deg"], 2),
-                     "nearest_frame_normal_back_deg": _round(base["normal_back_deg"], 2)})
+                     "nearest_frame_normal_back_deg": _round(base["normal_back_deg"], 2),
+                     "heldout_iou_no_hands": _round(silhouette_iou(a_front.mask & keep,
+                                                                   person & keep)),
+                     "nearest_frame_iou_no_hands": _round(silhouette_iou(b_front.mask & keep,
+                                                                         person & keep))})
         if k in shown:
             picture.append(([rgb, mask_picture(person, a_front.mask), a_front.normal_rgb(),
                              mask_picture(person, b_front.mask), b_front.normal_rgb(),
@@ -464,7 +493,7 @@ def _video(body, video: Path, root: Path, frames: int, workers: int, rerun: bool
            "frames_decoded": decoded, "frames": len(fitted), "train_frames": len(train_pos),
            "heldout_frames": len(held_pos)}
     for key in SCORES:
-        out[key] = _mean(rows, key, 4 if key.endswith("iou") else 2)
+        out[key] = _mean(rows, key, 4 if "iou" in key else 2)
     out.update(train_minutes=round((t1 - t0) / 60, 2), train_cpu_minutes=round((c1 - c0) / 60, 2),
                chain_minutes=chain["minutes"]["total"],
                chain_cpu_minutes=chain["cpu_minutes"]["total"], chain_reused=chain["reused"],

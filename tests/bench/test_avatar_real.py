@@ -164,6 +164,18 @@ def test_skips_with_a_json_line_without_the_shared_folder(tmp_path, capsys) -> N
     assert not (tmp_path / "out").exists()
 
 
+def test_outside_discs_leaves_out_the_pixels_near_the_centres() -> None:
+    from icon.bench.avatar_real import outside_discs
+
+    keep = outside_discs((20, 30), np.array([[5.0, 5.0], [25.0, 15.0]]), 3.0)
+    assert keep.shape == (20, 30) and keep.dtype == bool
+    assert not keep[5, 5] and not keep[15, 25] and not keep[5, 7]  # pixel centre 2.5 away
+    assert keep[5, 9] and keep[0, 29] and keep[15, 20]  # 4.5, far, 5 away
+    # the area left out is the discs' (2 x pi r^2, to the pixel grid)
+    assert abs((~keep).sum() - 2 * np.pi * 9) < 12
+    assert outside_discs((4, 4), np.zeros((0, 2)), 3.0).all()
+
+
 def test_avatar_overrides_are_checked_before_anything_runs(tmp_path) -> None:
     from icon.bench.avatar_real import run
 
