@@ -169,7 +169,6 @@ class IGRLosses:
     free_values: torch.Tensor | None = None  # (B, M) f at the free points
 
 
-
 def silhouette_loss(free_values: torch.Tensor, outside: torch.Tensor) -> torch.Tensor:
     """Free space seen in the frames' person masks: the mean of ``relu(-f)`` (metres) over
     the free points that a frame's camera sees outside that frame's mask (``outside``,

@@ -256,9 +256,11 @@ def build_avatar(mesh_paths: Sequence[str | os.PathLike],
     visible, cameras, shape = frames.visibility, frames.cameras, frames.shape
     t_read = time.perf_counter() - t0
 
-    # the crops' person masks keep the avatar out of what the frames saw as background
-    silhouettes = None if crop_paths is None else silhouettes_from_masks(
-        cameras, [read_crop(crop_paths[i])[1] for i in chosen])
+    # the crops (rgb, person mask), read once: the masks keep the avatar out of what the
+    # frames saw as background, the pixels are the texture's
+    crops = None if crop_paths is None else [read_crop(crop_paths[i]) for i in chosen]
+    silhouettes = None if crops is None else silhouettes_from_masks(
+        cameras, [mask for _, mask in crops])
     avatar = train_avatar(meshes, params, visible, train_dir, train_settings, body=body,
                           restart_on_mismatch=True, silhouettes=silhouettes)
     t_train = time.perf_counter() - t0 - t_read
@@ -272,10 +274,8 @@ def build_avatar(mesh_paths: Sequence[str | os.PathLike],
     if s.texture_size:
         atlas = uv_atlas(verts_c, faces_c, size=s.texture_size)
         t_atlas = time.perf_counter() - t_texture
-        views = []
-        for i, camera, p in zip(chosen, cameras, params, strict=True):
-            rgb, mask = read_crop(crop_paths[i])
-            views.append((rgb, mask, camera, p))
+        views = [(rgb, mask, camera, p) for (rgb, mask), camera, p in
+                 zip(crops, cameras, params, strict=True)]
         texture = canonical_texture(avatar, body, verts_c, faces_c, atlas, views, painted.colours)
         del views
     t_texture = time.perf_counter() - t_texture
