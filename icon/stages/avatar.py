@@ -244,10 +244,12 @@ def build_avatar(mesh_paths: Sequence[str | os.PathLike],
             f"{out_dir}: {len(mesh_paths)} reconstructed frame(s), the avatar needs at least "
             f"{s.min_frames} (config avatar.min_frames); give the subject more frames "
             "(frames.max_frames, frames.fps) or leave it out of avatar.subjects")
-    if s.texture_size and (crop_paths is None or len(crop_paths) != len(mesh_paths)):
+    if s.texture_size and crop_paths is None:
         raise AvatarInputError(f"a textured avatar needs one crop per frame: {len(mesh_paths)} "
-                               f"meshes, {0 if crop_paths is None else len(crop_paths)} crops "
-                               "(or set avatar.texture_size to 0)")
+                               "meshes, no crops (or set avatar.texture_size to 0)")
+    if crop_paths is not None and len(crop_paths) != len(mesh_paths):
+        raise AvatarInputError(f"{len(mesh_paths)} meshes but {len(crop_paths)} crops: one "
+                               "crop (segment/{frame}.png) per frame, in the meshes' order")
     chosen = even_subset(len(mesh_paths), s.max_frames)
     body = load_body_model("anny")
     frames = read_avatar_frames([mesh_paths[i] for i in chosen],

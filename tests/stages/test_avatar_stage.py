@@ -121,8 +121,12 @@ def test_glb_reads_back_coloured_and_poses(built, body):
     assert gif.ndim == 3
 
 
-def test_bad_inputs_are_clear_errors(frames, tmp_path):
+def test_bad_inputs_are_clear_errors(frames, crops, tmp_path):
     meshes, bodies = frames
+    assert not TINY.get("texture_size")  # untextured: the crops give the masks alone
+    with pytest.raises(stage.AvatarInputError, match="but 1 crops: one crop"):
+        stage.build_avatar(meshes, bodies, tmp_path / "a", tmp_path / "t", TINY,
+                           crop_paths=crops[:1])
     with pytest.raises(stage.AvatarInputError, match="at least 2"):
         stage.build_avatar(meshes[:1], bodies[:1], tmp_path / "a", tmp_path / "t", TINY)
     with pytest.raises(stage.AvatarInputError, match="one of each per frame"):
