@@ -41,7 +41,9 @@ Figures (last line, JSON):
 - ``sec_per_frame``: segmentation, landmark detection and fitting, per frame;
 - ``detect_rate``: frames fitted / frames (over both splits); ``failures``: the list;
 - ``per_frame``: every fitted frame (split, subject, pose family, yaw), its PA-MPJPE and
-  where its 3D landmarks came from (``landmarks_3d``: lifted, mediapipe or none), and the
+  where its 3D landmarks came from (``landmarks_3d``: lifted, mediapipe or none), which
+  reading of MediaPipe's the fit kept (``landmarks_2d``: direct or mirrored; ``readings``:
+  each one's ``1 - IoU`` where there were two, :func:`icon.hps.fit.fit_frames`), and the
   fitted and true phenotypes (``shape``, ``shape_true``: anny's gender, age, muscle,
   weight, height, proportions).
 """
@@ -186,6 +188,8 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                 errors.append(np.linalg.norm(residual, axis=1).mean() * 1e3)
                 per_frame.append({**where, "pa_mpjpe_mm": round(float(errors[-1]), 1),
                                   "landmarks_3d": res.losses.get("landmarks_3d"),
+                                  "landmarks_2d": res.losses.get("landmarks_2d"),
+                                  "readings": res.losses.get("readings"),
                                  "fit_losses": {k: round(float(v), 5) for k, v in res.losses.items()
                                                 if isinstance(v, (int, float))
                                                 and not isinstance(v, bool)},

@@ -22,7 +22,11 @@ those corrected by the landmark lifter (:mod:`icon.hps.lifter`, trained on the p
 synthetic people). 3D landmarks that contradict the 2D ones in the image plane are not
 used (:func:`icon.hps.lifter.lift_observations`: the lifted fall back to MediaPipe's, those
 to none, when the fit takes the orientation from the 2D landmarks);
-``FitResult.losses["landmarks_3d"]`` says which each frame got.
+``FitResult.losses["landmarks_3d"]`` says which each frame got. A frame whose landmarks
+have two contradicting readings (MediaPipe on the image and on its mirror image, one of
+them upside down or turned about; :func:`icon.hps.landmarks.detect_landmarks`) is fitted
+with each alone first, and the reading whose body covers the person mask better is kept
+(``losses["landmarks_2d"]``: which; ``losses["readings"]``: each one's ``1 - IoU``).
 
 Initialisation from the 3D landmarks: the global orientation comes from the torso frame
 (hips and shoulders) of MediaPipe's world landmarks, the camera scale and offset from the
@@ -109,6 +113,10 @@ class Observation:
             z away from the camera) or None.
         mask: (size, size) bool person mask.
         size: crop side, pixels.
+        source: the landmarks' reading (:attr:`icon.hps.landmarks.Landmarks.source`).
+        alternative: a contradicting second reading of the same frame (same mask and
+            size, no alternative of its own), or None: :func:`fit_frames` fits both and
+            keeps the one whose body covers the mask better.
     """
 
     keypoints_px: np.ndarray
@@ -116,6 +124,8 @@ class Observation:
     world: np.ndarray | None
     mask: np.ndarray
     size: int
+    source: str = "direct"
+    alternative: Observation | None = None
 
 
 @dataclasses.dataclass
@@ -279,7 +289,62 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
     sizes = {o.size for o in observations}
     if len(sizes) != 1:
         raise ValueError(f"observations must share one crop size, got {sorted(sizes)}")
-    size = sizes.pop()
+    observations, readings = _choose_readings(body, observations, s)
+    results = _fit(body, observations, video=video, settings=s)
+    for i, r in enumerate(results):
+        r.losses["landmarks_2d"] = observations[i].source
+        if i in readings:
+            r.losses["readings"] = readings[i]
+    return results
+
+
+def _choose_readings(body, observations: list[Observation], s: FitSettings
+                     ) -> tuple[list[Observation], dict[int, dict[str, float | None]]]:
+    """Each frame's one reading of the landmarks.
+
+    Where a frame has two that contradict each other (:attr:`Observation.alternative`),
+    each is fitted alone (image mode, the same settings) and the one whose fitted body
+    covers the person mask better (lower ``1 - IoU`` of the body's silhouette, rendered
+    whole, against the mask) is kept: the mask is the one evidence the two readings
+    share, and a body fitted upside down or turned about does not fill it. A reading
+    whose fit diverges loses.
+
+    Returns:
+        The observations without alternatives, and per such frame (by index) each
+        reading's ``1 - IoU`` (None: diverged).
+    """
+    out = [dataclasses.replace(o, alternative=None) for o in observations]
+    two = [i for i, o in enumerate(observations) if o.alternative is not None]
+    if not two:
+        return out, {}
+    trials = [out[i] for i in two] + [observations[i].alternative for i in two]
+    fits = _fit(body, trials, video=False, settings=s)
+    scores: dict[int, dict[str, float | None]] = {}
+    for j, i in enumerate(two):
+        pair = [(trials[j], fits[j]), (trials[len(two) + j], fits[len(two) + j])]
+        errors = [_mask_error(body, fit, o) if fit.ok else math.inf for o, fit in pair]
+        scores[i] = {o.source: None if math.isinf(e) else round(e, 4)
+                     for (o, _), e in zip(pair, errors, strict=True)}
+        out[i] = pair[int(np.argmin(errors))][0]
+    return out, scores
+
+
+def _mask_error(body, fit: FitResult, o: Observation) -> float:
+    """1 - IoU of the fitted body's silhouette (whole mesh, crop resolution) and the mask."""
+    from icon.render.raycast import RayCaster  # lazy: needed for two-reading frames only
+
+    with torch.no_grad():
+        vertices = body(fit.params).vertices[0].numpy()
+    sil = RayCaster(vertices, body.faces.numpy(), size=o.size).render("front", fit.camera).mask
+    union = (sil | o.mask).sum()
+    return 1.0 - float((sil & o.mask).sum() / max(union, 1))
+
+
+def _fit(body, observations: list[Observation], *, video: bool, settings: FitSettings
+         ) -> list[FitResult]:
+    """:func:`fit_frames` for observations of one reading each."""
+    s = settings
+    size = observations[0].size
     observations, sources = lift_observations(lifter_of(s.lifter), observations)
     n = len(observations)
     dt = body.dtype
@@ -338,7 +403,10 @@ def fit_frames(body, observations: list[Observation], *, video: bool,
         kp_cam = kp @ rotation.T
         losses = {"bones": s.w_bones * _bone_loss(kp_cam, world_cam, vis, has_world),
                   "pose_prior": s.w_pose_prior * pose.square().sum() / n,
-                  "shape_prior": s.w_shape_prior * (shape - prior_mean).square().sum()}
+                  # per body shape (one for a video, one per frame otherwise), so that a
+                  # frame fitted alone or among others has the same prior
+                  "shape_prior": s.w_shape_prior * (shape - prior_mean).square().sum()
+                  / shape.shape[0]}
         if it >= bones_end:
             px = _to_px(_project(kp, log_scale, offset, rotation)[..., :2], size)
             r2 = ((px - kp_obs) / size).square().sum(-1)

@@ -47,6 +47,14 @@ MASK_ALPHA_THRESHOLD = 127
 #: Human-readable statement of the world-landmark frame, copied into landmark files.
 WORLD_FRAME = ("MediaPipe world landmarks: metres, origin at the hip midpoint, x to the "
                "image right, y down, z away from the camera (smaller z = closer)")
+#: where a reading of the landmarks came from (:attr:`Landmarks.source`)
+DIRECT, MIRRORED = "direct", "mirrored"
+SOURCES = (DIRECT, MIRRORED)
+#: two readings of one image (direct and mirrored) whose 2D bones agree less than this
+#: (visibility-weighted mean cosine, :func:`reading_agreement`) are two hypotheses, not
+#: one person: on the synthetic val and test splits the pairs agree at 0.96-1.0 except
+#: where one of them reads the person upside down (-0.5)
+MIN_READING_AGREEMENT = 0.5
 #: Human-readable statement of the 2D pixel convention (that of icon.stages.segment).
 PIXEL_CONVENTION = ("x right, y down, pixels of the crop; pixel (u, v) covers "
                     "[u, u+1) x [v, v+1), centre (u+0.5, v+0.5); u = x_norm * W, v = y_norm * H")
@@ -73,12 +81,21 @@ class Landmarks:
         presence: (33,) float64 in [0, 1], NaN where MediaPipe does not report it.
         world: (33, 3) float64, metres, MediaPipe's world frame (:data:`WORLD_FRAME`),
             or None if MediaPipe gave no world landmarks.
+        source: which image MediaPipe read them from: :data:`DIRECT` (the image itself)
+            or :data:`MIRRORED` (the mirrored image, mapped back: left and right swapped,
+            u and world x mirrored).
+        alternative: a second reading of the same person that contradicts this one (the
+            mirrored image's where the two disagree; :func:`detect_landmarks`), or None.
+            The fit tries both and keeps the one the person mask prefers
+            (:func:`icon.hps.fit.fit_frames`).
     """
 
     keypoints_px: np.ndarray
     visibility: np.ndarray
     presence: np.ndarray
     world: np.ndarray | None
+    source: str = "direct"
+    alternative: Landmarks | None = None
 
     def __post_init__(self) -> None:
         n = NUM_LANDMARKS
@@ -87,15 +104,35 @@ class Landmarks:
         self.presence = _array(self.presence, (n,), "presence", "Landmarks")
         if self.world is not None:
             self.world = _array(self.world, (n, 3), "world", "Landmarks")
+        if self.source not in SOURCES:
+            raise ValueError(f"Landmarks: source must be one of {SOURCES}, got {self.source!r}")
+        if self.alternative is not None and self.alternative.alternative is not None:
+            raise ValueError("Landmarks: an alternative reading has no alternative of its own")
+
+    def readings(self) -> list[Landmarks]:
+        """This reading, then its alternative if it has one (each without alternatives)."""
+        first = dataclasses.replace(self, alternative=None)
+        return [first] if self.alternative is None else [first, self.alternative]
+
+    def reading(self, source: str | None) -> Landmarks:
+        """The reading from ``source`` (:data:`DIRECT` / :data:`MIRRORED`; None: this
+        one), e.g. the one the fit chose (``FitResult.losses["landmarks_2d"]``)."""
+        for r in self.readings():
+            if source is None or r.source == source:
+                return r
+        raise ValueError(f"no {source!r} reading among {[r.source for r in self.readings()]}")
 
     def as_dict(self) -> dict[str, Any]:
         """Plain lists for JSON: ``keypoints_px`` [[u, v]] * 33, ``visibility`` [33],
-        ``presence`` [33] (null where unreported), ``world`` [[x, y, z]] * 33 or null."""
+        ``presence`` [33] (null where unreported), ``world`` [[x, y, z]] * 33 or null,
+        ``source``, and ``alternative``: the same mapping (without an alternative) or null."""
         return {
             "keypoints_px": self.keypoints_px.tolist(),
             "visibility": self.visibility.tolist(),
             "presence": [None if math.isnan(p) else p for p in self.presence.tolist()],
             "world": None if self.world is None else self.world.tolist(),
+            "source": self.source,
+            "alternative": None if self.alternative is None else self.alternative.as_dict(),
         }
 
     @classmethod
@@ -115,11 +152,20 @@ class Landmarks:
             raise ValueError(f"{where}: presence must be a list of {n} values")
         presence = [math.nan if p is None else p for p in presence]
         world = data.get("world")
+        source = data.get("source", DIRECT)  # files written before 2026-12-25 have neither
+        if source not in SOURCES:
+            raise ValueError(f"{where}: source must be one of {SOURCES}, got {source!r}")
+        alternative = data.get("alternative")
+        if alternative is not None:
+            if isinstance(alternative, Mapping) and alternative.get("alternative") is not None:
+                raise ValueError(f"{where}: an alternative reading has an alternative")
+            alternative = cls.from_dict(alternative, where=f"{where} (alternative)")
         return cls(
             keypoints_px=_array(data["keypoints_px"], (n, 2), "keypoints_px", where),
             visibility=_array(data["visibility"], (n,), "visibility", where),
             presence=_array(presence, (n,), "presence", where),
             world=None if world is None else _array(world, (n, 3), "world", where),
+            source=source, alternative=alternative,
         )
 
 
@@ -146,20 +192,30 @@ def detect_landmarks(rgb: np.ndarray, pose: Any = None, *,
                      mirror_average: bool = True) -> Landmarks | None:
     """MediaPipe Pose's landmarks of the person in an RGB image.
 
+    MediaPipe reads the image and its mirror image (``mirror_average``):
+
+    - both find the person and agree (their 2D bones, :func:`reading_agreement` at least
+      :data:`MIN_READING_AGREEMENT`): the direct 2D landmarks, with the world landmarks of
+      the two averaged (the mirrored mapped back, left and right swapped). MediaPipe's
+      depth errors on the two are largely independent: on the project's synthetic test
+      renders this cut its 3D error (PA-MPJPE, COCO-17) from 59 to 56 mm on
+      training-like poses and from 96 to 82 mm on held-out ones.
+    - they disagree (one of them has the person upside down or turned about: a high
+      kick seen from behind): the direct reading with the mirrored one as its
+      :attr:`Landmarks.alternative`, each with its own world landmarks; the fit decides.
+    - only one finds the person (a woman bent over in the water, a real photo of the
+      shared set, is found in the mirror image only): that one (``source`` says which).
+
     Args:
         rgb: (H, W, 3) uint8 RGB (e.g. the RGB of a segment crop).
         pose: a MediaPipe Pose from :func:`create_pose` (reused across frames); None
             creates and closes one for this call.
-        mirror_average: also run on the mirrored image and average its world landmarks
-            (mirrored back, left and right swapped) with the direct ones. MediaPipe's depth
-            errors on the two are largely independent: on the project's synthetic test
-            renders this cut its 3D error (PA-MPJPE, COCO-17) from 59 to 56 mm on
-            training-like poses and from 96 to 82 mm on held-out ones, for a second
-            MediaPipe call (~45 ms). The 2D landmarks are the direct ones.
+        mirror_average: read the mirror image too (a second MediaPipe call, ~45 ms);
+            False: the direct reading alone.
 
     Returns:
         The landmarks (2D in pixels of ``rgb``; see the module docstring), or None if
-        MediaPipe found no person.
+        MediaPipe found no person in either image.
     """
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
@@ -167,8 +223,25 @@ def detect_landmarks(rgb: np.ndarray, pose: Any = None, *,
     if pose is None:
         with create_pose() as own:
             return detect_landmarks(rgb, own, mirror_average=mirror_average)
-    height, width = rgb.shape[:2]
-    result = pose.process(np.ascontiguousarray(rgb))
+    direct = _reading(pose.process(np.ascontiguousarray(rgb)), rgb.shape[1], rgb.shape[0])
+    if not mirror_average:
+        return direct
+    mirrored = _reading(pose.process(np.ascontiguousarray(rgb[:, ::-1])), rgb.shape[1],
+                        rgb.shape[0])
+    if mirrored is not None:
+        mirrored = _mirrored_back(mirrored, rgb.shape[1])
+    if direct is None or mirrored is None:
+        return direct if mirrored is None else mirrored
+    if reading_agreement(direct, mirrored) < MIN_READING_AGREEMENT:
+        return dataclasses.replace(direct, alternative=mirrored)
+    if direct.world is None or mirrored.world is None:
+        return direct
+    return dataclasses.replace(direct, world=0.5 * (direct.world + mirrored.world))
+
+
+def _reading(result: Any, width: int, height: int) -> Landmarks | None:
+    """One MediaPipe result as :class:`Landmarks` in pixels of a ``width`` x ``height``
+    image, or None if it found no person."""
     if result.pose_landmarks is None:
         return None
     marks = result.pose_landmarks.landmark
@@ -178,17 +251,34 @@ def detect_landmarks(rgb: np.ndarray, pose: Any = None, *,
     world = None
     if result.pose_world_landmarks is not None:
         world = np.array([[w.x, w.y, w.z] for w in result.pose_world_landmarks.landmark])
-        if mirror_average:
-            mirrored = pose.process(np.ascontiguousarray(rgb[:, ::-1]))
-            if mirrored.pose_world_landmarks is not None:
-                m = np.array([[w.x, w.y, w.z] for w in mirrored.pose_world_landmarks.landmark])
-                world = 0.5 * (world + m[MIRROR_INDEX] * _MIRROR_X)
     return Landmarks(
         keypoints_px=[[m.x * width, m.y * height] for m in marks],
         visibility=[m.visibility for m in marks],
         presence=[m.presence if m.HasField("presence") else math.nan for m in marks],
         world=world,
     )
+
+
+def _mirrored_back(marks: Landmarks, width: int) -> Landmarks:
+    """A reading of the mirror image (``rgb[:, ::-1]``, ``width`` pixels wide) in the
+    frame of the image itself: left and right swapped, u -> width - u, world x negated."""
+    keypoints = marks.keypoints_px[MIRROR_INDEX].copy()
+    keypoints[:, 0] = width - keypoints[:, 0]
+    return Landmarks(keypoints_px=keypoints, visibility=marks.visibility[MIRROR_INDEX],
+                     presence=marks.presence[MIRROR_INDEX],
+                     world=None if marks.world is None else marks.world[MIRROR_INDEX] * _MIRROR_X,
+                     source=MIRRORED)
+
+
+def reading_agreement(a: Landmarks, b: Landmarks) -> float:
+    """How well two readings of one image agree in 2D: the mean cosine between their
+    bones' image directions (the fit's bones, :data:`icon.hps.fit.BONES`), weighted by the
+    smaller visibility of the bone's ends in either reading. 1: the same skeleton; near
+    -1: one of them is upside down."""
+    from icon.hps.lifter import image_agreement  # lazy: icon.hps.lifter imports torch
+
+    flat = np.concatenate([b.keypoints_px, np.zeros((NUM_LANDMARKS, 1))], 1)
+    return image_agreement(a.keypoints_px, np.minimum(a.visibility, b.visibility), flat)
 
 
 def mask_from_alpha(alpha: np.ndarray) -> np.ndarray:
@@ -207,17 +297,19 @@ def observation_from(landmarks: Landmarks, mask: np.ndarray) -> Observation:
         mask: (size, size) bool person mask of the crop (see :func:`mask_from_alpha`).
 
     Returns:
-        :class:`icon.hps.fit.Observation` with copies of the arrays.
+        :class:`icon.hps.fit.Observation` with copies of the arrays; the landmarks'
+        alternative reading, if any, as its ``alternative`` (same mask).
     """
     from icon.hps.fit import Observation  # lazy: icon.hps.fit imports this module
 
     mask = np.asarray(mask)
     if mask.ndim != 2 or mask.shape[0] != mask.shape[1]:
         raise ValueError(f"mask must be a square (size, size) array, got {mask.shape}")
-    return Observation(
-        keypoints_px=landmarks.keypoints_px.copy(),
-        visibility=landmarks.visibility.copy(),
-        world=None if landmarks.world is None else landmarks.world.copy(),
-        mask=mask.astype(bool),
-        size=int(mask.shape[0]),
-    )
+    mask = mask.astype(bool)
+    readings = [Observation(keypoints_px=r.keypoints_px.copy(), visibility=r.visibility.copy(),
+                            world=None if r.world is None else r.world.copy(), mask=mask,
+                            size=int(mask.shape[0]), source=r.source)
+                for r in landmarks.readings()]
+    if len(readings) == 1:
+        return readings[0]
+    return dataclasses.replace(readings[0], alternative=readings[1])

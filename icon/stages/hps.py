@@ -311,6 +311,8 @@ def fit_subject(
             rgba = _read_crop(segment_dir, frame)
             arrays, mesh = _frame_outputs(body, params, camera)
             marks = landmarks[frame]
+            if marks is not None:  # the reading the fit kept (two where they contradict)
+                marks = marks.reading((losses or {}).get("landmarks_2d"))
             error = _median_error(arrays["keypoints_px"], marks)
             records[frame]["median_keypoint_error_px"] = error
             np.savez(tmp / f"{frame}.npz", **arrays)

@@ -196,3 +196,51 @@ def test_fit_is_bit_identical_run_after_run(body, two_threads):
     runs = {_fitted_bytes(fit_frames(body, [obs], video=False, settings=settings))
             for _ in range(2)}
     assert len(runs) == 1
+
+
+@pytest.mark.parametrize("true_first", [True, False])
+def test_of_two_readings_the_fit_keeps_the_one_the_mask_agrees_with(body, true_first):
+    """A frame with two contradicting readings of its landmarks (the person as they are,
+    and upside down: the 2D landmarks and the 3D ones turned by 180 degrees in the image
+    plane): both are fitted and the one whose body fills the mask is kept, whichever
+    came first."""
+    import dataclasses
+
+    truth = _pose(body, yaw=0.2)
+    obs, coco_true = _observe(body, truth, _camera_for(body, truth))
+    turned = dataclasses.replace(obs, keypoints_px=SIZE - obs.keypoints_px,
+                                 world=obs.world * [-1.0, -1.0, 1.0], source="mirrored")
+    first, second = (obs, turned) if true_first else (dataclasses.replace(turned, source="direct"),
+                                                      dataclasses.replace(obs, source="mirrored"))
+    settings = FitSettings(iterations=60, silhouette_size=128, lifter=None)
+    (res,) = fit_frames(body, [dataclasses.replace(first, alternative=second)], video=False,
+                        settings=settings)
+    kept = "direct" if true_first else "mirrored"
+    assert res.ok and res.losses["landmarks_2d"] == kept
+    errors = res.losses["readings"]
+    assert set(errors) == {"direct", "mirrored"}
+    assert errors[kept] < 0.3 < errors["mirrored" if true_first else "direct"]
+    with torch.no_grad():
+        coco_fit = body.keypoints(body(res.params), "coco17")[0].numpy() @ res.camera.rotation.T
+    err_mm = np.linalg.norm(procrustes_align(coco_fit, coco_true) - coco_true, axis=1).mean() * 1e3
+    assert err_mm < 40.0
+    # a frame with one reading says so, and has no readings record
+    (plain,) = fit_frames(body, [obs], video=False, settings=settings)
+    assert plain.losses["landmarks_2d"] == "direct" and "readings" not in plain.losses
+
+
+def test_a_frame_fits_the_same_alone_or_among_others(body):
+    """Image mode: every term is a mean over the frames (the shape prior too, one shape per
+    frame), so a frame's fit does not depend on how many frames share its batch (Adam
+    is invariant to the gradient's scale)."""
+    truth = _pose(body)
+    obs, _ = _observe(body, truth, _camera_for(body, truth))
+    settings = FitSettings(iterations=30, silhouette_size=64, bones_phase=0.2,
+                           silhouette_phase=0.5, lifter=None)
+    (alone,) = fit_frames(body, [obs], video=False, settings=settings)
+    batch = fit_frames(body, [obs] * 3, video=False, settings=settings)
+    for r in batch:
+        np.testing.assert_allclose(r.params.shape.numpy(), alone.params.shape.numpy(),
+                                   atol=1e-4)
+        np.testing.assert_allclose(r.params.body_pose.numpy(), alone.params.body_pose.numpy(),
+                                   atol=1e-3)

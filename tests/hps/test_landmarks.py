@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -162,3 +163,122 @@ def test_observation_from_copies_and_checks_the_mask() -> None:
     assert marks.keypoints_px[0, 0] != -1  # a copy
     with pytest.raises(ValueError, match="square"):
         observation_from(marks, np.zeros((64, 32), bool))
+
+
+# ---------------------------------------------------------------- two readings
+class _Mark:
+    def __init__(self, x, y, z=0.0, visibility=1.0):
+        self.x, self.y, self.z, self.visibility = x, y, z, visibility
+
+    def HasField(self, name):  # noqa: N802 (MediaPipe's protobuf method)
+        return False
+
+
+class _Result:
+    def __init__(self, marks: Landmarks | None, size: int):
+        if marks is None:
+            self.pose_landmarks = self.pose_world_landmarks = None
+            return
+        uv = marks.keypoints_px / size
+        self.pose_landmarks = type("L", (), {"landmark": [
+            _Mark(u, v, visibility=p) for (u, v), p in zip(uv, marks.visibility, strict=True)]})
+        self.pose_world_landmarks = type("W", (), {"landmark": [
+            _Mark(*w) for w in marks.world]})
+
+
+class _FakePose:
+    """Answers ``process`` with canned readings: one for the image, one for its mirror."""
+
+    def __init__(self, direct: Landmarks | None, mirrored: Landmarks | None, size: int):
+        self.answers = [_Result(direct, size), _Result(mirrored, size)]
+        self.calls = 0
+
+    def process(self, rgb):
+        self.calls += 1
+        return self.answers[self.calls - 1]
+
+
+def _skeleton(size: int = 128) -> Landmarks:
+    """An upright person's landmarks (the anny body's keypoints, front view), image-wide."""
+    from icon.body import load_body_model
+    from icon.render.camera import OrthoCamera
+
+    body = load_body_model("anny")
+    with torch.no_grad():
+        out = body(body.default_params(1))
+    kp = body.keypoints(out, "mediapipe33")[0].numpy().astype(np.float64)
+    camera = OrthoCamera.fit(out.vertices[0].numpy(), image_size=size)
+    world = (kp @ camera.rotation.T) * np.array([1.0, -1.0, -1.0])
+    return Landmarks(camera.to_pixels(kp), np.ones(33), np.full(33, math.nan), world)
+
+
+def test_the_mirror_reading_maps_back_onto_the_image() -> None:
+    from icon.hps.landmarks import MIRRORED, _mirrored_back, reading_agreement
+
+    size = 128
+    marks = _skeleton(size)
+    # what MediaPipe would read in rgb[:, ::-1]: u mirrored, sides swapped, world x negated
+    seen = _mirrored_back(marks, size)
+    back = _mirrored_back(seen, size)
+    np.testing.assert_allclose(back.keypoints_px, marks.keypoints_px)
+    np.testing.assert_allclose(back.world, marks.world)
+    assert seen.source == MIRRORED
+    # the subject's left wrist of the mirror reading sits where the image's right wrist is
+    np.testing.assert_allclose(seen.keypoints_px[I["left_wrist"], 0],
+                               size - marks.keypoints_px[I["right_wrist"], 0])
+    assert reading_agreement(marks, marks) == pytest.approx(1.0)
+    turned = dataclasses.replace(marks, keypoints_px=size - marks.keypoints_px)
+    assert reading_agreement(marks, turned) == pytest.approx(-1.0)  # upside down
+
+
+def test_detect_landmarks_keeps_a_contradicting_mirror_reading_as_the_alternative() -> None:
+    from icon.hps.landmarks import DIRECT, MIRRORED, _mirrored_back
+
+    size = 128
+    rgb = np.zeros((size, size, 3), np.uint8)
+    marks = _skeleton(size)
+    as_mirrored = _mirrored_back(marks, size)  # the same person read in the mirror image
+    as_mirrored = dataclasses.replace(as_mirrored, source=DIRECT)
+    # both agree: the direct 2D, the world landmarks of the two averaged
+    shifted = dataclasses.replace(as_mirrored, world=as_mirrored.world + [0.0, 0.0, 0.1])
+    got = detect_landmarks(rgb, _FakePose(marks, shifted, size))
+    np.testing.assert_allclose(got.keypoints_px, marks.keypoints_px)
+    np.testing.assert_allclose(got.world, marks.world + [0.0, 0.0, 0.05])
+    assert got.alternative is None and got.source == DIRECT
+    # the mirror reads the person upside down: two readings, each with its own world
+    upside = dataclasses.replace(as_mirrored, keypoints_px=size - as_mirrored.keypoints_px)
+    got = detect_landmarks(rgb, _FakePose(marks, upside, size))
+    np.testing.assert_allclose(got.world, marks.world)
+    assert got.alternative is not None and got.alternative.source == MIRRORED
+    assert [r.source for r in got.readings()] == [DIRECT, MIRRORED]
+    assert got.reading(MIRRORED) is got.alternative
+    np.testing.assert_allclose(got.alternative.keypoints_px, size - marks.keypoints_px)
+    # only the mirror finds the person: its reading, mapped back
+    got = detect_landmarks(rgb, _FakePose(None, as_mirrored, size))
+    assert got.source == MIRRORED and got.alternative is None
+    np.testing.assert_allclose(got.keypoints_px, marks.keypoints_px)
+    assert detect_landmarks(rgb, _FakePose(None, None, size)) is None
+    only = _FakePose(marks, upside, size)
+    assert detect_landmarks(rgb, only, mirror_average=False).alternative is None
+    assert only.calls == 1
+
+
+def test_two_readings_round_trip_and_old_files_read() -> None:
+    from icon.hps.landmarks import DIRECT, MIRRORED
+
+    marks = dataclasses.replace(random_landmarks(0),
+                                alternative=dataclasses.replace(random_landmarks(1),
+                                                                source=MIRRORED))
+    back = Landmarks.from_dict(json.loads(json.dumps(marks.as_dict(), allow_nan=False)))
+    assert back.source == DIRECT and back.alternative.source == MIRRORED
+    np.testing.assert_array_equal(back.alternative.keypoints_px, marks.alternative.keypoints_px)
+    old = random_landmarks(2).as_dict()
+    del old["source"], old["alternative"]  # a landmarks file written before the readings
+    assert Landmarks.from_dict(old).source == DIRECT
+    bad = marks.as_dict()
+    bad["source"] = "rotated"
+    with pytest.raises(ValueError, match="x.json: source must be one of"):
+        Landmarks.from_dict(bad, where="x.json")
+    obs = observation_from(marks, np.ones((8, 8), bool))
+    assert obs.source == DIRECT and obs.alternative.source == MIRRORED
+    assert obs.alternative.alternative is None and obs.alternative.mask is obs.mask
