@@ -198,34 +198,37 @@ def test_fit_is_bit_identical_run_after_run(body, two_threads):
     assert len(runs) == 1
 
 
-@pytest.mark.parametrize("true_first", [True, False])
-def test_of_two_readings_the_fit_keeps_the_one_the_mask_agrees_with(body, true_first):
+@pytest.mark.parametrize("video", [False, True])
+def test_of_two_readings_the_fit_keeps_the_one_the_mask_agrees_with(body, video):
     """A frame with two contradicting readings of its landmarks (the person as they are,
     and upside down: the 2D landmarks and the 3D ones turned by 180 degrees in the image
     plane): both are fitted and the one whose body fills the mask is kept, whichever
-    came first."""
+    came first; in a video, among frames of one reading."""
     import dataclasses
 
     truth = _pose(body, yaw=0.2)
     obs, coco_true = _observe(body, truth, _camera_for(body, truth))
     turned = dataclasses.replace(obs, keypoints_px=SIZE - obs.keypoints_px,
                                  world=obs.world * [-1.0, -1.0, 1.0], source="mirrored")
-    first, second = (obs, turned) if true_first else (dataclasses.replace(turned, source="direct"),
-                                                      dataclasses.replace(obs, source="mirrored"))
+    if video:  # the upside-down reading first
+        two = dataclasses.replace(turned, source="direct",
+                                  alternative=dataclasses.replace(obs, source="mirrored"))
+        frames, kept, lost = [obs, two, obs], "mirrored", "direct"
+    else:
+        frames, kept, lost = [dataclasses.replace(obs, alternative=turned)], "direct", "mirrored"
     settings = FitSettings(iterations=60, silhouette_size=128, lifter=None)
-    (res,) = fit_frames(body, [dataclasses.replace(first, alternative=second)], video=False,
-                        settings=settings)
-    kept = "direct" if true_first else "mirrored"
+    results = fit_frames(body, frames, video=video, settings=settings)
+    res = results[1 if video else 0]
     assert res.ok and res.losses["landmarks_2d"] == kept
     errors = res.losses["readings"]
     assert set(errors) == {"direct", "mirrored"}
-    assert errors[kept] < 0.3 < errors["mirrored" if true_first else "direct"]
+    assert errors[kept] < 0.3 < errors[lost]
     with torch.no_grad():
         coco_fit = body.keypoints(body(res.params), "coco17")[0].numpy() @ res.camera.rotation.T
     err_mm = np.linalg.norm(procrustes_align(coco_fit, coco_true) - coco_true, axis=1).mean() * 1e3
     assert err_mm < 40.0
     # a frame with one reading says so, and has no readings record
-    (plain,) = fit_frames(body, [obs], video=False, settings=settings)
+    plain = results[0] if video else fit_frames(body, [obs], video=False, settings=settings)[0]
     assert plain.losses["landmarks_2d"] == "direct" and "readings" not in plain.losses
 
 
