@@ -54,8 +54,9 @@ DIRECT, MIRRORED = "direct", "mirrored"
 SOURCES = (DIRECT, MIRRORED)
 #: two readings of one image (direct and mirrored) whose 2D bones agree less than this
 #: (visibility-weighted mean cosine, :func:`reading_agreement`) are two hypotheses, not
-#: one person: on the synthetic val and test splits the pairs agree at 0.96-1.0 except
-#: where one of them reads the person upside down (-0.5)
+#: one person: on the synthetic val and test splits and 60 train-split frames the pairs
+#: agree at 0.6-1.0, except where one of them reads the person upside down (-0.44) and
+#: one train frame (0.49, whose 3D bones disagree too)
 MIN_READING_AGREEMENT = 0.5
 #: two readings whose 3D bones (world landmarks) agree less than this
 #: (:func:`world_agreement`) are two hypotheses too: they place the limbs differently in
@@ -103,7 +104,7 @@ class Landmarks:
     visibility: np.ndarray
     presence: np.ndarray
     world: np.ndarray | None
-    source: str = "direct"
+    source: str = DIRECT
     alternative: Landmarks | None = None
 
     def __post_init__(self) -> None:
