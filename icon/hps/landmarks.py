@@ -40,8 +40,6 @@ if TYPE_CHECKING:
 
 #: Number of MediaPipe Pose landmarks.
 NUM_LANDMARKS = len(MEDIAPIPE33)
-#: each landmark's index by name
-INDEX = {name: i for i, name in enumerate(MEDIAPIPE33)}
 #: MediaPipe Pose model complexity; 1 is the only model bundled with the wheel.
 POSE_MODEL_COMPLEXITY = 1
 #: A crop's alpha above this value (0..255) is the person (the segment stage writes 0/255).
@@ -56,15 +54,9 @@ SOURCES = (DIRECT, MIRRORED)
 #: (visibility-weighted mean cosine, :func:`reading_agreement`) are two hypotheses, not
 #: one person: on the synthetic val and test splits and 60 train-split frames the pairs
 #: agree at 0.6-1.0, except where one of them reads the person upside down (-0.44) and
-#: one train frame (0.49, whose 3D bones disagree too)
+#: one train frame (0.49). Readings that agree in 2D but not in depth are averaged: the
+#: mask cannot tell which has the depth right (README, "Two readings of one image")
 MIN_READING_AGREEMENT = 0.5
-#: two readings whose 3D bones (world landmarks) agree less than this
-#: (:func:`world_agreement`) are two hypotheses too: they place the limbs differently in
-#: depth, and their average is neither. On the val split every pair agrees at 0.96 or
-#: more; on 60 frames of the train split all but two, at 0.43 and 0.81, agree at 0.907 or
-#: more, and there the kept reading's fit is 36 mm better (53 against 89 mm) and 2 mm
-#: worse (107 against 105) than the average's
-MIN_WORLD_AGREEMENT = 0.9
 #: Human-readable statement of the 2D pixel convention (that of icon.stages.segment).
 PIXEL_CONVENTION = ("x right, y down, pixels of the crop; pixel (u, v) covers "
                     "[u, u+1) x [v, v+1), centre (u+0.5, v+0.5); u = x_norm * W, v = y_norm * H")
@@ -211,10 +203,8 @@ def detect_landmarks(rgb: np.ndarray, pose: Any = None, *,
       renders this cut its 3D error (PA-MPJPE, COCO-17) from 59 to 56 mm on
       training-like poses and from 96 to 82 mm on held-out ones.
     - they disagree (one of them has the person upside down or turned about: a high
-      kick seen from behind; or their 3D bones, :func:`world_agreement` below
-      :data:`MIN_WORLD_AGREEMENT`, put the limbs differently in depth): the direct
-      reading with the mirrored one as its :attr:`Landmarks.alternative`, each with its
-      own world landmarks; the fit decides.
+      kick seen from behind): the direct reading with the mirrored one as its
+      :attr:`Landmarks.alternative`, each with its own world landmarks; the fit decides.
     - only one finds the person (a woman bent over in the water, a real photo of the
       shared set, is found in the mirror image only): that one (``source`` says which).
 
@@ -244,15 +234,11 @@ def detect_landmarks(rgb: np.ndarray, pose: Any = None, *,
         mirrored = _mirrored_back(mirrored, rgb.shape[1])
     if direct is None or mirrored is None:
         return direct if mirrored is None else mirrored
-    if direct.world is None or mirrored.world is None:
-        contradict, averaged = reading_agreement(direct, mirrored) < MIN_READING_AGREEMENT, None
-    else:
-        contradict = (reading_agreement(direct, mirrored) < MIN_READING_AGREEMENT
-                      or world_agreement(direct, mirrored) < MIN_WORLD_AGREEMENT)
-        averaged = 0.5 * (direct.world + mirrored.world)
-    if contradict:
+    if reading_agreement(direct, mirrored) < MIN_READING_AGREEMENT:
         return dataclasses.replace(direct, alternative=mirrored)
-    return direct if averaged is None else dataclasses.replace(direct, world=averaged)
+    if direct.world is None or mirrored.world is None:
+        return direct
+    return dataclasses.replace(direct, world=0.5 * (direct.world + mirrored.world))
 
 
 def _reading(result: Any, width: int, height: int) -> Landmarks | None:
@@ -284,22 +270,6 @@ def _mirrored_back(marks: Landmarks, width: int) -> Landmarks:
                      presence=marks.presence[MIRROR_INDEX],
                      world=None if marks.world is None else marks.world[MIRROR_INDEX] * _MIRROR_X,
                      source=MIRRORED)
-
-
-def world_agreement(a: Landmarks, b: Landmarks) -> float:
-    """How well two readings' world landmarks agree in 3D: the mean cosine between their
-    bones' directions (:data:`icon.hps.fit.BONES`), weighted as
-    :func:`reading_agreement`. Both need world landmarks."""
-    from icon.hps.fit import BONES  # lazy: icon.hps.fit imports this module
-
-    ends = np.array([[INDEX[p], INDEX[q]] for p, q in BONES])
-    da = a.world[ends[:, 1]] - a.world[ends[:, 0]]
-    db = b.world[ends[:, 1]] - b.world[ends[:, 0]]
-    cos = (da * db).sum(-1) / np.maximum(np.linalg.norm(da, axis=-1)
-                                         * np.linalg.norm(db, axis=-1), 1e-12)
-    vis = np.minimum(a.visibility, b.visibility)
-    w = np.minimum(vis[ends[:, 0]], vis[ends[:, 1]])
-    return float((cos * w).sum() / max(w.sum(), 1e-9))
 
 
 def reading_agreement(a: Landmarks, b: Landmarks) -> float:

@@ -45,7 +45,6 @@ from torch import nn
 
 from icon import weights
 from icon.body.keypoints import MEDIAPIPE33, MEDIAPIPE_TO_COCO
-from icon.hps.landmarks import INDEX
 
 if TYPE_CHECKING:
     from icon.hps.fit import Observation
@@ -54,6 +53,7 @@ if TYPE_CHECKING:
 NUM = len(MEDIAPIPE33)
 #: features per landmark: 2D (2), visibility (1), world (3)
 PER_LANDMARK = 6
+INDEX = {name: i for i, name in enumerate(MEDIAPIPE33)}
 #: the landmarks that are COCO-17 keypoints, in COCO-17 order (what the errors are scored on)
 COCO_SUBSET = [INDEX[n] for n in MEDIAPIPE_TO_COCO]
 #: the packaged lifter

@@ -253,17 +253,6 @@ def test_detect_landmarks_keeps_a_contradicting_mirror_reading_as_the_alternativ
     assert [r.source for r in got.readings()] == [DIRECT, MIRRORED]
     assert got.reading(MIRRORED) is got.alternative
     np.testing.assert_allclose(got.alternative.keypoints_px, size - marks.keypoints_px)
-    # the same 2D, but the mirror's 3D turned by 90 degrees about the vertical: the limbs
-    # differ in depth, so two readings again
-    turn = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
-    deep = dataclasses.replace(as_mirrored, world=as_mirrored.world @ turn.T)
-    from icon.hps.landmarks import MIN_WORLD_AGREEMENT, world_agreement
-
-    assert world_agreement(marks, _mirrored_back(deep, size)) < MIN_WORLD_AGREEMENT
-    assert world_agreement(marks, marks) == pytest.approx(1.0)
-    got = detect_landmarks(rgb, _FakePose(marks, deep, size))
-    assert got.alternative is not None
-    np.testing.assert_allclose(got.world, marks.world)
     # only the mirror finds the person: its reading, mapped back
     got = detect_landmarks(rgb, _FakePose(None, as_mirrored, size))
     assert got.source == MIRRORED and got.alternative is None
