@@ -260,13 +260,25 @@ _BONE_A = torch.tensor([_I[p] for p, _ in BONES])
 _BONE_B = torch.tensor([_I[q] for _, q in BONES])
 
 
+def _weighted_mean(values: torch.Tensor, weights: torch.Tensor, per_frame: bool
+                   ) -> torch.Tensor:
+    """The mean of (B, K) ``values`` weighted by (B, K) ``weights``: one mean over all the
+    frames' weights (a video, whose frames share one body shape), or, ``per_frame``, each
+    frame's own weighted mean averaged over the frames (frames fitted independently: then
+    a frame's fit does not depend on the frames it is batched with, Adam being invariant
+    to the gradient's scale)."""
+    if per_frame:
+        return ((values * weights).sum(1) / weights.sum(1).clamp(min=1e-6)).mean()
+    return (values * weights).sum() / weights.sum().clamp(min=1e-6)
+
+
 def _bone_loss(kp_cam: torch.Tensor, world_cam: torch.Tensor, vis: torch.Tensor,
-               has_world: torch.Tensor) -> torch.Tensor:
+               has_world: torch.Tensor, per_frame: bool) -> torch.Tensor:
     a, b = _BONE_A, _BONE_B
     d_body = torch.nn.functional.normalize(kp_cam[:, b] - kp_cam[:, a], dim=-1)
     d_obs = torch.nn.functional.normalize(world_cam[:, b] - world_cam[:, a], dim=-1)
     w = torch.minimum(vis[:, a], vis[:, b]) * has_world[:, None]
-    return ((1.0 - (d_body * d_obs).sum(-1)) * w).sum() / w.sum().clamp(min=1e-6)
+    return _weighted_mean(1.0 - (d_body * d_obs).sum(-1), w, per_frame)
 
 
 @deterministic()
@@ -401,7 +413,8 @@ def _fit(body, observations: list[Observation], *, video: bool, settings: FitSet
         else:  # the keypoints alone: the same function, about half the cost
             kp = body.posed_keypoints(p, "mediapipe33")
         kp_cam = kp @ rotation.T
-        losses = {"bones": s.w_bones * _bone_loss(kp_cam, world_cam, vis, has_world),
+        losses = {"bones": s.w_bones * _bone_loss(kp_cam, world_cam, vis, has_world,
+                                                  per_frame=not video),
                   "pose_prior": s.w_pose_prior * pose.square().sum() / n,
                   # per body shape (one for a video, one per frame otherwise), so that a
                   # frame fitted alone or among others has the same prior
@@ -412,7 +425,7 @@ def _fit(body, observations: list[Observation], *, video: bool, settings: FitSet
             r2 = ((px - kp_obs) / size).square().sum(-1)
             rho = r2 / (r2 + KEYPOINT_SIGMA**2)
             w = vis * trust
-            losses["keypoints"] = s.w_keypoints * (rho * w).sum() / w.sum().clamp(min=1e-6)
+            losses["keypoints"] = s.w_keypoints * _weighted_mean(rho, w, per_frame=not video)
         if video and n >= 3 and s.w_smooth > 0:
             acc = kp_cam[2:] - 2 * kp_cam[1:-1] + kp_cam[:-2]
             charb = torch.sqrt(acc.square().sum(-1) + SMOOTH_EPS_M**2) - SMOOTH_EPS_M

@@ -233,17 +233,25 @@ def test_of_two_readings_the_fit_keeps_the_one_the_mask_agrees_with(body, video)
 
 
 def test_a_frame_fits_the_same_alone_or_among_others(body):
-    """Image mode: every term is a mean over the frames (the shape prior too, one shape per
-    frame), so a frame's fit does not depend on how many frames share its batch (Adam
-    is invariant to the gradient's scale)."""
+    """Image mode: every term is a mean over the frames of each frame's own term (the shape
+    prior's too, one shape per frame; the landmark terms' weighted means per frame), so a
+    frame's fit does not depend on the frames that share its batch (Adam is invariant to
+    the gradient's scale): here a frame alone, and the same frame between another person
+    and a copy of it whose landmarks are half hidden and whose 3D landmarks are missing."""
+    import dataclasses
+
     truth = _pose(body)
     obs, _ = _observe(body, truth, _camera_for(body, truth))
+    other = body.default_params(1)
+    other_obs, _ = _observe(body, other, _camera_for(body, other))
+    hidden = obs.visibility.copy()
+    hidden[::2] = 0.05
+    partial = dataclasses.replace(other_obs, visibility=hidden, world=None)
     settings = FitSettings(iterations=30, silhouette_size=64, bones_phase=0.2,
                            silhouette_phase=0.5, lifter=None)
     (alone,) = fit_frames(body, [obs], video=False, settings=settings)
-    batch = fit_frames(body, [obs] * 3, video=False, settings=settings)
-    for r in batch:
-        np.testing.assert_allclose(r.params.shape.numpy(), alone.params.shape.numpy(),
-                                   atol=1e-4)
-        np.testing.assert_allclose(r.params.body_pose.numpy(), alone.params.body_pose.numpy(),
-                                   atol=1e-3)
+    among = fit_frames(body, [other_obs, obs, partial], video=False, settings=settings)[1]
+    np.testing.assert_allclose(among.params.shape.numpy(), alone.params.shape.numpy(),
+                               atol=1e-4)
+    np.testing.assert_allclose(among.params.body_pose.numpy(), alone.params.body_pose.numpy(),
+                               atol=1e-3)
