@@ -73,6 +73,15 @@ def masked_bilinear(image: np.ndarray, weight: np.ndarray,
     return values, den
 
 
+def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two (H, W) bool masks (1.0 when both are empty)."""
+    a, b = np.asarray(a, dtype=bool), np.asarray(b, dtype=bool)
+    if a.shape != b.shape:
+        raise ValueError(f"masks of different sizes: {a.shape} and {b.shape}")
+    union = int((a | b).sum())
+    return 1.0 if union == 0 else float((a & b).sum() / union)
+
+
 def resize_mask(mask: np.ndarray, size: int) -> np.ndarray:
     """(H, W) bool or float mask -> (size, size) float32, area-averaged (OpenCV
     ``INTER_AREA``): the fraction of each output pixel that the mask covers."""

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from icon.image import bilinear, linear_to_srgb, resize_mask, srgb_to_linear
+from icon.image import bilinear, linear_to_srgb, mask_iou, resize_mask, srgb_to_linear
 
 
 def test_bilinear_on_a_ramp():
@@ -37,3 +38,22 @@ def test_srgb_to_linear_known_values():
 def test_srgb_round_trip():
     c = np.random.default_rng(0).random((64, 3))
     np.testing.assert_allclose(linear_to_srgb(srgb_to_linear(c)), c, atol=1e-12)
+
+
+def _disc(size: int, cx: float, cy: float, r: float) -> np.ndarray:
+    v, u = np.mgrid[:size, :size]
+    return (u - cx) ** 2 + (v - cy) ** 2 <= r * r
+
+
+def test_mask_iou_of_identical_disjoint_and_half_overlapping_masks() -> None:
+    a = _disc(64, 20, 32, 10)
+    assert mask_iou(a, a) == 1.0
+    assert mask_iou(a, _disc(64, 50, 32, 8)) == 0.0
+    left = np.zeros((8, 8), bool)
+    left[:, :4] = True
+    middle = np.zeros((8, 8), bool)
+    middle[:, 2:6] = True
+    assert mask_iou(left, middle) == pytest.approx(16 / 48)  # 2 of 6 columns shared
+    assert mask_iou(np.zeros((4, 4), bool), np.zeros((4, 4), bool)) == 1.0
+    with pytest.raises(ValueError, match="different sizes"):
+        mask_iou(a, a[:10])

@@ -35,7 +35,7 @@ Protocol, per video:
    is the frame's estimate) and ray-cast with the frame's crop camera, the refined body's
    (:func:`icon.render.raycast.render_normal_maps`, front and back, 512^2). Scored against
    what the pipeline itself saw of that frame: the silhouette's IoU with the segment
-   stage's person mask (:func:`silhouette_iou`) and the mean angle, in degrees, between
+   stage's person mask (:func:`icon.image.mask_iou`) and the mean angle, in degrees, between
    the rendered normals and the refine stage's predicted clothed normal maps
    (``normal_front.png`` / ``normal_back.png``, front camera frame) inside the
    intersection of the two masks (:func:`normal_difference_deg`).
@@ -85,6 +85,7 @@ import torch
 from icon.body.keypoints import COCO17
 from icon.config import validate_config
 from icon.hps.observe import STAGE_KEYS, fit_overrides, settings_of
+from icon.image import mask_iou
 from icon.io import read_image, read_json, write_json
 from icon.normals.losses import angular_error_deg
 from icon.paths import shared_dir
@@ -146,15 +147,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 # ---------------------------------------------------------------- scoring
 
 
-def silhouette_iou(a: np.ndarray, b: np.ndarray) -> float:
-    """Intersection over union of two (H, W) bool masks (1.0 when both are empty)."""
-    a, b = np.asarray(a, dtype=bool), np.asarray(b, dtype=bool)
-    if a.shape != b.shape:
-        raise ValueError(f"masks of different sizes: {a.shape} and {b.shape}")
-    union = int((a | b).sum())
-    return 1.0 if union == 0 else float((a & b).sum() / union)
-
-
 def outside_discs(shape: tuple[int, int], centres: np.ndarray, radius: float) -> np.ndarray:
     """(H, W) bool: the pixels farther than ``radius`` from every centre ((K, 2) pixel
     coordinates u, v; pixel (u, v) covers [u, u+1) x [v, v+1), its centre at +0.5)."""
@@ -197,7 +189,7 @@ def score_render(front, back, person_mask: np.ndarray, pred_front: np.ndarray,
     Returns:
         ``{"iou", "normal_deg", "normal_back_deg"}`` (angles over the masks' intersection).
     """
-    return {"iou": silhouette_iou(front.mask, person_mask),
+    return {"iou": mask_iou(front.mask, person_mask),
             "normal_deg": normal_difference_deg(front.normal, pred_front,
                                                 front.mask & person_mask),
             "normal_back_deg": normal_difference_deg(back.normal, pred_back,
@@ -474,9 +466,9 @@ def _video(body, video: Path, root: Path, frames: int, workers: int, rerun: bool
                      "nearest_frame_normal_deg": _round(base["normal_deg"], 2),
                      "heldout_normal_back_deg": _round(ours["normal_back_deg"], 2),
                      "nearest_frame_normal_back_deg": _round(base["normal_back_deg"], 2),
-                     "heldout_iou_no_hands": _round(silhouette_iou(a_front.mask & keep,
+                     "heldout_iou_no_hands": _round(mask_iou(a_front.mask & keep,
                                                                    person & keep)),
-                     "nearest_frame_iou_no_hands": _round(silhouette_iou(b_front.mask & keep,
+                     "nearest_frame_iou_no_hands": _round(mask_iou(b_front.mask & keep,
                                                                          person & keep))})
         if k in shown:
             picture.append(([rgb, mask_picture(person, a_front.mask), a_front.normal_rgb(),

@@ -64,6 +64,7 @@ from icon.hps.fit import MP_WORLD_TO_CAMERA, fit_frames
 from icon.hps.landmarks import create_pose, observation_from
 from icon.hps.observe import fit_overrides, observe_frame
 from icon.hps.observe import fit_settings as hps_fit_settings
+from icon.image import mask_iou
 from icon.metrics.align import similarity_align
 from icon.render.camera import OrthoCamera
 from icon.render.raycast import RayCaster
@@ -190,9 +191,10 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                                   "landmarks_3d": res.losses.get("landmarks_3d"),
                                   "landmarks_2d": res.losses.get("landmarks_2d"),
                                   "readings": res.losses.get("readings"),
-                                 "fit_losses": {k: round(float(v), 5) for k, v in res.losses.items()
-                                                if isinstance(v, (int, float))
-                                                and not isinstance(v, bool)},
+                                  "fit_losses": {k: round(float(v), 5)
+                                                 for k, v in res.losses.items()
+                                                 if isinstance(v, (int, float))
+                                                 and not isinstance(v, bool)},
                                   "shape": _rounded(res.params.shape[0]),
                                   "shape_true": _rounded(gt.shape[0])})
                 depth.append(np.abs(residual[:, 2]).mean() * 1e3)
@@ -210,8 +212,8 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                                              - camera.to_pixels(gt_kp), axis=1).mean())
                 sil = RayCaster(fit_out.vertices[0].numpy(), faces,
                                 size=crop_size).render("front", res.camera).mask
-                ious.append(_iou(sil, true_mask))
-                seg_ious.append(_iou(seen_mask, true_mask))
+                ious.append(mask_iou(sil, true_mask))
+                seg_ious.append(mask_iou(seen_mask, true_mask))
             out[f"pa_mpjpe_mm_{key}"] = round(float(np.mean(errors)), 2) if errors else None
             out[f"pa_depth_mm_{key}"] = round(float(np.mean(depth)), 2) if depth else None
             out[f"pa_plane_mm_{key}"] = round(float(np.mean(plane)), 2) if plane else None
@@ -243,7 +245,3 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
 def _rounded(shape: torch.Tensor) -> list[float]:
     """(6,) phenotypes as a JSON list (3 decimals)."""
     return [round(float(v), 3) for v in shape.detach().cpu().numpy()]
-
-
-def _iou(a: np.ndarray, b: np.ndarray) -> float:
-    return float((a & b).sum() / max((a | b).sum(), 1))

@@ -68,7 +68,7 @@ from icon.body import BodyParams
 from icon.body.keypoints import MEDIAPIPE33
 from icon.determinism import deterministic
 from icon.hps.lifter import lift_observations, lifter_of
-from icon.image import resize_mask
+from icon.image import mask_iou, resize_mask
 from icon.render.camera import FRONT_VIEW, OrthoCamera
 from icon.render.diff import DiffRenderer
 
@@ -348,8 +348,7 @@ def _mask_error(body, fit: FitResult, o: Observation) -> float:
     with torch.no_grad():
         vertices = body(fit.params).vertices[0].numpy()
     sil = RayCaster(vertices, body.faces.numpy(), size=o.size).render("front", fit.camera).mask
-    union = (sil | o.mask).sum()
-    return 1.0 - float((sil & o.mask).sum() / max(union, 1))
+    return 1.0 - mask_iou(sil, o.mask)
 
 
 def _fit(body, observations: list[Observation], *, video: bool, settings: FitSettings

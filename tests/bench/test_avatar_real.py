@@ -21,7 +21,6 @@ from icon.bench.avatar_real import (
     nearest_frame,
     normal_difference_deg,
     score_render,
-    silhouette_iou,
     split_frames,
 )
 from icon.paths import shared_dir
@@ -32,20 +31,6 @@ VIDEOS = shared_dir() / VIDEOS_SUBDIR
 def _disc(size: int, cx: float, cy: float, r: float) -> np.ndarray:
     v, u = np.mgrid[:size, :size]
     return (u - cx) ** 2 + (v - cy) ** 2 <= r * r
-
-
-def test_silhouette_iou_of_identical_disjoint_and_half_overlapping_masks() -> None:
-    a = _disc(64, 20, 32, 10)
-    assert silhouette_iou(a, a) == 1.0
-    assert silhouette_iou(a, _disc(64, 50, 32, 8)) == 0.0
-    left = np.zeros((8, 8), bool)
-    left[:, :4] = True
-    middle = np.zeros((8, 8), bool)
-    middle[:, 2:6] = True
-    assert silhouette_iou(left, middle) == pytest.approx(16 / 48)  # 2 of 6 columns shared
-    assert silhouette_iou(np.zeros((4, 4), bool), np.zeros((4, 4), bool)) == 1.0
-    with pytest.raises(ValueError, match="different sizes"):
-        silhouette_iou(a, a[:10])
 
 
 def test_normal_difference_of_identical_turned_and_flipped_maps() -> None:
