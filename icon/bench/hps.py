@@ -34,6 +34,10 @@ Figures (last line, JSON):
   camera's vertical plane, of the hips-to-shoulders line (COCO-17 midpoints), each body
   through its own camera (no alignment); ``landmarks_lean_deg_*``: the same for the 3D
   landmarks the frames gave the fit (MediaPipe's world landmarks);
+- ``torso_yaw_abs_deg_*``: how far the fitted torso is turned about the camera's vertical
+  axis from the true one, mean absolute, degrees (:func:`torso_yaw_deg`, no alignment);
+  per frame ``torso_yaw_err_deg`` and ``landmarks_torso_yaw_err_deg`` (MediaPipe's world
+  landmarks), signed;
 - ``reproj_px``: mean 2D distance between the fitted and the true COCO-17 joints in the
   crop, pixels at 512;
 - ``mask_iou``: the fitted body's silhouette vs the true person (clothed) mask in the crop;
@@ -98,6 +102,26 @@ def torso_lean_deg(points_cam: np.ndarray, keypoints: str = "coco17") -> float:
                                                                          _MP_SHOULDERS)
     up = points_cam[shoulders].mean(0) - points_cam[hips].mean(0)
     return float(np.degrees(np.arctan2(up[2], up[1])))
+
+
+def torso_yaw_deg(points_cam: np.ndarray, keypoints: str = "coco17") -> float:
+    """Which way the torso faces about the camera's vertical axis, degrees (0: towards the
+    camera, +90: towards the camera's +x, 180: away): the direction of ``up x across`` in
+    the camera frame's x-z plane, where ``up`` is the hips-to-shoulders midpoint line and
+    ``across`` the person's right-to-left line, shoulders and hips together. Arguments as
+    :func:`torso_lean_deg`."""
+    hips, shoulders = (_HIPS, _SHOULDERS) if keypoints == "coco17" else (_MP_HIPS,
+                                                                         _MP_SHOULDERS)
+    up = points_cam[shoulders].mean(0) - points_cam[hips].mean(0)
+    across = (points_cam[shoulders[0]] - points_cam[shoulders[1]]
+              + points_cam[hips[0]] - points_cam[hips[1]])
+    facing = np.cross(across, up)
+    return float(np.degrees(np.arctan2(facing[0], facing[2])))
+
+
+def angle_difference_deg(a: float, b: float) -> float:
+    """``a - b`` wrapped into [-180, 180)."""
+    return float((a - b + 180.0) % 360.0 - 180.0)
 
 
 def add_arguments(parser) -> None:
@@ -167,7 +191,7 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
             t0 = time.perf_counter()
             results = fit_frames(body, obs, video=False, settings=fit_settings) if obs else []
             seconds += time.perf_counter() - t0
-            errors, depth, plane, v2v, shape_v2v, lean, lean_3d = [], [], [], [], [], [], []
+            errors, depth, plane, v2v, shape_v2v, lean, lean_3d, yaw = ([] for _ in range(8))
             for res, o, (subject, camera, true_mask, seen_mask, where) in zip(
                     results, obs, truth, strict=True):
                 if not res.ok:
@@ -183,11 +207,18 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                 f3 = fit_kp @ res.camera.rotation.T
                 residual = procrustes_align(f3, g3) - g3  # camera frame: z towards the viewer
                 lean.append(torso_lean_deg(f3) - torso_lean_deg(g3))
+                yaw_err = angle_difference_deg(torso_yaw_deg(f3), torso_yaw_deg(g3))
+                yaw.append(yaw_err)
+                world_yaw_err = None if o.world is None else round(angle_difference_deg(
+                    torso_yaw_deg(o.world @ MP_WORLD_TO_CAMERA.T, "mediapipe33"),
+                    torso_yaw_deg(g3)), 1)
                 if o.world is not None:
                     lean_3d.append(torso_lean_deg(o.world @ MP_WORLD_TO_CAMERA.T,
                                                   "mediapipe33") - torso_lean_deg(g3))
                 errors.append(np.linalg.norm(residual, axis=1).mean() * 1e3)
                 per_frame.append({**where, "pa_mpjpe_mm": round(float(errors[-1]), 1),
+                                  "torso_yaw_err_deg": round(yaw_err, 1),
+                                  "landmarks_torso_yaw_err_deg": world_yaw_err,
                                   "landmarks_3d": res.losses.get("landmarks_3d"),
                                   "landmarks_2d": res.losses.get("landmarks_2d"),
                                   "readings": res.losses.get("readings"),
@@ -223,6 +254,8 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
             out[f"lean_deg_{key}"] = round(float(np.mean(lean)), 2) if lean else None
             out[f"lean_abs_deg_{key}"] = (round(float(np.mean(np.abs(lean))), 2) if lean
                                           else None)
+            out[f"torso_yaw_abs_deg_{key}"] = (round(float(np.mean(np.abs(yaw))), 2) if yaw
+                                               else None)
             out[f"landmarks_lean_deg_{key}"] = (round(float(np.mean(lean_3d)), 2) if lean_3d
                                                 else None)
             out[f"frames_{key}"] = subjects * views

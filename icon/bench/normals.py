@@ -53,6 +53,8 @@ def add_arguments(parser) -> None:
     synthetic_data_arguments(parser)
     parser.add_argument("--normals", dest="normals_checkpoint", default=None,
                         help="G_front / G_back checkpoint (default: the packaged one)")
+    parser.add_argument("--noprior", dest="noprior_checkpoint", default=None,
+                        help="the image-only pair's checkpoint (default: the packaged one)")
     parser.add_argument("--subjects", type=int, default=4, help="subjects per split")
     parser.add_argument("--splits", nargs="+", default=["test-fp", "test-nfp"],
                         help="splits to measure (val: for choosing settings)")
@@ -84,13 +86,13 @@ def pattern_leak_deg(net, rgb: torch.Tensor, mask: torch.Tensor, body_front: tor
 
 def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
         cloth: str | None = None, look: str | None = None,
-        normals_checkpoint: str | None = None,
+        normals_checkpoint: str | None = None, noprior_checkpoint: str | None = None,
         splits: tuple[str, ...] | list[str] = ("test-fp", "test-nfp"),
         mirror: bool = False) -> dict:
     body = load_body_model("anny")
     faces = body.faces.numpy()
     nets = {"prior": load_normals(normals_checkpoint, variant="prior"),
-            "noprior": load_normals(variant="noprior")}
+            "noprior": load_normals(noprior_checkpoint, variant="noprior")}
     settings = SynthSettings(views=views, **data_settings(cloth, look))
     rng = np.random.default_rng(seed)
     errs: dict[str, list[float]] = {}
@@ -178,6 +180,7 @@ def run(subjects: int = 4, views: int = 3, seed: int = 0, repeats: int = 15,
                     out[f"{prefix}err_{side}_deg{suffix}"]
                     / out[f"baseline_{side}_deg{suffix}"], 3)
     out["normals_checkpoint"] = normals_checkpoint or "packaged"
+    out["noprior_checkpoint"] = noprior_checkpoint or "packaged"
     out["infer_ms"] = infer["fp32"]
     out["infer_ms_bf16"] = infer["bf16"]
     if mirror:

@@ -149,6 +149,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="normal-network checkpoint (default: the packaged one)")
     parser.add_argument("--implicit", dest="implicit_checkpoint", default=None,
                         help="implicit-function checkpoint (default: the packaged one)")
+    parser.add_argument("--loop-normals-checkpoint", dest="loop_checkpoint", default=None,
+                        help="the image-only pair whose maps are the loop's targets with "
+                             "refine.loop_normals noprior (default: the packaged "
+                             "normals_noprior.pt)")
     parser.add_argument("--out", dest="out_dir", default=str(DEFAULT_OUT),
                         help=f"output folder of the pictures (default {DEFAULT_OUT})")
     parser.add_argument("--lifter", default=None,
@@ -201,7 +205,7 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
         scan_fit_iterations: int | None = None, lifter: str | None = None,
         mirror: bool = True, fit: list[str] | dict | None = None,
         reconstruct: list[str] | dict | None = None,
-        refine: list[str] | dict | None = None) -> dict:
+        refine: list[str] | dict | None = None, loop_checkpoint: str | None = None) -> dict:
     """Run the bench (see the module docstring); returns the JSON dict.
 
     Args:
@@ -221,6 +225,8 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
             (``["KEY=VALUE", ...]`` or a dict: :func:`icon.hps.observe.fit_overrides`).
         reconstruct, refine: the same for the ``reconstruct`` and ``refine`` sections (an
             unknown key is a ValueError).
+        loop_checkpoint: the image-only pair of the loop's targets (``refine.loop_normals``
+            noprior; default: the packaged one).
     """
     started = time.perf_counter()
     folder = (Path(shared) if shared is not None else shared_dir()) / SCAN_SUBDIR
@@ -230,7 +236,8 @@ def run(views: list[int] | None = None, normals_checkpoint: str | None = None,
         print(reason, file=sys.stderr, flush=True)
         return {"bench": "real", "skipped": True, "reason": reason}
     return _run(folder, views, normals_checkpoint, implicit_checkpoint, Path(out_dir), started,
-                resolution, scan_fit_iterations, lifter, mirror, fit, reconstruct, refine)
+                resolution, scan_fit_iterations, lifter, mirror, fit, reconstruct, refine,
+                loop_checkpoint)
 
 
 def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: Path,
@@ -238,7 +245,7 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
          lifter: str | None = None, mirror: bool = True,
          fit: list[str] | dict | None = None,
          reconstruct: list[str] | dict | None = None,
-         refine: list[str] | dict | None = None) -> dict:
+         refine: list[str] | dict | None = None, loop_checkpoint: str | None = None) -> dict:
     # lazy: open3d, MediaPipe and the networks, which the skip path and --help do without
     # (see the module docstring)
     from icon.eval.scan import read_scan
@@ -249,6 +256,7 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
     scan = read_scan(folder, yaws=views)
     body = load_body_model("anny")
     net, implicit = load_normals(normals_checkpoint), load_implicit(implicit_checkpoint)
+    loop_net = load_normals(loop_checkpoint, variant="noprior") if loop_checkpoint else None
     cfg = validate_config({})
     if resolution is not None:
         cfg["reconstruct"]["resolution"] = int(resolution)
@@ -277,7 +285,8 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
     for yaw, front in fronts.items():
         log.info("view %d: refine, reconstruct, align, score", yaw)
         try:
-            rows[yaw] = _score_view(body, scan, front, gt_body, net, implicit, cfg, out_dir)
+            rows[yaw] = _score_view(body, scan, front, gt_body, net, implicit, cfg, out_dir,
+                                    loop_net)
         except _ViewFailed as exc:
             failed[yaw] = str(exc)
             continue
@@ -289,6 +298,7 @@ def _run(folder: Path, views, normals_checkpoint, implicit_checkpoint, out_dir: 
               "failed_views": {str(k): v for k, v in sorted(failed.items())},
               "normals_checkpoint": normals_checkpoint or "packaged",
               "implicit_checkpoint": implicit_checkpoint or "packaged",
+              "loop_normals_checkpoint": loop_checkpoint or "packaged",
               "loop_normals": cfg["refine"]["loop_normals"], "lifter": cfg["hps"]["lifter"],
               "w_bones": cfg["hps"]["w_bones"],
               "fit_overrides": overrides, "reconstruct_overrides": rec_overrides,
@@ -568,7 +578,8 @@ def _copy_errors(body_front, body_back, scan_front, scan_back, pixels) -> tuple[
     return _normal_errors(f, b, scan_front, scan_back, pixels)
 
 
-def _score_view(body, scan, front: _Front, gt_body, net, implicit, cfg, out_dir: Path) -> dict:
+def _score_view(body, scan, front: _Front, gt_body, net, implicit, cfg, out_dir: Path,
+                loop_net=None) -> dict:
     # lazy: as in _run
     from icon.bench.normals import pattern_leak_deg
     from icon.implicit.features import View
@@ -600,7 +611,8 @@ def _score_view(body, scan, front: _Front, gt_body, net, implicit, cfg, out_dir:
     # ---- our chain: refine, reconstruct, clean
     t0 = time.perf_counter()
     loop, _ = refine_settings(cfg["refine"])  # the workflow's refine section
-    refined = refine_with_networks(body, fit.params, fit.camera, rgb, mask, net, loop)
+    refined = refine_with_networks(body, fit.params, fit.camera, rgb, mask, net, loop,
+                                   loop_net=loop_net)
     seconds["refine"] = time.perf_counter() - t0
     ours, seconds["reconstruct"], seconds["clean"] = mesh_of(
         refined.vertices, View(fit.camera, refined.cloth_front, refined.cloth_back))

@@ -64,6 +64,8 @@ MAP_KEYS = ("normal_front", "normal_back", "body_normal_front", "body_normal_bac
             "pert_normal_front", "pert_normal_back")
 #: the maps of the body the pipeline fits to the sample (:mod:`icon.normals.fitted`)
 FIT_KEYS = ("fit_normal_front", "fit_normal_back")
+#: the phenotypes ``reshape_prob`` redraws (:func:`load_samples`)
+RESHAPED = ("gender", "muscle", "weight")
 
 
 @dataclasses.dataclass
@@ -81,13 +83,22 @@ class Samples:
 
 
 def load_samples(shard_paths, *, perturb_seed: int = 0, max_samples: int | None = None,
-                 body=None, fill_prob: float = 0.0, fitted_paths=None) -> Samples:
+                 body=None, fill_prob: float = 0.0, fitted_paths=None,
+                 reshape_prob: float = 0.0) -> Samples:
     """Read the shards' samples and render a perturbed body's normal maps for each.
 
     ``fill_prob``: the probability that a sample's perturbed body is also fattened into its
     clothes by a fraction ~ U(0, 1) of :func:`icon.body.perturb.clothes_gap` (see the module
     docstring). Those draws come from their own random stream, so 0 gives the maps of
     earlier versions unchanged.
+
+    ``reshape_prob``: the probability that the perturbed body's build is redrawn: its
+    phenotypes :data:`RESHAPED` (gender, muscle, weight), which set the relief of the chest,
+    belly and buttocks more than the skeleton, each uniform in [0, 1] before the perturbation
+    (its own random stream too). A fit to a clothed photo cannot tell a man from a woman nor
+    a heavy body from a jacket (README, "Body fitting"), and networks trained on bodies of
+    the person's own build paint that fitted body's breasts and belly into a suit; with
+    another build under the same clothes they have to take the relief from the image.
 
     ``fitted_paths``: one :mod:`icon.normals.fitted` file per shard (same order): the body
     the pipeline fits to each sample, as ``maps["fit_normal_*"]`` and ``fitted`` (False
@@ -97,6 +108,8 @@ def load_samples(shard_paths, *, perturb_seed: int = 0, max_samples: int | None 
     faces = body.faces.numpy()
     rng = np.random.default_rng(perturb_seed)
     fill_rng = np.random.default_rng([perturb_seed, 1])
+    reshape_rng = np.random.default_rng([perturb_seed, 2])
+    reshaped = [body.shape_names.index(name) for name in RESHAPED]
     rgb, mask, meta, fitted = [], [], [], []
     maps: dict[str, list] = {k: [] for k in MAP_KEYS + (FIT_KEYS if fitted_paths else ())}
     shard_paths = list(shard_paths)
@@ -113,7 +126,13 @@ def load_samples(shard_paths, *, perturb_seed: int = 0, max_samples: int | None 
             s = shard.sample(i)
             subject = shard.manifest["subjects"][s["meta"]["subject"]]
             params = BodyParams.from_numpy(subject["body_params"], dtype=body.dtype)
-            noisy = perturb_params(body, params, rng, scale=float(rng.uniform(0.0, 1.0)))
+            start = params
+            if reshape_prob > 0 and reshape_rng.random() < reshape_prob:
+                shape = params.shape.clone()
+                shape[0, reshaped] = torch.as_tensor(reshape_rng.uniform(size=len(reshaped)),
+                                                     dtype=shape.dtype)
+                start = dataclasses.replace(params, shape=shape)
+            noisy = perturb_params(body, start, rng, scale=float(rng.uniform(0.0, 1.0)))
             with torch.no_grad():
                 verts = body(noisy).vertices[0].numpy()
             if fill_prob > 0 and fill_rng.random() < fill_prob:

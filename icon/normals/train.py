@@ -46,7 +46,7 @@ from icon.normals.losses import (
     masked_l1,
     masked_sq,
 )
-from icon.normals.model import CHECKPOINT_FORMAT, WIDTHS, NormalNet, NormalPair
+from icon.normals.model import CHECKPOINT_FORMAT, SHUFFLE, WIDTHS, NormalNet, NormalPair
 from icon.plots import curve_png
 from icon.training import (
     CHECKPOINT_NAME,
@@ -73,6 +73,7 @@ class TrainSettings:
     detail_weight: float = 2.0
     perturb_prob: float = 0.75
     fill_prob: float = 0.0  # perturbed bodies also fattened into their clothes (data.py)
+    reshape_prob: float = 0.0  # perturbed bodies of another build (data.load_samples)
     fitted_prob: float = 0.0  # of the perturbed inputs, this share the pipeline's fitted body
     pattern_prob: float = 0.0  # albedo patterns painted over the person (data.paint_pattern)
     #: weight of the pattern leak loss (:func:`_pair_loss`): on the painted crops, the
@@ -90,6 +91,9 @@ class TrainSettings:
     precision: str = "auto"
     max_train_samples: int | None = None
     init_from: str | None = None  # folder of exported weights to start from (fine-tuning)
+    #: start the image-only pair from ``init_from``'s pair *with* the body input
+    #: (normals.pt), the stem's weights on the body channels dropped (:func:`init_weights`)
+    noprior_from_prior: bool = False
 
     def __post_init__(self) -> None:
         if self.leak_weight < 0:
@@ -273,7 +277,8 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
                          "and val shards (rule fitted_bodies)")
     fitted = s.fitted_prob > 0
     train = load_samples(train_shards, perturb_seed=s.seed, max_samples=s.max_train_samples,
-                         fill_prob=s.fill_prob, fitted_paths=fitted_train if fitted else None)
+                         fill_prob=s.fill_prob, fitted_paths=fitted_train if fitted else None,
+                         reshape_prob=s.reshape_prob)
     val = _Val(load_samples(val_shards, perturb_seed=s.seed + 1, fill_prob=s.fill_prob,
                             fitted_paths=fitted_val if fitted else None),
                s.val_samples, s.seed, body_key="fit_" if fitted else "pert_")
@@ -292,9 +297,11 @@ def train_normals(train_shards, val_shards, out_dir: str | Path,
     ckpt = load_resumable(ckpt_path, s.as_dict(), device, fingerprint=fingerprint,
                           restart_on_mismatch=restart_on_mismatch)
     if s.init_from and ckpt is None:  # the L1 control starts from scratch
-        for name, file in (("prior", "normals.pt"), ("noprior", "normals_noprior.pt")):
+        noprior_file = "normals.pt" if s.noprior_from_prior else "normals_noprior.pt"
+        for name, file in (("prior", "normals.pt"), ("noprior", noprior_file)):
             if name in nets:
-                init_weights(nets[name], Path(s.init_from) / file)
+                init_weights(nets[name], Path(s.init_from) / file,
+                             drop_body=name == "noprior" and s.noprior_from_prior)
     batches = Batches(train, batch_size=s.batch_size, crop=s.crop, perturb_prob=s.perturb_prob,
                       fitted_prob=s.fitted_prob, augment=Augment(pattern=s.pattern_prob),
                       seed=s.seed * 1000, plain=s.leak_weight > 0)
@@ -386,8 +393,17 @@ def _curve(history: list[dict], nets: dict, path: Path) -> None:
               path, title="val angular error (deg)", log_scale=False)
 
 
-def init_weights(net: torch.nn.Module, path: Path) -> None:
+def init_weights(net: torch.nn.Module, path: Path, drop_body: bool = False) -> None:
     """Load an export (:func:`export_weights`) into ``net`` to fine-tune it.
+
+    Args:
+        net: a :class:`NormalPair` (or :class:`NormalNet`).
+        path: the export.
+        drop_body: ``path`` holds networks *with* the body input and ``net`` is without it:
+            every layer is loaded as it is except the stem's first convolution, whose
+            weights on the body channels are dropped (:func:`drop_body_input`). The image
+            channels keep what the export learnt from photographs; the body's contribution
+            is gone, so such a start needs fine-tuning before it predicts anything useful.
 
     Raises:
         FileNotFoundError: no such export; ValueError: it is another kind of network.
@@ -395,13 +411,34 @@ def init_weights(net: torch.nn.Module, path: Path) -> None:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no exported network to start from (init_from)")
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    if ckpt.get("kind") != type(net).__name__ or bool(ckpt.get("use_body")) != net.use_body \
-            or tuple(ckpt.get("widths", ())) != WIDTHS:
+    wanted_body = net.use_body or drop_body
+    if ckpt.get("kind") != type(net).__name__ or bool(ckpt.get("use_body")) != wanted_body \
+            or tuple(ckpt.get("widths", ())) != WIDTHS or (drop_body and net.use_body):
         raise ValueError(f"{path}: a {ckpt.get('kind')} (use_body {ckpt.get('use_body')}, widths "
                          f"{ckpt.get('widths')}) cannot start a {type(net).__name__} (use_body "
-                         f"{net.use_body}, widths {list(WIDTHS)})")
-    net.load_state_dict(ckpt["model"])
-    log.info("started from %s", path)
+                         f"{net.use_body}, widths {list(WIDTHS)}, drop_body {drop_body})")
+    net.load_state_dict(drop_body_input(ckpt["model"]) if drop_body else ckpt["model"])
+    log.info("started from %s%s", path, " (its body input dropped)" if drop_body else "")
+
+
+def drop_body_input(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """A state dict of networks with the body input, made one of networks without it.
+
+    The stem reads ``pixel_unshuffle`` of [masked RGB, mask, body normals]: channel ``c`` of
+    the 7 becomes the ``SHUFFLE**2`` input channels from ``c * SHUFFLE**2`` on, so the body's
+    are the last ``3 * SHUFFLE**2``. Those columns of every stem weight (``*enc.0.0.0.weight``,
+    shape (out, 7 * SHUFFLE**2, 3, 3)) are dropped; all other tensors are returned as they are.
+    """
+    n_image = (3 + 1) * SHUFFLE**2
+    out = {}
+    for key, value in state.items():
+        if key.endswith("enc.0.0.0.weight"):
+            if value.shape[1] != n_image + 3 * SHUFFLE**2:
+                raise ValueError(f"{key}: {value.shape[1]} input channels, expected "
+                                 f"{n_image + 3 * SHUFFLE**2} (a network with the body input)")
+            value = value[:, :n_image].clone()
+        out[key] = value
+    return out
 
 
 def export_weights(net: torch.nn.Module, path: Path, settings: TrainSettings, samples: int,

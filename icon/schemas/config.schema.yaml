@@ -774,6 +774,7 @@ properties:
       perturb_prob: {type: number, minimum: 0, maximum: 1, default: 0.75, description: Probability of a perturbed body's normal maps as input.}
       fitted_prob: {type: number, minimum: 0, maximum: 1, default: 0.0, description: "Of the perturbed-body inputs, the share replaced by the body the pipeline fits to the sample (rule fitted_bodies, icon.normals.fitted; validation then uses the fitted bodies)."}
       fill_prob: {type: number, minimum: 0, maximum: 1, default: 0.0, description: "Probability that a perturbed body is also fattened into its clothes by a random fraction of the room there (icon.body.perturb.fill_clothes): the body a silhouette fit gives."}
+      reshape_prob: {type: number, minimum: 0, maximum: 1, default: 0.0, description: "Probability that a training sample's perturbed body has another build: gender, muscle and weight redrawn uniformly before the perturbation (icon.normals.data.load_samples), so that the networks take the relief of chest and belly from the image rather than from the body. Validation bodies are not redrawn."}
       pattern_prob: {type: number, minimum: 0, maximum: 1, default: 0.0, description: "Probability of an albedo pattern (stripes, checks, prints, blocks) painted over the person in a training crop, the targets unchanged (icon.normals.data.paint_pattern): so that a print's edges are not read as folds."}
       leak_weight: {type: number, minimum: 0, default: 0.0, description: "Weight of the pattern leak loss: on the crops a pattern was painted over, the masked squared distance between the prediction and the same network's prediction without the pattern (no gradient through it). 0: off; needs pattern_prob > 0."}
       seed: {type: integer, minimum: 0, default: 0, description: Seed of initialisation, perturbations and batches.}
@@ -792,6 +793,13 @@ properties:
           packaged weights, for fine-tuning on new data). null: from scratch.
         type: [string, "null"]
         default: null
+      noprior_from_prior:
+        type: boolean
+        default: false
+        description: >
+          Start the image-only pair from init_from's pair with the body input (normals.pt)
+          instead of normals_noprior.pt: every weight is kept except the stem's on the body
+          channels, which are dropped (icon.normals.train.drop_body_input).
 
   evaluate:
     description: >

@@ -306,6 +306,30 @@ def test_filled_bodies_come_from_their_own_stream(body, tmp_path):
     assert (fat | ~thin).all() and fat.sum() > thin.sum()
 
 
+def test_reshaped_bodies_are_another_build_in_the_same_pose(body, tmp_path):
+    """reshape_prob 0 gives the earlier maps exactly; 1 redraws the build of every perturbed
+    body (gender, muscle, weight), whose maps differ, while the pose perturbation stays the
+    same draw (the body covers most of the same pixels)."""
+    from icon.normals.data import load_samples
+    from icon.render.camera import decode_normals
+    from icon.synth.generate import SynthSettings, generate_shard
+
+    tiny = SynthSettings(size=64, views=4, resolution=64, occ_near=100, occ_uniform=100)
+    shard = generate_shard(tmp_path / "s.zip", split="train", shard=0, subjects_per_shard=1,
+                           seed=3, settings=tiny, body=body)
+    plain = load_samples([shard], perturb_seed=5, body=body)
+    again = load_samples([shard], perturb_seed=5, body=body, reshape_prob=0.0)
+    other = load_samples([shard], perturb_seed=5, body=body, reshape_prob=1.0)
+    for key in ("pert_normal_front", "pert_normal_back"):
+        np.testing.assert_array_equal(plain.maps[key], again.maps[key])
+    np.testing.assert_array_equal(plain.maps["body_normal_front"], other.maps["body_normal_front"])
+    for a, b in zip(plain.maps["pert_normal_front"], other.maps["pert_normal_front"],
+                    strict=True):
+        (na, ma), (nb, mb) = decode_normals(a), decode_normals(b)
+        assert (ma != mb).any() or np.abs(na - nb)[ma].max() > 0.05  # another body
+        assert (ma & mb).sum() > 0.5 * max(ma.sum(), mb.sum())  # in the same pose and place
+
+
 def test_training_resumes_exports_and_loads(body, tmp_path):
     from icon.normals.predict import load_normals, predict_normals
     from icon.normals.train import TrainSettings, train_normals
@@ -362,6 +386,22 @@ def test_training_resumes_exports_and_loads(body, tmp_path):
         init_weights(NormalNet(use_body=True), out / "normals.pt")
     with pytest.raises(FileNotFoundError, match="init_from"):
         init_weights(start, tmp_path / "missing.pt")
+    # an image-only pair started from the pair with the body input (noprior_from_prior)
+    # is that pair shown a body map of zeros
+    image_only = NormalPair(use_body=False)
+    init_weights(image_only, out / "normals.pt", drop_body=True)
+    with pytest.raises(ValueError, match="cannot start"):  # it has no body input to drop
+        init_weights(NormalPair(use_body=False), out / "normals_noprior.pt", drop_body=True)
+    g = torch.Generator().manual_seed(1)
+    rgb = torch.rand(1, 3, 64, 64, generator=g)
+    mask = (torch.rand(1, 1, 64, 64, generator=g) > 0.3).float()
+    zeros = torch.zeros(1, 3, 64, 64)
+    with torch.no_grad():
+        for a, b in zip(image_only(rgb, mask), start.eval()(rgb, mask, zeros, zeros),
+                        strict=True):
+            torch.testing.assert_close(a, b, atol=1e-5, rtol=0)
+        shown_a_body = start(rgb, mask, zeros + 0.5, zeros)[0]
+        assert (shown_a_body - image_only(rgb, mask)[0]).abs().max() > 1e-3
     tuned = train_normals([train], [val], tmp_path / "tuned",
                           TrainSettings(**{**s.as_dict(), "steps": 2, "init_from": str(out),
                                            "l1_control_steps": 0}))
@@ -373,6 +413,12 @@ def test_training_resumes_exports_and_loads(body, tmp_path):
     assert np.isfinite(alone["val_noprior_front_deg"]) and "val_prior_front_deg" not in alone
     assert sorted(p.name for p in (tmp_path / "alone").glob("normals*.pt")) == \
         ["normals_noprior.pt"]
+    # the same from the pair with the body input
+    dropped = train_normals([train], [val], tmp_path / "dropped",
+                            TrainSettings(**{**s.as_dict(), "steps": 2, "init_from": str(out),
+                                             "l1_control_steps": 0, "prior": False,
+                                             "noprior_from_prior": True}))
+    assert np.isfinite(dropped["val_noprior_front_deg"])
     with pytest.raises(ValueError, match="nothing to train"):
         train_normals([train], [val], tmp_path / "none",
                       TrainSettings(**{**s.as_dict(), "prior": False, "noprior": False}))
