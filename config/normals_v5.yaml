@@ -1,4 +1,6 @@
-# G_front / G_back version 4 fine-tuned with bodies of another build (reshape_prob):
+# G_front / G_back version 5 (git show eed2d4d:icon/normals/weights/normals.pt; the packaged
+# version 6 continues it, config/normals_v6.yaml): version 4 fine-tuned on the bodies
+# today's fit makes, with perturbed bodies of another build (reshape_prob):
 #   mkdir -p results/normals_v4 && git show 7802f5c:icon/normals/weights/normals.pt \
 #     > results/normals_v4/normals.pt
 #   snakemake synth train_normals --configfile config/config.yaml config/normals_v5.yaml
