@@ -93,13 +93,17 @@ _MP_HIPS = [MEDIAPIPE33.index("left_hip"), MEDIAPIPE33.index("right_hip")]
 _MP_SHOULDERS = [MEDIAPIPE33.index("left_shoulder"), MEDIAPIPE33.index("right_shoulder")]
 
 
+def _torso_indices(keypoints: str) -> tuple[list[int], list[int]]:
+    """The (left, right) hip and shoulder indices of the keypoint set ``keypoints``."""
+    return (_HIPS, _SHOULDERS) if keypoints == "coco17" else (_MP_HIPS, _MP_SHOULDERS)
+
+
 def torso_lean_deg(points_cam: np.ndarray, keypoints: str = "coco17") -> float:
     """Lean of the torso towards the camera, degrees (0 upright, + the shoulders nearer the
     camera than the hips): the angle of the hips-to-shoulders midpoint line in the camera
     frame's y-z plane (y up, z towards the viewer). ``points_cam``: (K, 3) keypoints of
     the set ``keypoints`` ("coco17" or "mediapipe33") in the camera frame."""
-    hips, shoulders = (_HIPS, _SHOULDERS) if keypoints == "coco17" else (_MP_HIPS,
-                                                                         _MP_SHOULDERS)
+    hips, shoulders = _torso_indices(keypoints)
     up = points_cam[shoulders].mean(0) - points_cam[hips].mean(0)
     return float(np.degrees(np.arctan2(up[2], up[1])))
 
@@ -110,8 +114,7 @@ def torso_yaw_deg(points_cam: np.ndarray, keypoints: str = "coco17") -> float:
     the camera frame's x-z plane, where ``up`` is the hips-to-shoulders midpoint line and
     ``across`` the person's right-to-left line, shoulders and hips together. Arguments as
     :func:`torso_lean_deg`."""
-    hips, shoulders = (_HIPS, _SHOULDERS) if keypoints == "coco17" else (_MP_HIPS,
-                                                                         _MP_SHOULDERS)
+    hips, shoulders = _torso_indices(keypoints)
     up = points_cam[shoulders].mean(0) - points_cam[hips].mean(0)
     across = (points_cam[shoulders[0]] - points_cam[shoulders[1]]
               + points_cam[hips[0]] - points_cam[hips[1]])
@@ -206,15 +209,16 @@ def run(subjects: int = 6, views: int = 2, seed: int = 0, size: int = 512,
                 g3 = gt_kp @ camera.rotation.T
                 f3 = fit_kp @ res.camera.rotation.T
                 residual = procrustes_align(f3, g3) - g3  # camera frame: z towards the viewer
-                lean.append(torso_lean_deg(f3) - torso_lean_deg(g3))
-                yaw_err = angle_difference_deg(torso_yaw_deg(f3), torso_yaw_deg(g3))
+                true_lean, true_yaw = torso_lean_deg(g3), torso_yaw_deg(g3)
+                lean.append(torso_lean_deg(f3) - true_lean)
+                yaw_err = angle_difference_deg(torso_yaw_deg(f3), true_yaw)
                 yaw.append(yaw_err)
-                world_yaw_err = None if o.world is None else round(angle_difference_deg(
-                    torso_yaw_deg(o.world @ MP_WORLD_TO_CAMERA.T, "mediapipe33"),
-                    torso_yaw_deg(g3)), 1)
+                world_yaw_err = None
                 if o.world is not None:
-                    lean_3d.append(torso_lean_deg(o.world @ MP_WORLD_TO_CAMERA.T,
-                                                  "mediapipe33") - torso_lean_deg(g3))
+                    world_cam = o.world @ MP_WORLD_TO_CAMERA.T
+                    lean_3d.append(torso_lean_deg(world_cam, "mediapipe33") - true_lean)
+                    world_yaw_err = round(angle_difference_deg(
+                        torso_yaw_deg(world_cam, "mediapipe33"), true_yaw), 1)
                 errors.append(np.linalg.norm(residual, axis=1).mean() * 1e3)
                 per_frame.append({**where, "pa_mpjpe_mm": round(float(errors[-1]), 1),
                                   "torso_yaw_err_deg": round(yaw_err, 1),

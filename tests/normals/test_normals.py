@@ -285,15 +285,21 @@ def test_leak_loss_is_zero_for_a_network_that_ignores_the_pattern():
         TrainSettings(leak_weight=1.0)
 
 
+def _tiny_shard(body, tmp_path, seed: int):
+    """One subject, 4 views at 64^2: a shard to load samples from."""
+    from icon.synth.generate import SynthSettings, generate_shard
+
+    tiny = SynthSettings(size=64, views=4, resolution=64, occ_near=100, occ_uniform=100)
+    return generate_shard(tmp_path / "s.zip", split="train", shard=0, subjects_per_shard=1,
+                          seed=seed, settings=tiny, body=body)
+
+
 def test_filled_bodies_come_from_their_own_stream(body, tmp_path):
     """fill_prob 0 gives the earlier maps exactly; > 0 fattens some perturbed bodies only."""
     from icon.normals.data import load_samples
     from icon.render.camera import decode_normals
-    from icon.synth.generate import SynthSettings, generate_shard
 
-    tiny = SynthSettings(size=64, views=4, resolution=64, occ_near=100, occ_uniform=100)
-    shard = generate_shard(tmp_path / "s.zip", split="train", shard=0, subjects_per_shard=1,
-                           seed=2, settings=tiny, body=body)
+    shard = _tiny_shard(body, tmp_path, seed=2)
     plain = load_samples([shard], perturb_seed=5, body=body)
     again = load_samples([shard], perturb_seed=5, body=body, fill_prob=0.0)
     filled = load_samples([shard], perturb_seed=5, body=body, fill_prob=1.0)
@@ -312,11 +318,8 @@ def test_reshaped_bodies_are_another_build_in_the_same_pose(body, tmp_path):
     same draw (the body covers most of the same pixels)."""
     from icon.normals.data import load_samples
     from icon.render.camera import decode_normals
-    from icon.synth.generate import SynthSettings, generate_shard
 
-    tiny = SynthSettings(size=64, views=4, resolution=64, occ_near=100, occ_uniform=100)
-    shard = generate_shard(tmp_path / "s.zip", split="train", shard=0, subjects_per_shard=1,
-                           seed=3, settings=tiny, body=body)
+    shard = _tiny_shard(body, tmp_path, seed=3)
     plain = load_samples([shard], perturb_seed=5, body=body)
     again = load_samples([shard], perturb_seed=5, body=body, reshape_prob=0.0)
     other = load_samples([shard], perturb_seed=5, body=body, reshape_prob=1.0)
